@@ -1,0 +1,23 @@
+# Reference environment of fenics-hom: Debian 13 with FEniCSx 0.9 from Debian's packages.
+FROM debian:trixie
+ENV DEBIAN_FRONTEND=noninteractive
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends \
+      python3-dolfinx-real python3-petsc4py python3-mpi4py python3-gmsh python3-meshio \
+      python3-h5py python3-torch python3-pyvista python3-matplotlib python3-pytest \
+      python3-scipy python3-shapely python3-pip python3-setuptools python3-wheel \
+      openmpi-bin build-essential git ca-certificates \
+ && rm -rf /var/lib/apt/lists/*
+# tactile: pure-Python isohedral tilings (the structured cell's geometry); not packaged by Debian.
+# docker/run mounts the host's CA bundle at /host-ca.crt during the build (TLS-inspecting proxies).
+RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
+    pip install --break-system-packages --no-deps tactile==0.1.0
+# Editable install pointing at /src, where docker/run mounts the checkout: code edits need no rebuild.
+COPY pyproject.toml README.md /src/
+COPY fenics_hom /src/fenics_hom
+COPY forms /src/forms
+COPY meshes /src/meshes
+RUN pip install --break-system-packages --no-deps --no-build-isolation -e /src
+ENV OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_btl=self,vader \
+    OMPI_MCA_rmaps_base_oversubscribe=1 PYTHONDONTWRITEBYTECODE=1 MPLBACKEND=Agg
+WORKDIR /src

@@ -1,0 +1,289 @@
+"""Cell descriptions: a frozen dataclass schema loaded from TOML and validated.
+
+Every value is SI (m, Pa, rad). Errors name the file, the field and the valid range, e.g.
+``plate.toml: [material] poisson_ratio = 0.5: must satisfy -1 < nu < 0.5``.
+
+Schema (keys not listed here are refused)::
+
+    [cell]
+    type = "plate" | "structured"
+    size = [Lx, Ly]            # plate: periodic lengths (m); or lattice = [[t1x, t1y], [t2x, t2y]]
+    thickness = 0.001          # plate: m
+    base = "name"              # material where no region applies (default: [material])
+    [[cell.regions]]           # plate: polygons (m) in cell coordinates, later ones win
+    material = "name"
+    polygon = [[x, y], ...]
+    # structured only (defaults: the paper's thick structured sheet)
+    tiling = 16                # isohedral type (tactile)
+    tiling_parameters = [0.11]
+    area = 1.0e-4              # m^2, area of the periodic parallelogram
+    wall_width = 0.001         # m
+    height = 0.004             # m (the sheet's thickness)
+
+    [material]                 # or [materials.NAME] for several
+    model = "neo-hookean" | "saint-venant-kirchhoff"
+    youngs_modulus = 1.0e6     # Pa, > 0
+    poisson_ratio = 0.3        # -1 < nu < 0.5
+
+    [mesh]
+    element = "tet10" | "tet4"
+    size = 0.0005              # target in-plane edge length, m
+    layers = 4                 # element layers through the thickness (even; default from size)
+    quadrature_degree = 2      # of the energy and of the moments
+
+    [solver]
+    rtol = 1e-9                # residual relative to the curvature's own load residual
+    max_iterations = 30
+    verbose = false
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class ConfigError(ValueError):
+    """Invalid cell description; the message names file, field and valid range."""
+
+
+MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff")
+CELL_TYPES = ("plate", "structured")
+ELEMENTS = {"tet10": 2, "tet4": 1}
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    model: str
+    youngs_modulus: float
+    poisson_ratio: float
+
+    @property
+    def lame(self) -> tuple[float, float]:
+        """(lambda, mu) of the 3D material."""
+        E, nu = self.youngs_modulus, self.poisson_ratio
+        return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+
+
+@dataclass(frozen=True)
+class Region:
+    material: str
+    polygon: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class Cell:
+    type: str
+    lattice: tuple[tuple[float, float], tuple[float, float]]
+    thickness: float
+    base: str
+    regions: tuple[Region, ...] = ()
+    tiling: int = 16
+    tiling_parameters: tuple[float, ...] = (0.11,)
+    wall_width: float = 1.0e-3
+
+    @property
+    def area(self) -> float:
+        (a, b), (c, d) = self.lattice
+        return abs(a * d - b * c)
+
+
+@dataclass(frozen=True)
+class Mesh:
+    element: str = "tet10"
+    size: float = 5.0e-4
+    layers: int = 0          # 0: derived from size
+    quadrature_degree: int = 2
+
+    @property
+    def degree(self) -> int:
+        return ELEMENTS[self.element]
+
+
+@dataclass(frozen=True)
+class Solver:
+    rtol: float = 1e-9
+    max_iterations: int = 30
+    verbose: bool = False
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    cell: Cell
+    materials: dict[str, Material]
+    mesh: Mesh = field(default_factory=Mesh)
+    solver: Solver = field(default_factory=Solver)
+    source: str = "<memory>"
+
+    def with_updates(self, **sections) -> "CellConfig":
+        """A copy with some sections replaced (e.g. mesh=Mesh(size=...)) for studies."""
+        return dataclasses.replace(self, **sections)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+# --------------------------------------------------------------------------- validation helpers
+class _Ctx:
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, section: str, key: str, value, rule: str):
+        raise ConfigError(f"{self.source}: [{section}] {key} = {value!r}: {rule}")
+
+    def keys(self, section: str, table: dict, allowed: set[str]):
+        unknown = sorted(set(table) - allowed)
+        if unknown:
+            raise ConfigError(f"{self.source}: [{section}] unknown key(s) {unknown}; "
+                              f"allowed: {sorted(allowed)}")
+
+    def number(self, section, table, key, default=None, *, lo=None, hi=None, lo_open=True,
+               hi_open=True, required=False):
+        if key not in table:
+            if required:
+                raise ConfigError(f"{self.source}: [{section}] {key} is required")
+            return default
+        v = table[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            self.fail(section, key, v, "must be a finite number")
+        v = float(v)
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            self.fail(section, key, v, f"must be {'>' if lo_open else '>='} {lo}")
+        if hi is not None and (v >= hi if hi_open else v > hi):
+            self.fail(section, key, v, f"must be {'<' if hi_open else '<='} {hi}")
+        return v
+
+    def choice(self, section, table, key, choices, default=None):
+        v = table.get(key, default)
+        if v not in choices:
+            self.fail(section, key, v, f"must be one of {list(choices)}")
+        return v
+
+
+def _material(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
+    ctx.keys(section, t, {"model", "youngs_modulus", "poisson_ratio"})
+    model = ctx.choice(section, t, "model", MATERIAL_MODELS, "neo-hookean")
+    E = ctx.number(section, t, "youngs_modulus", lo=0.0, required=True)
+    nu = t.get("poisson_ratio")
+    if nu is None:
+        raise ConfigError(f"{ctx.source}: [{section}] poisson_ratio is required")
+    if isinstance(nu, bool) or not isinstance(nu, (int, float)) or not (-1.0 < nu < 0.5):
+        ctx.fail(section, "poisson_ratio", nu, "must satisfy -1 < nu < 0.5")
+    return Material(name, model, E, float(nu))
+
+
+def _pair(ctx, section, key, v):
+    if (not isinstance(v, list) or len(v) != 2
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        ctx.fail(section, key, v, "must be a pair of numbers")
+    return float(v[0]), float(v[1])
+
+
+def parse(data: dict, source: str = "<memory>") -> CellConfig:
+    ctx = _Ctx(source)
+    ctx.keys("top level", data, {"cell", "material", "materials", "mesh", "solver"})
+    if "cell" not in data:
+        raise ConfigError(f"{source}: [cell] section is required")
+    c = data["cell"]
+
+    # materials
+    materials: dict[str, Material] = {}
+    if "material" in data:
+        materials["default"] = _material(ctx, "default", "material", data["material"])
+    for name, t in data.get("materials", {}).items():
+        materials[name] = _material(ctx, name, f"materials.{name}", t)
+    if not materials:
+        raise ConfigError(f"{source}: no [material] or [materials.NAME] section")
+
+    ctype = ctx.choice("cell", c, "type", CELL_TYPES)
+    common = {"type", "base"}
+    if ctype == "plate":
+        ctx.keys("cell", c, common | {"size", "lattice", "thickness", "regions"})
+        if ("size" in c) == ("lattice" in c):
+            raise ConfigError(f"{source}: [cell] give exactly one of size = [Lx, Ly] or lattice")
+        if "size" in c:
+            lx, ly = _pair(ctx, "cell", "size", c["size"])
+            if lx <= 0 or ly <= 0:
+                ctx.fail("cell", "size", c["size"], "both lengths must be > 0 (m)")
+            lattice = ((lx, 0.0), (0.0, ly))
+        else:
+            lat = c["lattice"]
+            if not isinstance(lat, list) or len(lat) != 2:
+                ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
+            lattice = (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
+        thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
+        extra = {}
+    else:
+        ctx.keys("cell", c, common | {"tiling", "tiling_parameters", "area", "wall_width",
+                                      "height", "regions"})
+        tiling = int(ctx.number("cell", c, "tiling", 16, lo=0, hi=94))
+        params = c.get("tiling_parameters", [0.11])
+        if not isinstance(params, list):
+            ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
+        area = ctx.number("cell", c, "area", 1.0e-4, lo=0.0)
+        wall = ctx.number("cell", c, "wall_width", 1.0e-3, lo=0.0)
+        thickness = ctx.number("cell", c, "height", 4.0e-3, lo=0.0)
+        from .meshes.tiling import tiling_lattice  # light: tactile only
+        lattice = tiling_lattice(tiling, tuple(float(p) for p in params), area)
+        if wall >= 0.5 * math.sqrt(area):
+            ctx.fail("cell", "wall_width", wall, f"must be < {0.5 * math.sqrt(area):g} m "
+                     "(half the cell's length scale)")
+        extra = dict(tiling=tiling, tiling_parameters=tuple(float(p) for p in params),
+                     wall_width=wall)
+
+    base = c.get("base", "default")
+    if base not in materials:
+        ctx.fail("cell", "base", base, f"must name a material: {sorted(materials)}")
+    regions = []
+    for i, r in enumerate(c.get("regions", [])):
+        sec = f"cell.regions[{i}]"
+        ctx.keys(sec, r, {"material", "polygon"})
+        if r.get("material") not in materials:
+            ctx.fail(sec, "material", r.get("material"), f"must name a material: {sorted(materials)}")
+        poly = r.get("polygon")
+        if not isinstance(poly, list) or len(poly) < 3:
+            ctx.fail(sec, "polygon", poly, "must list at least 3 [x, y] points (m)")
+        regions.append(Region(r["material"], tuple(_pair(ctx, sec, "polygon", p) for p in poly)))
+
+    cell = Cell(type=ctype, lattice=lattice, thickness=thickness, base=base,
+                regions=tuple(regions), **extra)
+    if cell.area <= 0:
+        ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
+
+    m = data.get("mesh", {})
+    ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree"})
+    element = ctx.choice("mesh", m, "element", tuple(ELEMENTS), "tet10")
+    size = ctx.number("mesh", m, "size", 5.0e-4, lo=0.0)
+    if size > math.sqrt(cell.area):
+        ctx.fail("mesh", "size", size, f"must be <= the cell's size {math.sqrt(cell.area):g} m")
+    layers = m.get("layers", 0)
+    if isinstance(layers, bool) or not isinstance(layers, int) or layers < 0:
+        ctx.fail("mesh", "layers", layers, "must be an integer >= 1 (0: derived from size)")
+    if layers % 2:
+        ctx.fail("mesh", "layers", layers, "must be even, so that nodes lie on the mid-surface")
+    qd = m.get("quadrature_degree", 2)
+    if isinstance(qd, bool) or not isinstance(qd, int) or not 1 <= qd <= 10:
+        ctx.fail("mesh", "quadrature_degree", qd, "must be an integer in [1, 10]")
+    mesh = Mesh(element, size, layers, qd)
+
+    s = data.get("solver", {})
+    ctx.keys("solver", s, {"rtol", "max_iterations", "verbose"})
+    solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-9, lo=0.0, hi=1.0),
+                    max_iterations=int(ctx.number("solver", s, "max_iterations", 30, lo=0)),
+                    verbose=bool(s.get("verbose", False)))
+    return CellConfig(cell, materials, mesh, solver, source)
+
+
+def load(path: str | Path) -> CellConfig:
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    return parse(data, str(path))

@@ -1,0 +1,101 @@
+"""Unit cell -> periodic dolfinx tetrahedral mesh with material tags (serial, one cell a rank)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import CellConfig, ConfigError
+from .meshes.extrude import extrude_tets, layer_levels
+from .meshes.lattice import master_of
+
+
+@dataclass
+class CellMesh:
+    mesh: object                    # dolfinx.mesh.Mesh (geometry affine, P1)
+    cell_tags: object               # dolfinx.mesh.MeshTags: material index + 1 per cell
+    material_names: tuple[str, ...]  # index -> material name
+    lattice: np.ndarray             # rows t1, t2 (m)
+    thickness: float
+    area: float                     # in-plane area of the periodic parallelogram (m^2)
+    stats: dict
+
+
+def _pieces(config: CellConfig):
+    """Non-overlapping (polygon, material index) pieces covering the cell's solid region."""
+    from shapely.geometry import MultiPolygon, Polygon
+
+    cell = config.cell
+    names = list(config.materials)
+    t1, t2 = np.array(cell.lattice[0]), np.array(cell.lattice[1])
+    para = Polygon([(0, 0), tuple(t1), tuple(t1 + t2), tuple(t2)])
+    if cell.type == "structured":
+        from .meshes.tiling import wall_polygons
+
+        solid = wall_polygons(cell.tiling, cell.tiling_parameters, cell.area, cell.wall_width)
+    else:
+        solid = para
+    parts = [(solid, names.index(cell.base))]
+    for i, r in enumerate(cell.regions):
+        poly = Polygon(r.polygon)
+        if not poly.is_valid or poly.area <= 0:
+            raise ConfigError(f"{config.source}: [cell.regions[{i}]] polygon is not a simple "
+                              "polygon with positive area")
+        poly = poly.intersection(solid)
+        parts = [(g.difference(poly), m) for g, m in parts] + [(poly, names.index(r.material))]
+    pieces = []
+    for g, m in parts:
+        geoms = g.geoms if isinstance(g, MultiPolygon) else [g] if isinstance(g, Polygon) else \
+            [x for x in getattr(g, "geoms", []) if isinstance(x, Polygon)]
+        for p in geoms:
+            if p.area <= 1e-12 * cell.area:
+                continue
+            width = 2.0 * p.area / p.length
+            if width < 0.05 * config.mesh.size:
+                raise ConfigError(
+                    f"{config.source}: a region piece of material '{names[m]}' is a sliver "
+                    f"(mean width {width:.3g} m) far thinner than [mesh] size = "
+                    f"{config.mesh.size:g} m; refine the mesh or remove the sliver")
+            pieces.append((p, m))
+    return pieces
+
+
+def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> CellMesh:
+    """Periodic tet mesh of the cell; mid-surface at z = 0 (a node layer)."""
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+    from mpi4py import MPI
+
+    from .meshes.planar import mesh_pieces
+
+    comm = MPI.COMM_SELF if comm is None else comm
+    cell, msh = config.cell, config.mesh
+    lattice = np.array(cell.lattice, float)
+    pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
+    L = math.sqrt(cell.area)
+    master, _ = master_of(pts2, lattice, 1e-6 * L)
+    layers = msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / msh.size))
+    z = layer_levels(cell.thickness, layers)
+    pts3, tets = extrude_tets(pts2, tris, master, z)
+    tet_mat = np.tile(mats, 3 * layers)
+
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
+    mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts3, domain)
+    tdim = mesh.topology.dim
+    orig = mesh.topology.original_cell_index
+    n_local = mesh.topology.index_map(tdim).size_local
+    cells = np.arange(n_local, dtype=np.int32)
+    tags = dolfinx.mesh.meshtags(mesh, tdim, cells, (tet_mat[orig[:n_local]] + 1).astype(np.int32))
+
+    stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)), "layers": int(layers),
+             "tetrahedra": int(len(tets)), "vertices": int(len(pts3)),
+             "solid_fraction": float(_area(pts2, tris) / cell.area)}
+    return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area, stats)
+
+
+def _area(p, t):
+    a = p[t]
+    return 0.5 * np.abs((a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1])
+                        - (a[:, 2, 0] - a[:, 0, 0]) * (a[:, 1, 1] - a[:, 0, 1])).sum()

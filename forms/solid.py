@@ -1,0 +1,92 @@
+r"""UFL forms of the periodic bending probe on a volumetric cell (tets, any Lagrange degree).
+
+Unknown: the displacement u of the rest cell X (mid-surface z = 0), and through the periodic
+constraints a symmetric macro stretch.  First displace, then map: w = X + u is bent onto a
+cylinder of curvature k along the direction d = (cos theta, sin theta, 0),
+
+    x = Phi_k(w),  grad Phi_k = Q R_y(k w1') diag(1 + k w3, 1, 1) Q^T,
+
+so the metric of the composite map is (grad Phi)^T grad Phi = G = I + g d d^T with
+g = k w3 (2 + k w3): no 1/k, exact at k = 0, and the Green strain of x(X) is
+
+    E = sym(grad u) + 1/2 grad u^T grad u + g/2 (F^T d)(F^T d)^T,   F = I + grad u.
+
+Energy  Pi(u) = sum_materials int W_m(E) dx,  residual  dPi[v],  Jacobian  d^2 Pi[v, du].
+
+Post-processing (one vector form, cell-wise, summed): energy, S_ab z, S_ab (S = dW/dE, the
+second Piola-Kirchhoff stress in the material frame), sym(dW/dF)_ab (the average membrane force,
+zero when the macro stretch is free), and dW/dk (energy derivative along the curvature ray).
+Curvature k, direction (cos, sin) and Lame parameters are fem.Constants: one JIT compile a cell.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import ufl
+
+from .materials import ENERGIES
+
+QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", "p12", "dW_dk")
+
+
+@dataclass
+class SolidForms:
+    V: object
+    u: object
+    k: object           # fem.Constant: curvature magnitude (1/m)
+    cs: object          # fem.Constant: (cos theta, sin theta)
+    lame: dict          # material index -> (lambda, mu) fem.Constants
+    energy: object      # compiled forms
+    residual: object
+    jacobian: object
+    quantities: object
+    Q: object           # DG0 space of the quantities
+    dx: object
+
+
+def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:
+    import basix.ufl
+    import numpy as np
+    from dolfinx import default_scalar_type, fem
+
+    mesh = cell_mesh.mesh
+    V = fem.functionspace(mesh, ("Lagrange", degree, (3,)))
+    u = fem.Function(V, name="u")
+    v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
+    X = ufl.SpatialCoordinate(mesh)
+    k_c = fem.Constant(mesh, default_scalar_type(0.0))
+    cs = fem.Constant(mesh, np.array([1.0, 0.0], dtype=default_scalar_type))
+    dx = ufl.Measure("dx", domain=mesh, subdomain_data=cell_mesh.cell_tags,
+                     metadata={"quadrature_degree": quadrature_degree})
+
+    k = ufl.variable(k_c)
+    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    d = ufl.as_vector([cs[0], cs[1], 0.0])
+    w3 = X[2] + u[2]
+    g = k * w3 * (2 + k * w3)
+    Fd = F.T * d
+    H = F - ufl.Identity(3)
+    E = ufl.variable(ufl.sym(H) + 0.5 * H.T * H + 0.5 * g * ufl.outer(Fd, Fd))
+
+    lame, Pi, q_terms = {}, 0, 0
+    Qel = basix.ufl.element("DG", mesh.basix_cell(), 0, shape=(len(QUANTITIES),))
+    Qs = fem.functionspace(mesh, Qel)
+    q = ufl.TestFunction(Qs)
+    z = X[2]
+    used = sorted({int(t) for t in cell_mesh.cell_tags.values})
+    for tag in used:
+        mat = materials[cell_mesh.material_names[tag - 1]]
+        lam, mu = (fem.Constant(mesh, default_scalar_type(x)) for x in mat.lame)
+        lame[tag - 1] = (lam, mu)
+        W = ENERGIES[mat.model](E, lam, mu)
+        S = ufl.diff(W, E)
+        P = ufl.diff(W, F)
+        vals = [W, S[0, 0] * z, S[1, 1] * z, S[0, 1] * z, S[0, 0], S[1, 1], S[0, 1],
+                P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k)]
+        Pi = Pi + W * dx(tag)
+        q_terms = q_terms + sum(val * q[i] for i, val in enumerate(vals)) * dx(tag)
+
+    R = ufl.derivative(Pi, u, v)
+    J = ufl.derivative(R, u, du)
+    return SolidForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
+                      fem.form(q_terms), Qs, dx)

@@ -1,0 +1,36 @@
+"""Extrusion of a periodic triangle mesh through the thickness into tetrahedra.
+
+Each prism between two layers is split into three tets.  The diagonal of every quad face runs
+from the lower to the higher vertex of its edge in a *periodic* vertex order (the master's
+index), so neighbouring prisms, and prisms on opposite periodic sides, split their shared faces
+the same way: the 3D mesh is conforming and periodic by construction.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def layer_levels(thickness: float, layers: int) -> np.ndarray:
+    """z-levels from -h/2 to h/2, symmetric, so z = 0 is a level for even layer counts."""
+    return np.linspace(-0.5 * thickness, 0.5 * thickness, layers + 1)
+
+
+def extrude_tets(points2d, tris, order_key, z_levels):
+    """Tetrahedra (vertex indices) and 3D points.  order_key[i]: periodic rank of 2D node i."""
+    n2 = len(points2d)
+    nl = len(z_levels)
+    pts = np.empty((n2 * nl, 3))
+    for k, z in enumerate(z_levels):
+        pts[k * n2:(k + 1) * n2, :2] = points2d
+        pts[k * n2:(k + 1) * n2, 2] = z
+    key = np.asarray(order_key, float) * (n2 + 1) + np.arange(n2)  # ties broken by own index
+    srt = np.argsort(key[tris], axis=1)
+    abc = np.take_along_axis(tris, srt, axis=1)
+    a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
+    tets = []
+    for k in range(nl - 1):
+        lo, hi = k * n2, (k + 1) * n2
+        tets.append(np.stack([a + lo, b + lo, c + lo, c + hi], axis=1))
+        tets.append(np.stack([a + lo, b + lo, b + hi, c + hi], axis=1))
+        tets.append(np.stack([a + lo, a + hi, b + hi, c + hi], axis=1))
+    return pts, np.concatenate(tets)
