@@ -60,12 +60,13 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
                      metadata={"quadrature_degree": quadrature_degree})
 
     k = ufl.variable(k_c)
-    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    # grad u itself is the variable: forming F = I + grad u first and subtracting I again
+    # would cancel away the digits of tiny strains.
+    H = ufl.variable(ufl.grad(u))
     d = ufl.as_vector([cs[0], cs[1], 0.0])
     w3 = X[2] + u[2]
     g = k * w3 * (2 + k * w3)
-    Fd = F.T * d
-    H = F - ufl.Identity(3)
+    Fd = d + H.T * d
     E = ufl.variable(ufl.sym(H) + 0.5 * H.T * H + 0.5 * g * ufl.outer(Fd, Fd))
 
     lame, Pi, q_terms = {}, 0, 0
@@ -80,7 +81,7 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
         lame[tag - 1] = (lam, mu)
         W = ENERGIES[mat.model](E, lam, mu)
         S = ufl.diff(W, E)
-        P = ufl.diff(W, F)
+        P = ufl.diff(W, H)  # = dW/dF
         vals = [W, S[0, 0] * z, S[1, 1] * z, S[0, 1] * z, S[0, 0], S[1, 1], S[0, 1],
                 P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k)]
         Pi = Pi + W * dx(tag)

@@ -1,0 +1,83 @@
+"""Periodic prolongation: full displacement dofs = P @ (master dofs, macro stretch h).
+
+For a node i on a far side with master j and lattice offset D = X_i - X_j (in-plane),
+
+    u_i = u_j + H D  (in-plane),   u3_i = u3_j,    H = F - I = [[h0, h1], [h1, h2]],
+
+which is the first-displace-then-map periodicity with a symmetric macro F.  Rigid translations
+are removed by pinning the three components of one master node on the mid-surface (the radial
+shift is nearly degenerate with F along the bending direction, so it must be pinned too).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .meshes.lattice import master_of
+
+
+@dataclass
+class Prolongation:
+    P: sp.csr_matrix        # (n_full, n_reduced + 3): last three columns are h0, h1, h2
+    n_reduced: int          # master columns (without h)
+    master: np.ndarray      # master node of every node
+    shift: np.ndarray       # lattice shift of every node
+    pinned: int             # pinned node
+    coords: np.ndarray      # node coordinates (n, 3)
+
+    def petsc(self, free_macro: bool):
+        """PETSc AIJ of the columns that are unknowns (masters, plus h if free)."""
+        from petsc4py import PETSc
+
+        ncols = self.n_reduced + (3 if free_macro else 0)
+        Pf = self.P[:, :ncols].tocsr()
+        Pf.sort_indices()
+        return PETSc.Mat().createAIJ(size=Pf.shape, csr=(Pf.indptr.astype(PETSc.IntType),
+                                     Pf.indices.astype(PETSc.IntType), Pf.data),
+                                     comm=PETSc.COMM_SELF)
+
+
+def pin_node(coords: np.ndarray, master: np.ndarray, lattice: np.ndarray) -> int:
+    """A master node on the mid-surface, nearest to the cell's centre."""
+    centre = 0.5 * (lattice[0] + lattice[1])
+    z = np.abs(coords[:, 2])
+    cand = np.flatnonzero((z <= z.min() + 1e-12 * max(1.0, np.abs(coords).max()))
+                          & (master == np.arange(len(coords))))
+    d = np.linalg.norm(coords[cand, :2] - centre, axis=1)
+    return int(cand[np.argmin(d)])
+
+
+def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float) -> Prolongation:
+    coords = np.asarray(coords, float)
+    lattice = np.asarray(lattice, float)
+    n = len(coords)
+    master, shift = master_of(coords, lattice, tol)
+    pinned = pin_node(coords, master, lattice)
+    is_master = master == np.arange(n)
+    is_master_free = is_master.copy()
+    is_master_free[pinned] = False
+    col_of_node = -np.ones(n, int)
+    col_of_node[is_master_free] = np.arange(is_master_free.sum())
+    nm = 3 * int(is_master_free.sum())
+
+    rows, cols, vals = [], [], []
+    mcol = col_of_node[master]
+    has = mcol >= 0
+    for c in range(3):
+        rows.append(3 * np.flatnonzero(has) + c)
+        cols.append(3 * mcol[has] + c)
+        vals.append(np.ones(int(has.sum())))
+    D = shift @ lattice                       # in-plane offsets to the master
+    slave = np.flatnonzero(shift.any(axis=1))
+    # u0 += h0 D0 + h1 D1 ; u1 += h1 D0 + h2 D1
+    for comp, col, dd in ((0, 0, D[slave, 0]), (0, 1, D[slave, 1]),
+                          (1, 1, D[slave, 0]), (1, 2, D[slave, 1])):
+        rows.append(3 * slave + comp)
+        cols.append(np.full(len(slave), nm + col))
+        vals.append(dd)
+    P = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(3 * n, nm + 3)).tocsr()
+    P.sum_duplicates()
+    return Prolongation(P, nm, master, shift, pinned, coords)

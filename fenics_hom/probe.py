@@ -1,0 +1,197 @@
+"""The periodic probe: one unit cell, forms compiled once, solved for many load states.
+
+Bending: uniaxial curvature k along theta (kappa = k d d^T, Voigt (k c^2, k s^2, 2 k c s)),
+macro stretch free (or F = I with ``fix_macro``).  Stretch: kappa = 0 and a prescribed
+symmetric macro F.  Results are averaged over the cell's in-plane area A:
+
+    psi = Pi / A,   m = (1/A) int S_ab z dV,   n = (1/A) int S_ab dV   (SI: J/m^2, N, N/m).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .config import CellConfig
+from .solve import LUSolver, newton
+
+
+@dataclass
+class ProbeResult:
+    mode: str
+    curvature_magnitude: float
+    angle: float
+    curvature: list[float]          # (k11, k22, 2 k12), 1/m
+    energy_density: float           # J/m^2
+    moment: list[float]             # (m11, m22, m12), N (= N m / m)
+    membrane_stress: list[float]    # (n11, n22, n12), N/m, from S
+    membrane_force: list[float]     # (1/A) int sym(dW/dF) dV, N/m: zero for a free macro F
+    dpsi_dk: float                  # exact derivative of psi along the ray, N
+    macro_F: list[list[float]]
+    green_strain: list[float]       # macro (E11, E22, 2 E12)
+    newton_iterations: int
+    residual_norm: float
+    relative_residual: float
+    dofs: int
+    reduced_dofs: int
+    wall_time_s: float
+    residual_history: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def voigt_curvature(k: float, theta: float) -> np.ndarray:
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([k * c * c, k * s * s, 2 * k * c * s])
+
+
+class Probe:
+    """Build once per cell; ``bend`` and ``stretch`` reuse the compiled forms and matrices."""
+
+    def __init__(self, config: CellConfig, *, fix_macro: bool = False, verbose: bool = False,
+                 comm=None):
+        from dolfinx.fem.petsc import create_matrix, create_vector
+
+        from .forms import solid
+        from .meshing import build_cell_mesh
+        from .periodic import build_prolongation
+
+        tic = time.perf_counter()
+        self.config = config
+        self.verbose = verbose or config.solver.verbose
+        self.cell = build_cell_mesh(config, comm)
+        self.forms = solid.build(self.cell, config.materials, config.mesh.degree,
+                                 config.mesh.quadrature_degree)
+        V = self.forms.V
+        coords = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local]
+        self.pro = build_prolongation(coords, self.cell.lattice, 1e-6 * math.sqrt(self.cell.area))
+        self.free_macro = not fix_macro
+        self.Pf = self.pro.petsc(self.free_macro)
+        self.nr = self.pro.n_reduced
+        self.nfree = self.nr + (3 if self.free_macro else 0)
+        self.z = np.zeros(self.nr + 3)          # reduced state: masters, then h
+        self.A = create_matrix(self.forms.jacobian)
+        self.b = create_vector(self.forms.residual)
+        self.br = self.Pf.createVecRight()
+        self.Ar = None
+        self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_")
+        self.setup_time = time.perf_counter() - tic
+
+    # ----------------------------------------------------------------- problem protocol
+    def update(self, x: np.ndarray):
+        self.z[: self.nfree] = x
+        self.forms.u.x.array[:] = self.pro.P @ self.z
+        self.forms.u.x.scatter_forward()
+
+    def energy(self) -> float:
+        from dolfinx import fem
+
+        return float(fem.assemble_scalar(self.forms.energy))
+
+    def _assemble_residual(self):
+        from dolfinx.fem.petsc import assemble_vector
+
+        with self.b.localForm() as loc:
+            loc.set(0.0)
+        assemble_vector(self.b, self.forms.residual)
+
+    def gradient(self) -> np.ndarray:
+        self._assemble_residual()
+        self.Pf.multTranspose(self.b, self.br)
+        return self.br.array.copy()
+
+    def hessian(self):
+        from dolfinx.fem.petsc import assemble_matrix
+
+        self.A.zeroEntries()
+        assemble_matrix(self.A, self.forms.jacobian)
+        self.A.assemble()
+        self.Ar = self.A.PtAP(self.Pf) if self.Ar is None else self.A.PtAP(self.Pf, self.Ar)
+        return self.Ar
+
+    # ----------------------------------------------------------------- load states
+    def _set_load(self, k: float, theta: float, h: np.ndarray):
+        self.forms.k.value = k
+        self.forms.cs.value[:] = (math.cos(theta), math.sin(theta))
+        self.z[self.nr:] = h
+
+    def _reference_scale(self, x_ref: np.ndarray) -> float:
+        """Norm of the unreduced nodal forces at the load's natural reference state."""
+        self.update(x_ref)
+        self._assemble_residual()
+        return float(self.b.norm())
+
+    def _affine_state(self, h: np.ndarray) -> np.ndarray:
+        """Reduced state whose masters follow u = H X (in-plane)."""
+        H = np.array([[h[0], h[1]], [h[1], h[2]]])
+        x = np.zeros(self.nfree)
+        nodes = np.flatnonzero(self.pro.master == np.arange(len(self.pro.coords)))
+        nodes = nodes[nodes != self.pro.pinned]
+        uv = self.pro.coords[nodes, :2] @ H.T
+        x[0:3 * len(nodes):3] = uv[:, 0]
+        x[1:3 * len(nodes):3] = uv[:, 1]
+        if self.free_macro:
+            x[self.nr:] = h
+        return x
+
+    def bend(self, k: float, theta: float, x0: np.ndarray | None = None) -> ProbeResult:
+        """Uniaxial curvature k (1/m) along theta (rad); x0 warm-starts the reduced state."""
+        tic = time.perf_counter()
+        self._set_load(k, theta, np.zeros(3))
+        ref = self._reference_scale(np.zeros(self.nfree))
+        x0 = np.zeros(self.nfree) if x0 is None else x0
+        res = newton(self, x0, ref, rtol=self.config.solver.rtol,
+                     max_iterations=self.config.solver.max_iterations, linear=self.linear,
+                     verbose=self.verbose, label=f"k={k:g} 1/m theta={theta:.4f}")
+        self.update(res.x)
+        return self._result("bending", k, theta, res, time.perf_counter() - tic)
+
+    def stretch(self, h: np.ndarray) -> ProbeResult:
+        """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]] at zero curvature."""
+        if self.free_macro:
+            raise ValueError("stretch needs a probe built with fix_macro=True")
+        tic = time.perf_counter()
+        h = np.asarray(h, float)
+        self._set_load(0.0, 0.0, h)
+        x0 = self._affine_state(h)
+        ref = self._reference_scale(x0)
+        res = newton(self, x0, ref, rtol=self.config.solver.rtol,
+                     max_iterations=self.config.solver.max_iterations, linear=self.linear,
+                     verbose=self.verbose, label=f"h={np.round(h, 6).tolist()}")
+        self.update(res.x)
+        return self._result("stretch", 0.0, 0.0, res, time.perf_counter() - tic)
+
+    # ----------------------------------------------------------------- post-processing
+    def quantities(self) -> dict:
+        from dolfinx.fem.petsc import assemble_vector
+
+        from .forms.solid import QUANTITIES
+
+        vec = assemble_vector(self.forms.quantities)
+        tot = vec.array.reshape(-1, len(QUANTITIES)).sum(axis=0) / self.cell.area
+        vec.destroy()
+        return dict(zip(QUANTITIES, tot.tolist()))
+
+    def macro_F(self) -> np.ndarray:
+        h = self.z[self.nr:]
+        return np.eye(2) + np.array([[h[0], h[1]], [h[1], h[2]]])
+
+    def _result(self, mode, k, theta, res, wall) -> ProbeResult:
+        q = self.quantities()
+        F = self.macro_F()
+        Em = 0.5 * (F.T @ F - np.eye(2))
+        return ProbeResult(
+            mode=mode, curvature_magnitude=float(k), angle=float(theta),
+            curvature=voigt_curvature(k, theta).tolist(), energy_density=q["energy"],
+            moment=[q["m11"], q["m22"], q["m12"]], membrane_stress=[q["n11"], q["n22"], q["n12"]],
+            membrane_force=[q["p11"], q["p22"], q["p12"]], dpsi_dk=q["dW_dk"],
+            macro_F=F.tolist(), green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
+            newton_iterations=res.iterations, residual_norm=res.residual_norm,
+            relative_residual=res.relative_residual, dofs=int(self.pro.P.shape[0]),
+            reduced_dofs=int(self.nfree), wall_time_s=wall, residual_history=res.history)
+
+    def state(self) -> np.ndarray:
+        return self.z[: self.nfree].copy()

@@ -1,0 +1,133 @@
+"""Newton's method with a line search on the energy, for reduced (periodic) systems.
+
+The problem supplies ``update(x)``, ``energy()``, ``gradient() -> ndarray`` and
+``hessian() -> PETSc.Mat`` in the reduced unknowns.  Convergence is relative to a residual scale
+given by the caller (the problem's own load), so results do not depend on units or on the
+curvature's magnitude.  A step that makes the energy NaN or increases it is cut; when no cut
+helps, ConvergenceError says where and why instead of returning a NaN.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class ConvergenceError(RuntimeError):
+    def __init__(self, message: str, history: list[float]):
+        super().__init__(message)
+        self.history = history
+
+
+@dataclass
+class NewtonResult:
+    x: np.ndarray
+    iterations: int
+    residual_norm: float
+    relative_residual: float
+    history: list[float] = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+
+
+class LUSolver:
+    """Direct solve with MUMPS (PETSc options under a unique prefix; symbolic factorization is
+    reused while the matrix object and its pattern stay the same)."""
+
+    def __init__(self, prefix: str = "fenics_hom_newton_", options: dict | None = None):
+        from petsc4py import PETSc
+
+        opts = PETSc.Options()
+        # Cholesky (LDL^T, pivoting) suits the symmetric, possibly indefinite Hessian of an energy.
+        defaults = {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps"}
+        for key, val in {**defaults, **(options or {})}.items():
+            opts[prefix + key] = val
+        self.ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+        self.ksp.setOptionsPrefix(prefix)
+        self.ksp.setFromOptions()
+        self._x = self._b = None
+
+    def solve(self, A, b: np.ndarray) -> np.ndarray:
+        if self._b is None or self._b.getSize() != len(b):
+            self._x, self._b = A.createVecs()
+        self.ksp.setOperators(A)
+        self._b.array[:] = b
+        self.ksp.solve(self._b, self._x)
+        if self.ksp.getConvergedReason() < 0:
+            raise ConvergenceError(f"linear solve failed (reason {self.ksp.getConvergedReason()})",
+                                   [])
+        return self._x.array.copy()
+
+
+def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,
+           linear: LUSolver, verbose: bool = False, label: str = "") -> NewtonResult:
+    t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
+    x = np.array(x0, float)
+    tic = time.perf_counter()
+    problem.update(x)
+    g = problem.gradient()
+    e = problem.energy()
+    t["assemble"] += time.perf_counter() - tic
+    hist = [float(np.linalg.norm(g))]
+    scale = ref if ref > 0 else hist[0]
+
+    def log(msg):
+        if verbose:
+            print(f"  newton{(' ' + label) if label else ''}: {msg}", file=sys.stderr)
+
+    def fail(msg):
+        raise ConvergenceError(f"Newton did not converge{(' at ' + label) if label else ''}: "
+                               f"{msg}; residual history {['%.3e' % h for h in hist]}", hist)
+
+    if not (np.isfinite(e) and np.all(np.isfinite(g))):
+        fail("energy or residual is not finite at the initial guess")
+    log(f"it 0 |r| = {hist[0]:.3e} (rel {hist[0] / scale if scale else 0:.2e})")
+    it = 0
+    while True:
+        if hist[-1] <= rtol * scale:
+            break
+        if it >= max_iterations:
+            fail(f"{max_iterations} iterations reached, relative residual "
+                 f"{hist[-1] / scale:.3e} > rtol {rtol:g}")
+        it += 1
+        tic = time.perf_counter()
+        A = problem.hessian()
+        t["hessian"] += time.perf_counter() - tic
+        tic = time.perf_counter()
+        dx = problem.linear_solve(A, -g) if hasattr(problem, "linear_solve") else linear.solve(A, -g)
+        t["solve"] += time.perf_counter() - tic
+        if not np.all(np.isfinite(dx)):
+            fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
+        slope = float(g @ dx)
+        tic = time.perf_counter()
+        alpha, accepted = 1.0, False
+        descent = slope < 0
+        for _ in range(12):
+            xn = x + alpha * dx
+            problem.update(xn)
+            en = problem.energy()
+            if np.isfinite(en):
+                roundoff = abs(slope) * alpha <= 1e-12 * max(abs(e), abs(en), 1e-300)
+                if descent and (en <= e + 1e-4 * alpha * slope or roundoff):
+                    accepted = True
+                    break
+                if not descent:   # indefinite Hessian (e.g. buckling): judge by the residual
+                    gn = problem.gradient()
+                    if np.all(np.isfinite(gn)) and np.linalg.norm(gn) < hist[-1]:
+                        accepted = True
+                        break
+            alpha *= 0.5
+        t["line_search"] += time.perf_counter() - tic
+        if not accepted:
+            problem.update(x)
+            fail(f"line search found no acceptable step at iteration {it}")
+        x, e = xn, en
+        tic = time.perf_counter()
+        g = problem.gradient()
+        t["assemble"] += time.perf_counter() - tic
+        hist.append(float(np.linalg.norm(g)))
+        if not np.all(np.isfinite(g)):
+            fail(f"residual is not finite after iteration {it}")
+        log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
+    return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
