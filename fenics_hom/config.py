@@ -32,9 +32,10 @@ Schema (keys not listed here are refused)::
     quadrature_degree = 2      # of the energy and of the moments
 
     [solver]
-    rtol = 1e-9                # residual relative to the curvature's own load residual
+    rtol = 1e-8                # residual relative to the load's own reference residual
     max_iterations = 30
     verbose = false
+    linear = "reuse"           # or "lu" (refactor every Newton step)
 """
 from __future__ import annotations
 
@@ -105,9 +106,10 @@ class Mesh:
 
 @dataclass(frozen=True)
 class Solver:
-    rtol: float = 1e-9
+    rtol: float = 1e-8
     max_iterations: int = 30
     verbose: bool = False
+    linear: str = "reuse"    # "lu": factor every Newton step; "reuse": old factor preconditions GMRES
 
 
 @dataclass(frozen=True)
@@ -270,10 +272,11 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     mesh = Mesh(element, size, layers, qd)
 
     s = data.get("solver", {})
-    ctx.keys("solver", s, {"rtol", "max_iterations", "verbose"})
-    solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-9, lo=0.0, hi=1.0),
+    ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})
+    solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
                     max_iterations=int(ctx.number("solver", s, "max_iterations", 30, lo=0)),
-                    verbose=bool(s.get("verbose", False)))
+                    verbose=bool(s.get("verbose", False)),
+                    linear=ctx.choice("solver", s, "linear", ("lu", "reuse"), "reuse"))
     return CellConfig(cell, materials, mesh, solver, source)
 
 

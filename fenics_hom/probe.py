@@ -77,7 +77,8 @@ class Probe:
         self.b = create_vector(self.forms.residual)
         self.br = self.Pf.createVecRight()
         self.Ar = None
-        self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_")
+        self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
+                               reuse=config.solver.linear == "reuse")
         self.setup_time = time.perf_counter() - tic
 
     # ----------------------------------------------------------------- problem protocol
@@ -149,15 +150,17 @@ class Probe:
         self.update(res.x)
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
-    def stretch(self, h: np.ndarray) -> ProbeResult:
-        """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]] at zero curvature."""
+    def stretch(self, h: np.ndarray, x0: np.ndarray | None = None) -> ProbeResult:
+        """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]] at zero curvature; x0
+        warm-starts (default: the affine state u = H X)."""
         if self.free_macro:
             raise ValueError("stretch needs a probe built with fix_macro=True")
         tic = time.perf_counter()
         h = np.asarray(h, float)
         self._set_load(0.0, 0.0, h)
-        x0 = self._affine_state(h)
-        ref = self._reference_scale(x0)
+        x_aff = self._affine_state(h)
+        ref = self._reference_scale(x_aff)
+        x0 = x_aff if x0 is None else x0
         res = newton(self, x0, ref, rtol=self.config.solver.rtol,
                      max_iterations=self.config.solver.max_iterations, linear=self.linear,
                      verbose=self.verbose, label=f"h={np.round(h, 6).tolist()}")

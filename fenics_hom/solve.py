@@ -32,28 +32,64 @@ class NewtonResult:
 
 
 class LUSolver:
-    """Direct solve with MUMPS (PETSc options under a unique prefix; symbolic factorization is
-    reused while the matrix object and its pattern stay the same)."""
+    """Direct solve with MUMPS (PETSc options under a unique prefix).
 
-    def __init__(self, prefix: str = "fenics_hom_newton_", options: dict | None = None):
+    ``reuse=True`` keeps the last factorization as a preconditioner for GMRES on the new
+    Hessian (neighbouring Newton iterates and samples have close Hessians) and refactors only
+    when GMRES needs more than ``max_krylov`` iterations.  Symbolic factorization is reused
+    either way, as the pattern never changes.
+    """
+
+    def __init__(self, prefix: str = "fenics_hom_newton_", options: dict | None = None,
+                 reuse: bool = False, max_krylov: int = 12):
         from petsc4py import PETSc
 
         opts = PETSc.Options()
-        # Cholesky (LDL^T, pivoting) suits the symmetric, possibly indefinite Hessian of an energy.
-        defaults = {"ksp_type": "preonly", "pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps"}
+        # Cholesky (LDL^T with pivoting) suits the symmetric, possibly indefinite, Hessian.
+        defaults = {"pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps"}
+        if reuse:
+            defaults.update({"ksp_type": "gmres", "ksp_rtol": 1e-11, "ksp_atol": 0.0,
+                             "ksp_max_it": max_krylov, "ksp_gmres_restart": max_krylov})
+        else:
+            defaults["ksp_type"] = "preonly"
         for key, val in {**defaults, **(options or {})}.items():
             opts[prefix + key] = val
         self.ksp = PETSc.KSP().create(PETSc.COMM_SELF)
         self.ksp.setOptionsPrefix(prefix)
         self.ksp.setFromOptions()
-        self._x = self._b = None
+        self.reuse = reuse
+        self._x = self._b = self._M = None
+        self.factorizations = 0
+        self.krylov_iterations = 0
+
+    def _factor(self, A):
+        from petsc4py import PETSc
+
+        if self._M is None:
+            self._M = A.duplicate(copy=True)
+        else:
+            A.copy(self._M, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self.ksp.setOperators(A, self._M)
+        self.factorizations += 1
 
     def solve(self, A, b: np.ndarray) -> np.ndarray:
         if self._b is None or self._b.getSize() != len(b):
             self._x, self._b = A.createVecs()
-        self.ksp.setOperators(A)
         self._b.array[:] = b
+        if not self.reuse:
+            self.ksp.setOperators(A)
+            self.factorizations += 1
+        elif self._M is None:
+            self._factor(A)
+        else:
+            self.ksp.setOperators(A, self._M)
         self.ksp.solve(self._b, self._x)
+        if self.reuse:
+            self.krylov_iterations += self.ksp.getIterationNumber()
+            if self.ksp.getConvergedReason() < 0:   # stale factorization: refresh once
+                self._factor(A)
+                self.ksp.solve(self._b, self._x)
+                self.krylov_iterations += self.ksp.getIterationNumber()
         if self.ksp.getConvergedReason() < 0:
             raise ConvergenceError(f"linear solve failed (reason {self.ksp.getConvergedReason()})",
                                    [])

@@ -42,6 +42,8 @@ class SolidForms:
     quantities: object
     Q: object           # DG0 space of the quantities
     dx: object
+    E: object = None    # the Green strain (ufl.variable)
+    densities: tuple = ()  # (tag, W) per material
 
 
 def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:
@@ -69,7 +71,7 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
     Fd = d + H.T * d
     E = ufl.variable(ufl.sym(H) + 0.5 * H.T * H + 0.5 * g * ufl.outer(Fd, Fd))
 
-    lame, Pi, q_terms = {}, 0, 0
+    lame, Pi, q_terms, densities = {}, 0, 0, []
     Qel = basix.ufl.element("DG", mesh.basix_cell(), 0, shape=(len(QUANTITIES),))
     Qs = fem.functionspace(mesh, Qel)
     q = ufl.TestFunction(Qs)
@@ -80,6 +82,7 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
         lam, mu = (fem.Constant(mesh, default_scalar_type(x)) for x in mat.lame)
         lame[tag - 1] = (lam, mu)
         W = ENERGIES[mat.model](E, lam, mu)
+        densities.append((tag, W))
         S = ufl.diff(W, E)
         P = ufl.diff(W, H)  # = dW/dF
         vals = [W, S[0, 0] * z, S[1, 1] * z, S[0, 1] * z, S[0, 0], S[1, 1], S[0, 1],
@@ -90,4 +93,9 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)
     return SolidForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
-                      fem.form(q_terms), Qs, dx)
+                      fem.form(q_terms), Qs, dx, E, tuple(densities))
+
+
+def stress_form(forms: SolidForms, q):
+    """int S : q dx, for cell averages of the second Piola-Kirchhoff stress (output only)."""
+    return sum(ufl.inner(ufl.diff(W, forms.E), q) * forms.dx(tag) for tag, W in forms.densities)

@@ -1,0 +1,37 @@
+"""fenics-hom command line: one module per subcommand, each with add_args(parser) and run(args)."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    "probe": "one periodic bending test of a unit cell",
+    "sweep": "a bending (or stretch) sweep of a unit cell into an HDF5 dataset",
+    "train": "fit a neural energy density to a sweep dataset",
+    "energy": "evaluate a trained energy density, its moments and Hessian",
+    "report": "validation errors and plots of a trained model against a dataset",
+    "synthetic": "write a synthetic sweep dataset from a closed-form energy",
+}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="fenics-hom", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, help_text in SUBCOMMANDS.items():
+        mod = importlib.import_module(f"fenics_hom.cli.{name}")
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        mod.add_args(p)
+        p.set_defaults(_module=mod)
+    args = parser.parse_args(argv)
+    from ..config import ConfigError
+
+    try:
+        return int(args._module.run(args) or 0)
+    except ConfigError as exc:
+        print(f"fenics-hom {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

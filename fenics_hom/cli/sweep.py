@@ -1,0 +1,38 @@
+"""fenics-hom sweep CELL.toml --out DATA.h5: a bending (or stretch) sweep, resumable, MPI-aware."""
+from __future__ import annotations
+
+from ._util import print_json
+
+
+def add_args(p):
+    p.add_argument("cell", help="cell description (TOML)")
+    p.add_argument("--out", required=True, help="HDF5 dataset to write (resumed if present)")
+    p.add_argument("--mode", choices=("bending", "stretch"), default="bending")
+    p.add_argument("--angles", type=int, help="directions in [0, pi) (bending 25, stretch 20)")
+    p.add_argument("--max-curvature", type=float, default=150.0, help="bending: |k| max, 1/m")
+    p.add_argument("--steps", type=int, help="bending: steps per sign (15); stretch: tension "
+                   "steps (16; compressions are half)")
+    p.add_argument("--strain-step", type=float, default=0.01, help="stretch: step of s")
+    p.add_argument("--fix-macro", action="store_true", help="bending with F = I (baselines)")
+    p.add_argument("--xdmf", metavar="DIR", help="write every ray's mapped cells to DIR")
+    p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    p.add_argument("-v", "--verbose", action="store_true", help="Newton residuals on stderr")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from ..config import load
+    from ..sweep import bending_plan, run_sweep, stretch_plan
+
+    cfg = load(args.cell)
+    if args.mode == "bending":
+        plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15)
+    else:
+        n = args.steps or 16
+        plan = stretch_plan(args.angles or 20, args.strain_step, n, max(1, n // 2))
+    summary = run_sweep(cfg, args.out, plan, fix_macro=args.fix_macro, xdmf_dir=args.xdmf,
+                        verbose=args.verbose, config_text=Path(args.cell).read_text())
+    if args.json and summary:
+        print_json(summary)
+    return 0

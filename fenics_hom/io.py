@@ -1,0 +1,164 @@
+"""Datasets (HDF5) and deformed cells (XDMF for ParaView).
+
+HDF5 files are always complete: every update writes a temporary file beside the target and
+renames it over the old one (atomic on POSIX), so an interrupted sweep leaves the last good file
+and never a half-written one.  Schema: see README.md, "Dataset schema".
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+UNITS = {
+    "curvature": "1/m (k11, k22, 2 k12)", "curvature_magnitude": "1/m", "angle": "rad",
+    "moment": "N (m11, m22, m12) = N m/m", "energy_density": "J/m^2", "dpsi_dk": "N",
+    "membrane_stress": "N/m (n11, n22, n12)", "membrane_force": "N/m",
+    "green_strain": "1 (E11, E22, 2 E12)", "macro_F": "1", "wall_time_s": "s",
+    "material_curvature": "1/m (F^T kappa F in Voigt form)",
+}
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+
+    out = {}
+    for name in ("fenics-dolfinx", "fenics-ufl", "fenics-basix", "fenics-ffcx", "petsc4py",
+                 "h5py", "numpy", "gmsh", "fenics-hom"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            pass
+    try:
+        import dolfinx
+
+        out["dolfinx"] = dolfinx.__version__
+    except ImportError:
+        pass
+    return out
+
+
+def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,
+                  failures: list[dict] | None = None) -> None:
+    """Write columns under /samples, failures under /failures, attrs at the root, atomically."""
+    import h5py
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as f:
+            for key, val in attrs.items():
+                f.attrs[key] = json.dumps(val) if isinstance(val, (dict, list)) else val
+            f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["units"] = json.dumps(UNITS)
+            g = f.create_group("samples")
+            for key, val in columns.items():
+                ds = g.create_dataset(key, data=np.asarray(val))
+                if key in UNITS:
+                    ds.attrs["units"] = UNITS[key]
+            fg = f.create_group("failures")
+            failures = failures or []
+            for key in ("ray", "step", "curvature_magnitude", "angle"):
+                fg.create_dataset(key, data=np.array([x[key] for x in failures], float))
+            fg.create_dataset("message", data=np.array([x["message"] for x in failures],
+                                                       dtype=h5py.string_dtype()))
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def read_dataset(path: str | Path) -> tuple[dict, dict, list[dict]]:
+    """(columns, attrs, failures) of a dataset written by write_dataset."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        cols = {k: f["samples"][k][()] for k in f["samples"]}
+        attrs = {}
+        for k, v in f.attrs.items():
+            if isinstance(v, (bytes, str)):
+                v = v.decode() if isinstance(v, bytes) else v
+                try:
+                    v = json.loads(v)
+                except ValueError:
+                    pass
+            attrs[k] = v
+        fails = []
+        if "failures" in f and "ray" in f["failures"]:
+            fg = f["failures"]
+            for i in range(len(fg["ray"])):
+                fails.append({"ray": int(fg["ray"][i]), "step": int(fg["step"][i]),
+                              "curvature_magnitude": float(fg["curvature_magnitude"][i]),
+                              "angle": float(fg["angle"][i]),
+                              "message": fg["message"][i].decode()
+                              if isinstance(fg["message"][i], bytes) else str(fg["message"][i])})
+    return cols, attrs, fails
+
+
+# ------------------------------------------------------------------------------------ XDMF
+def mapped_positions(X: np.ndarray, u: np.ndarray, k: float, theta: float) -> np.ndarray:
+    """x = Phi_k,theta(X + u): bend w = X + u onto the cylinder (no 1/k: sinc forms)."""
+    w = X + u
+    c, s = math.cos(theta), math.sin(theta)
+    w1 = c * w[:, 0] + s * w[:, 1]
+    w2 = -s * w[:, 0] + c * w[:, 1]
+    w3 = w[:, 2]
+    a = k * w1
+    r = 1.0 + k * w3
+    x1 = r * w1 * np.sinc(a / np.pi)                                   # r sin(k w1) / k
+    x3 = w3 - r * 0.5 * k * w1**2 * np.sinc(a / (2 * np.pi)) ** 2      # w3 + r (cos(a) - 1) / k
+    return np.stack([c * x1 - s * w2, s * x1 + c * w2, x3], axis=1)
+
+
+class CellWriter:
+    """Writes the mapped (bent) cell to XDMF: mapped displacement x - X (P1), the fluctuation u
+    (P1) and the second Piola-Kirchhoff stress S (cell averages), one time step per sample."""
+
+    def __init__(self, probe, path: str | Path):
+        import basix.ufl
+        import ufl
+        from dolfinx import fem, io
+
+        self.probe = probe
+        mesh = probe.cell.mesh
+        self.V1 = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
+        self.T0 = fem.functionspace(mesh, basix.ufl.element("DG", mesh.basix_cell(), 0,
+                                                            shape=(3, 3)))
+        self.disp = fem.Function(self.V1, name="mapped_displacement")
+        self.fluct = fem.Function(self.V1, name="u")
+        self.S = fem.Function(self.T0, name="S")
+        self.mat = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="material")
+        self.mat.x.array[probe.cell.cell_tags.indices] = probe.cell.cell_tags.values - 1
+        q = ufl.TestFunction(self.T0)
+        from .forms.solid import stress_form
+
+        self.S_form = fem.form(stress_form(probe.forms, q))
+        self.vol = fem.assemble_vector(fem.form(ufl.TestFunction(fem.functionspace(
+            mesh, ("DG", 0))) * ufl.dx(domain=mesh))).array
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self.file = io.XDMFFile(mesh.comm, str(path), "w")
+        self.file.write_mesh(mesh)
+        self.file.write_meshtags(probe.cell.cell_tags, mesh.geometry)
+
+    def write(self, result, t: float | None = None):
+        from dolfinx import fem
+
+        self.fluct.interpolate(self.probe.forms.u)
+        X = self.V1.tabulate_dof_coordinates()
+        u = self.fluct.x.array.reshape(-1, 3)
+        x = mapped_positions(X, u, result.curvature_magnitude, result.angle)
+        self.disp.x.array[:] = (x - X).ravel()
+        S = fem.assemble_vector(self.S_form).array.reshape(-1, 9)
+        self.S.x.array[:] = (S / self.vol[:, None]).ravel()
+        t = result.curvature_magnitude if t is None else t
+        for f in (self.disp, self.fluct, self.S, self.mat):
+            self.file.write_function(f, t)
+
+    def close(self):
+        self.file.close()

@@ -1,0 +1,267 @@
+"""Sweeps: many probe samples along rays, distributed over MPI ranks, written incrementally.
+
+A *ray* is a sequence of load states solved in order, each warm-started by linear extrapolation
+of the previous two states.  Bending rays (the paper's protocol): for each of N angles
+theta_i = i pi / N and each sign, curvatures k = +-j dk, j = 1..steps.  Stretch rays (kappa = 0,
+macro F prescribed): uniaxial F = I + s d d^T along several directions (tension and compression),
+and biaxial F = I + s1 d d^T + s2 d' d'^T grids.
+
+Ranks take rays round-robin, each solving its own serial copy of the cell; rank 0 gathers and
+rewrites the dataset atomically after every ray, so a rerun resumes where the last one stopped.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import CellConfig, ConfigError
+
+
+@dataclass(frozen=True)
+class Ray:
+    index: int
+    angle: float
+    loads: tuple        # ((step, load), ...): load = k (bending) or h = (h0, h1, h2) (stretch)
+
+
+@dataclass(frozen=True)
+class Plan:
+    mode: str
+    rays: tuple
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        return sum(len(r.loads) for r in self.rays)
+
+
+def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15) -> Plan:
+    if angles < 1 or steps < 1 or not max_curvature > 0:
+        raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0 "
+                          f"(got {angles}, {steps}, {max_curvature})")
+    rays = []
+    for i in range(angles):
+        theta = i * math.pi / angles
+        for sign in (1, -1):
+            loads = tuple((sign * j, sign * j * max_curvature / steps) for j in range(1, steps + 1))
+            rays.append(Ray(len(rays), theta, loads))
+    return Plan("bending", tuple(rays), {"angles": angles, "max_curvature": max_curvature,
+                                          "steps": steps})
+
+
+def _h(theta: float, s1: float, s2: float = 0.0) -> tuple:
+    c, s = math.cos(theta), math.sin(theta)
+    H = s1 * np.outer([c, s], [c, s]) + s2 * np.outer([-s, c], [-s, c])
+    return (float(H[0, 0]), float(H[0, 1]), float(H[1, 1]))
+
+
+def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
+                 compression_steps: int = 8, biaxial_angles: int = 10,
+                 biaxial_values: tuple = (-0.04, 0.0, 0.04, 0.08)) -> Plan:
+    rays = []
+    for i in range(angles):
+        theta = i * math.pi / angles
+        for sign, n in ((1, tension_steps), (-1, compression_steps)):
+            loads = tuple((sign * j, _h(theta, sign * j * step)) for j in range(1, n + 1))
+            rays.append(Ray(len(rays), theta, loads))
+    for i in range(biaxial_angles):
+        theta = i * math.pi / biaxial_angles
+        for a, s1 in enumerate(biaxial_values):
+            loads = tuple((1000 * (a + 1) + j, _h(theta, s1, s2))
+                          for j, s2 in enumerate(biaxial_values) if (s1, s2) != (0.0, 0.0))
+            rays.append(Ray(len(rays), theta, loads))
+    return Plan("stretch", tuple(rays), {"angles": angles, "step": step,
+                                         "tension_steps": tension_steps,
+                                         "compression_steps": compression_steps,
+                                         "biaxial_angles": biaxial_angles,
+                                         "biaxial_values": list(biaxial_values)})
+
+
+FIELDS = ("curvature", "curvature_magnitude", "angle", "moment", "energy_density", "dpsi_dk",
+          "membrane_stress", "membrane_force", "macro_F", "green_strain", "newton_iterations",
+          "residual_norm", "relative_residual", "wall_time_s")
+
+
+def _record(ray: Ray, step: int, res) -> dict:
+    d = {k: getattr(res, k) for k in FIELDS}
+    F = np.array(res.macro_F)
+    kap = np.array(res.curvature)
+    K = np.array([[kap[0], kap[2] / 2], [kap[2] / 2, kap[1]]])
+    Km = F.T @ K @ F
+    d["material_curvature"] = [Km[0, 0], Km[1, 1], 2 * Km[0, 1]]
+    d["ray"], d["step"] = ray.index, step
+    return d
+
+
+def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None):
+    records, failures = [], []
+    hist: list[tuple[float, np.ndarray]] = []
+    writer = None
+    for step, load in ray.loads:
+        if (ray.index, step) in done:
+            hist = []       # the state of a sample from an earlier run is not stored
+            continue
+        param = float(load) if plan.mode == "bending" else float(np.linalg.norm(load))
+        x0 = None
+        if len(hist) >= 2:
+            (p1, x1), (p2, x2) = hist[-2:]
+            x0 = x2 + (x2 - x1) * (param - p2) / (p2 - p1)
+        elif len(hist) == 1 and plan.mode == "bending":
+            x0 = hist[-1][1] * (param / hist[-1][0])
+        from .solve import ConvergenceError
+
+        try:
+            if plan.mode == "bending":
+                res = probe.bend(param, ray.angle, x0)
+            else:
+                res = probe.stretch(np.array(load), x0)
+        except ConvergenceError as exc:
+            failures.append({"ray": ray.index, "step": step, "angle": ray.angle,
+                             "curvature_magnitude": param if plan.mode == "bending" else 0.0,
+                             "message": str(exc)})
+            log(f"ray {ray.index} step {step}: FAILED ({exc}); rest of the ray skipped")
+            break
+        if plan.mode == "bending" and not hist:
+            hist.append((0.0, np.zeros_like(probe.state())))
+        hist.append((param, probe.state()))
+        records.append(_record(ray, step, res))
+        if writer_factory is not None:
+            writer = writer or writer_factory(ray)
+            writer.write(res, t=param)
+        log(f"ray {ray.index:3d} theta={ray.angle:.4f} step {step:+5d}: psi={res.energy_density:.6e}"
+            f" m=({res.moment[0]:.4e}, {res.moment[1]:.4e}, {res.moment[2]:.4e}) "
+            f"newton {res.newton_iterations} ({res.wall_time_s:.2f} s)")
+    if writer is not None:
+        writer.close()
+    return records, failures
+
+
+def _columns(records: list[dict]) -> dict:
+    records = sorted(records, key=lambda r: (r["ray"], r["step"]))
+    keys = list(FIELDS) + ["material_curvature", "ray", "step"]
+    return {k: np.array([r[k] for r in records]) for k in keys} if records else \
+        {k: np.zeros((0,)) for k in keys}
+
+
+def _records_from(cols: dict) -> list[dict]:
+    n = len(cols.get("ray", []))
+    return [{k: (v[i].tolist() if hasattr(v[i], "tolist") else v[i]) for k, v in cols.items()}
+            for i in range(n)]
+
+
+def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro: bool = False,
+              xdmf_dir: str | None = None, verbose: bool = False, config_text: str = "") -> dict:
+    """Run (or resume) a sweep; returns summary statistics (on rank 0; others get {})."""
+    from pathlib import Path
+
+    from mpi4py import MPI
+
+    from .io import read_dataset, versions, write_dataset
+    from .probe import Probe
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    rank, size = comm.rank, comm.size
+    t0 = time.perf_counter()
+    settings = {"mode": plan.mode, "plan": plan.settings, "fix_macro": bool(fix_macro)}
+
+    records, failures, error = [], [], None
+    if rank == 0 and Path(out).exists():
+        cols, attrs, failures = read_dataset(out)
+        if attrs.get("sweep") != settings or attrs.get("config") != _jsonable(config.as_dict()):
+            error = (f"{out}: exists but was made with a different cell or sweep settings; "
+                     "remove it or choose another --out")
+        records = _records_from(cols)
+    error = comm.bcast(error, root=0)
+    if error:
+        raise ConfigError(error)
+    done = {(int(r["ray"]), int(r["step"])) for r in records}
+    done |= {(int(f["ray"]), int(f["step"])) for f in failures}
+    failed_rays = {int(f["ray"]) for f in failures}
+    done = comm.bcast(done, root=0)
+    failed_rays = comm.bcast(failed_rays, root=0)
+
+    def log(msg):
+        print(f"[rank {rank}] {msg}" if size > 1 else msg, file=sys.stderr, flush=True)
+
+    todo = [r for r in plan.rays if r.index % size == rank and r.index not in failed_rays
+            and any((r.index, s) not in done for s, _ in r.loads)]
+    probe = Probe(config, fix_macro=fix_macro or plan.mode == "stretch", verbose=verbose)
+    meta = {"mesh_stats": probe.cell.stats, "dofs": int(probe.pro.P.shape[0]),
+            "reduced_dofs": int(probe.nfree), "setup_time_s": probe.setup_time}
+    if rank == 0:
+        log(f"{plan.mode} sweep of {config.source}: {plan.n_samples} samples in "
+            f"{len(plan.rays)} rays over {size} rank(s); {len(done)} already done; "
+            f"{probe.cell.stats['tetrahedra']} tets, {meta['dofs']} dofs")
+
+    writer_factory = None
+    if xdmf_dir:
+        from .io import CellWriter
+
+        def writer_factory(ray):
+            return CellWriter(probe, Path(xdmf_dir) / f"ray_{ray.index:03d}.xdmf")
+
+    def attrs(complete):
+        return {"mode": plan.mode, "sweep": settings, "config": _jsonable(config.as_dict()),
+                "config_source": config.source, "config_toml": config_text,
+                "versions": versions(), "mesh": meta, "complete": complete,
+                "planned_samples": plan.n_samples, "mpi_size": size,
+                "sign_convention": "k > 0 bends the sheet towards -z; top fibres stretch"}
+
+    n_new = 0
+
+    def save(complete=False):
+        write_dataset(out, _columns(records), attrs(complete), failures)
+
+    def merge(recs, fails):
+        nonlocal n_new
+        records.extend(recs)
+        failures.extend(fails)
+        n_new += len(recs)
+        rate = 60.0 * n_new / max(time.perf_counter() - t0, 1e-9)
+        save()
+        log(f"{len(records)}/{plan.n_samples} samples in {out} ({rate:.1f} samples/min)")
+
+    for ray in todo:
+        recs, fails = _solve_ray(probe, plan, ray, done, log, writer_factory)
+        if rank == 0:
+            merge(recs, fails)
+            while comm.iprobe(source=MPI.ANY_SOURCE, tag=11):
+                merge(*comm.recv(source=MPI.ANY_SOURCE, tag=11))
+        else:
+            comm.send((recs, fails), dest=0, tag=11)
+    if rank != 0:
+        comm.send(None, dest=0, tag=12)
+        comm.barrier()
+        return {}
+    finished = 1
+    while finished < size:
+        st = MPI.Status()
+        comm.probe(source=MPI.ANY_SOURCE, tag=MPI.ANY_TAG, status=st)
+        if st.tag == 11:
+            merge(*comm.recv(source=st.source, tag=11))
+        else:
+            comm.recv(source=st.source, tag=12)
+            finished += 1
+    complete = len(records) + len(failures) >= plan.n_samples or all(
+        r.index in {f["ray"] for f in failures} or
+        all((r.index, s) in {(x["ray"], x["step"]) for x in records} for s, _ in r.loads)
+        for r in plan.rays)
+    save(complete)
+    comm.barrier()
+    wall = time.perf_counter() - t0
+    summary = {"out": out, "samples": len(records), "failures": len(failures),
+               "new_samples": n_new, "wall_time_s": wall,
+               "samples_per_minute": 60.0 * n_new / wall if n_new else 0.0,
+               "complete": bool(complete), **meta}
+    log(f"done: {summary}")
+    return summary
+
+
+def _jsonable(obj):
+    import json
+
+    return json.loads(json.dumps(obj))
