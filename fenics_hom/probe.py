@@ -25,7 +25,8 @@ class ProbeResult:
     angle: float
     curvature: list[float]          # (k11, k22, 2 k12), 1/m
     energy_density: float           # J/m^2
-    moment: list[float]             # (m11, m22, m12), N (= N m / m)
+    moment: list[float]             # (m11, m22, m12), N (= N m / m): (1/A) int S z dV
+    moment_conjugate: list[float]   # (1/A) int sym(w3 (I + w3 kappa) F S F^T) dV: d psi/d kappa
     membrane_stress: list[float]    # (n11, n22, n12), N/m, from S
     membrane_force: list[float]     # (1/A) int sym(dW/dF) dV, N/m: zero for a free macro F
     dpsi_dk: float                  # exact derivative of psi along the ray, N
@@ -189,7 +190,8 @@ class Probe:
         return ProbeResult(
             mode=mode, curvature_magnitude=float(k), angle=float(theta),
             curvature=voigt_curvature(k, theta).tolist(), energy_density=q["energy"],
-            moment=[q["m11"], q["m22"], q["m12"]], membrane_stress=[q["n11"], q["n22"], q["n12"]],
+            moment=[q["m11"], q["m22"], q["m12"]],
+            moment_conjugate=[q["c11"], q["c22"], q["c12"]], membrane_stress=[q["n11"], q["n22"], q["n12"]],
             membrane_force=[q["p11"], q["p22"], q["p12"]], dpsi_dk=q["dW_dk"],
             macro_F=F.tolist(), green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
             newton_iterations=res.iterations, residual_norm=res.residual_norm,

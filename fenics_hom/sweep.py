@@ -81,7 +81,8 @@ def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
                                          "biaxial_values": list(biaxial_values)})
 
 
-FIELDS = ("curvature", "curvature_magnitude", "angle", "moment", "energy_density", "dpsi_dk",
+FIELDS = ("curvature", "curvature_magnitude", "angle", "moment", "moment_conjugate",
+          "energy_density", "dpsi_dk",
           "membrane_stress", "membrane_force", "macro_F", "green_strain", "newton_iterations",
           "residual_norm", "relative_residual", "wall_time_s")
 

@@ -15,7 +15,11 @@ Energy  Pi(u) = sum_materials int W_m(E) dx,  residual  dPi[v],  Jacobian  d^2 P
 
 Post-processing (one vector form, cell-wise, summed): energy, S_ab z, S_ab (S = dW/dE, the
 second Piola-Kirchhoff stress in the material frame), sym(dW/dF)_ab (the average membrane force,
-zero when the macro stretch is free), and dW/dk (energy derivative along the curvature ray).
+zero when the macro stretch is free), dW/dk (energy derivative along the curvature ray), and the
+*conjugate moment*  M = sym(w3 (I + w3 kappa) tau),  tau = F S F^T,  the derivative of W with
+respect to the curvature tensor kappa of the parallel-surface metric G = (I + w3 kappa)^2
+(which is the metric above for kappa = k d d^T).  M : d d^T = dW/dk exactly, and M -> S z for
+small strains; S z (the paper's moment) drifts from dpsi/dk once the macro F departs from I.
 Curvature k, direction (cos, sin) and Lame parameters are fem.Constants: one JIT compile a cell.
 """
 from __future__ import annotations
@@ -26,7 +30,8 @@ import ufl
 
 from .materials import ENERGIES
 
-QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", "p12", "dW_dk")
+QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", "p12", "dW_dk",
+              "c11", "c22", "c12")
 
 
 @dataclass
@@ -85,8 +90,11 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
         densities.append((tag, W))
         S = ufl.diff(W, E)
         P = ufl.diff(W, H)  # = dW/dF
+        tau = (ufl.Identity(3) + H) * S * (ufl.Identity(3) + H).T
+        Mc = ufl.sym(w3 * (tau + w3 * k * ufl.outer(d, d) * tau))
         vals = [W, S[0, 0] * z, S[1, 1] * z, S[0, 1] * z, S[0, 0], S[1, 1], S[0, 1],
-                P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k)]
+                P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k),
+                Mc[0, 0], Mc[1, 1], Mc[0, 1]]
         Pi = Pi + W * dx(tag)
         q_terms = q_terms + sum(val * q[i] for i, val in enumerate(vals)) * dx(tag)
 

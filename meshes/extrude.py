@@ -3,7 +3,9 @@
 Each prism between two layers is split into three tets.  The diagonal of every quad face runs
 from the lower to the higher vertex of its edge in a *periodic* vertex order (the master's
 index), so neighbouring prisms, and prisms on opposite periodic sides, split their shared faces
-the same way: the 3D mesh is conforming and periodic by construction.
+the same way: the 3D mesh is conforming and periodic by construction.  Layers below the
+mid-plane use the mirrored split, so a mid-plane-symmetric cell gets a mirror-symmetric mesh and
+m(-k) = -m(k) holds to solver precision.
 """
 from __future__ import annotations
 
@@ -28,8 +30,11 @@ def extrude_tets(points2d, tris, order_key, z_levels):
     abc = np.take_along_axis(tris, srt, axis=1)
     a, b, c = abc[:, 0], abc[:, 1], abc[:, 2]
     tets = []
+    zmid = 0.5 * (z_levels[0] + z_levels[-1])
     for k in range(nl - 1):
         lo, hi = k * n2, (k + 1) * n2
+        if 0.5 * (z_levels[k] + z_levels[k + 1]) < zmid:
+            lo, hi = hi, lo   # mirror image of the top half: the mesh is symmetric in z
         tets.append(np.stack([a + lo, b + lo, c + lo, c + hi], axis=1))
         tets.append(np.stack([a + lo, b + lo, b + hi, c + hi], axis=1))
         tets.append(np.stack([a + lo, a + hi, b + hi, c + hi], axis=1))

@@ -1,7 +1,7 @@
 """fenics-hom sweep CELL.toml --out DATA.h5: a bending (or stretch) sweep, resumable, MPI-aware."""
 from __future__ import annotations
 
-from ._util import print_json
+from ._util import print_json, stdout_to_stderr
 
 
 def add_args(p):
@@ -31,8 +31,9 @@ def run(args) -> int:
     else:
         n = args.steps or 16
         plan = stretch_plan(args.angles or 20, args.strain_step, n, max(1, n // 2))
-    summary = run_sweep(cfg, args.out, plan, fix_macro=args.fix_macro, xdmf_dir=args.xdmf,
-                        verbose=args.verbose, config_text=Path(args.cell).read_text())
+    with stdout_to_stderr(args.json):
+        summary = run_sweep(cfg, args.out, plan, fix_macro=args.fix_macro, xdmf_dir=args.xdmf,
+                            verbose=args.verbose, config_text=Path(args.cell).read_text())
     if args.json and summary:
         print_json(summary)
     return 0
