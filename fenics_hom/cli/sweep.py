@@ -30,7 +30,8 @@ def run(args) -> int:
         plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15)
     else:
         n = args.steps or 16
-        plan = stretch_plan(args.angles or 20, args.strain_step, n, max(1, n // 2))
+        angles = args.angles or 20
+        plan = stretch_plan(angles, args.strain_step, n, max(1, n // 2), max(1, angles // 2))
     with stdout_to_stderr(args.json):
         summary = run_sweep(cfg, args.out, plan, fix_macro=args.fix_macro, xdmf_dir=args.xdmf,
                             verbose=args.verbose, config_text=Path(args.cell).read_text())

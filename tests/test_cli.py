@@ -1,0 +1,131 @@
+"""Command contracts: probe --json, sweep (HDF5 schema, resume, interruption, MPI)."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+PLATE_TOML = """
+[cell]
+type = "plate"
+size = [0.004, 0.004]
+thickness = 0.001
+[material]
+model = "neo-hookean"
+youngs_modulus = 1.0e6
+poisson_ratio = 0.3
+[mesh]
+element = "tet10"
+size = 0.002
+"""
+
+EXE = [sys.executable, "-m", "fenics_hom"]
+
+
+@pytest.fixture
+def cell(tmp_path):
+    p = tmp_path / "plate.toml"
+    p.write_text(PLATE_TOML)
+    return p
+
+
+def run(args, **kw):
+    return subprocess.run(EXE + [str(a) for a in args], capture_output=True, text=True, **kw)
+
+
+def test_probe_json_contract(cell):
+    r = run(["probe", cell, "--curvature", "3", "--angle", "0.25", "--json"])
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)   # stdout carries only the JSON object
+    for key in ("energy_density", "moment", "curvature", "macro_F", "newton_iterations",
+                "residual_norm", "dofs", "wall_time_s"):
+        assert key in out
+    assert len(out["moment"]) == 3 and len(out["curvature"]) == 3
+    assert np.array(out["macro_F"]).shape == (2, 2)
+    assert out["moment"][0] > 0      # k > 0: top fibres stretch, m11 > 0
+    fixed = json.loads(run(["probe", cell, "--curvature", "3", "--angle", "0.25", "--json",
+                            "--fix-macro"]).stdout)
+    assert fixed["macro_F"] == [[1.0, 0.0], [0.0, 1.0]]
+
+
+def test_probe_bad_input_exit_code_and_message(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(PLATE_TOML.replace("poisson_ratio = 0.3", "poisson_ratio = 0.5"))
+    r = run(["probe", bad, "--curvature", "1", "--json"])
+    assert r.returncode == 2
+    assert "bad.toml" in r.stderr and "poisson_ratio" in r.stderr
+
+
+def test_probe_writes_xdmf(cell, tmp_path):
+    r = run(["probe", cell, "--curvature", "20", "--xdmf", tmp_path / "viz"])
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "viz" / "probe.xdmf").exists() and (tmp_path / "viz" / "probe.h5").exists()
+
+
+def _read(path):
+    from fenics_hom.io import read_dataset
+
+    return read_dataset(path)
+
+
+def test_sweep_schema_resume_and_interrupt(cell, tmp_path):
+    out = tmp_path / "sweep.h5"
+    args = ["sweep", cell, "--out", out, "--angles", "3", "--steps", "4", "--max-curvature", "40"]
+    proc = subprocess.Popen(EXE + [str(a) for a in args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while not out.exists() and time.time() - t0 < 300:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)      # the hardest interruption
+    proc.wait()
+    cols, attrs, _ = _read(out)           # the file left behind is complete and readable
+    n_first = len(cols["ray"])
+    assert 0 < n_first <= 24 and attrs["planned_samples"] == 24
+    assert not [p for p in os.listdir(tmp_path) if ".tmp" in p]
+
+    r = run(args + ["--json"])
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["samples"] == 24 and summary["new_samples"] == 24 - n_first
+    cols, attrs, fails = _read(out)
+    assert attrs["complete"] and not fails
+    assert cols["moment"].shape == (24, 3) and cols["curvature"].shape == (24, 3)
+    assert cols["macro_F"].shape == (24, 2, 2)
+    assert len({(a, b) for a, b in zip(cols["ray"], cols["step"])}) == 24
+    assert attrs["config"]["cell"]["thickness"] == 0.001 and "dolfinx" in attrs["versions"]
+    again = json.loads(run(args + ["--json"]).stdout)
+    assert again["new_samples"] == 0
+
+    other = run(["sweep", cell, "--out", out, "--angles", "5", "--steps", "4"])
+    assert other.returncode == 2 and "different" in other.stderr
+
+
+def test_sweep_mpi_matches_serial(cell, tmp_path):
+    args = ["--angles", "2", "--steps", "2", "--max-curvature", "30"]
+    serial, par = tmp_path / "s.h5", tmp_path / "p.h5"
+    assert run(["sweep", cell, "--out", serial] + args).returncode == 0
+    r = subprocess.run(["mpirun", "-n", "2"] + EXE + ["sweep", str(cell), "--out", str(par)]
+                       + args, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    a, _, _ = _read(serial)
+    b, attrs, _ = _read(par)
+    assert attrs["mpi_size"] == 2
+    assert np.allclose(a["moment"], b["moment"], rtol=1e-8, atol=1e-14)
+
+
+def test_stretch_sweep_stores_strain_and_stress(cell, tmp_path):
+    out = tmp_path / "stretch.h5"
+    r = run(["sweep", cell, "--out", out, "--mode", "stretch", "--angles", "2", "--steps", "2"])
+    assert r.returncode == 0, r.stderr
+    cols, attrs, _ = _read(out)
+    assert attrs["mode"] == "stretch"
+    E, n, psi = cols["green_strain"], cols["membrane_stress"], cols["energy_density"]
+    assert np.all(psi > 0) and np.all(np.isfinite(n))
+    # homogeneous plate: uniform state, n = h * plane-strain-free 3D response; check psi = W h
+    # through the work identity for small strain: psi ~ 1/2 n . E to second order
+    small = np.abs(E).max(axis=1) <= 0.011
+    assert np.allclose(psi[small], 0.5 * np.sum(n[small] * E[small], axis=1), rtol=3e-2)
