@@ -1,4 +1,6 @@
 # Reference environment of fenics-hom: Debian 13 with FEniCSx 0.9 from Debian's packages.
+# libopenblas0-pthread: Debian's torch and MUMPS otherwise run on the reference BLAS (torch
+# reports BLAS_INFO=generic), which made a 256x32 matmul take 140 us and MUMPS factorizations 5x slower.
 FROM debian:trixie
 ENV DEBIAN_FRONTEND=noninteractive
 RUN apt-get update \
@@ -6,7 +8,7 @@ RUN apt-get update \
       python3-dolfinx-real python3-petsc4py python3-mpi4py python3-gmsh python3-meshio \
       python3-h5py python3-torch python3-pyvista python3-matplotlib python3-pytest \
       python3-scipy python3-shapely python3-pip python3-setuptools python3-wheel \
-      openmpi-bin build-essential git ca-certificates \
+      libopenblas0-pthread openmpi-bin build-essential git ca-certificates \
  && rm -rf /var/lib/apt/lists/*
 # tactile: pure-Python isohedral tilings (the structured cell's geometry); not packaged by Debian.
 # docker/run mounts the host's CA bundle at /host-ca.crt during the build (TLS-inspecting proxies).

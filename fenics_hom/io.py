@@ -6,9 +6,11 @@ and never a half-written one.  Schema: see README.md, "Dataset schema".
 """
 from __future__ import annotations
 
+import datetime
 import json
 import math
 import os
+import platform
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +43,26 @@ def versions() -> dict:
     except ImportError:
         pass
     return out
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    mem = 0
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemTotal"):
+                mem = int(line.split()[1]) // 1024 // 1024
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_GiB": mem,
+            "python": platform.python_version(), "date": datetime.date.today().isoformat()}
 
 
 def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,

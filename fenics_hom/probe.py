@@ -8,6 +8,7 @@ symmetric macro F.  Results are averaged over the cell's in-plane area A:
 """
 from __future__ import annotations
 
+import collections
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -81,6 +82,7 @@ class Probe:
         self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
                                reuse=config.solver.linear == "reuse")
         self.setup_time = time.perf_counter() - tic
+        self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
 
     # ----------------------------------------------------------------- problem protocol
     def update(self, x: np.ndarray):
@@ -108,10 +110,14 @@ class Probe:
     def hessian(self):
         from dolfinx.fem.petsc import assemble_matrix
 
+        tic = time.perf_counter()
         self.A.zeroEntries()
         assemble_matrix(self.A, self.forms.jacobian)
         self.A.assemble()
+        tac = time.perf_counter()
         self.Ar = self.A.PtAP(self.Pf) if self.Ar is None else self.A.PtAP(self.Pf, self.Ar)
+        self.timers["assemble_hessian"] += tac - tic
+        self.timers["ptap"] += time.perf_counter() - tac
         return self.Ar
 
     # ----------------------------------------------------------------- load states
@@ -151,6 +157,10 @@ class Probe:
         self.update(res.x)
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
+    def _account(self, res):
+        for key, val in res.timings.items():
+            self.timers[key] += val
+
     def stretch(self, h: np.ndarray, x0: np.ndarray | None = None) -> ProbeResult:
         """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]] at zero curvature; x0
         warm-starts (default: the affine state u = H X)."""
@@ -184,7 +194,10 @@ class Probe:
         return np.eye(2) + np.array([[h[0], h[1]], [h[1], h[2]]])
 
     def _result(self, mode, k, theta, res, wall) -> ProbeResult:
+        self._account(res)
+        tic = time.perf_counter()
         q = self.quantities()
+        self.timers["postprocess"] += time.perf_counter() - tic
         F = self.macro_F()
         Em = 0.5 * (F.T @ F - np.eye(2))
         return ProbeResult(

@@ -7,7 +7,7 @@ Saint Venant-Kirchhoff:  W = lambda/2 (tr E)^2 + mu tr(E^2).
 
 Compressible neo-Hookean (the reference's):  W = mu/2 (tr C - 3) - mu ln J + lambda/2 (ln J)^2.
 With A = 2E, det C = 1 + delta, delta = tr A + I2(A) + det A (exact) and g(delta) = delta -
-ln(1 + delta) >= 0 (a series for small |delta|), it is rewritten exactly as
+ln(1 + delta) >= 0 (a short series for small |delta|), it is rewritten exactly as
 
     W = mu/2 (g(delta) - I2(A) - det A) + lambda/8 (delta - g(delta))^2,
 
@@ -19,9 +19,10 @@ import ufl
 
 
 def _g(delta):
-    """delta - ln(1 + delta): a 12-term series for |delta| < 0.05 (error < 1e-14 relative)."""
-    series = sum(((-1) ** n) * delta**n / n for n in range(2, 13))
-    return ufl.conditional(ufl.lt(abs(delta), 0.05), series, delta - ufl.ln(1 + delta))
+    """delta - ln(1 + delta): a 6-term series for |delta| < 1e-3 (truncation < 1e-18 relative);
+    beyond, the direct form loses at most ~3.5 of 16 digits."""
+    series = sum(((-1) ** n) * delta**n / n for n in range(2, 8))
+    return ufl.conditional(ufl.lt(abs(delta), 1e-3), series, delta - ufl.ln(1 + delta))
 
 
 def neo_hookean(E, lmbda, mu):

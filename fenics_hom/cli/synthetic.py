@@ -1,9 +1,31 @@
-"""fenics-hom synthetic (not yet implemented)."""
+"""fenics-hom synthetic --out DATA.h5: a bending dataset from a closed-form energy."""
+from __future__ import annotations
+
+import numpy as np
 
 
 def add_args(p):
-    pass
+    p.add_argument("--out", required=True)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--isotropic", nargs=3, type=float, metavar=("E", "NU", "H"),
+                   default=(1e6, 0.4, 4e-3), help="D of an isotropic plate (default 1e6 0.4 4e-3)")
+    g.add_argument("--D", nargs=6, type=float, metavar=("D11", "D12", "D22", "D13", "D23", "D33"),
+                   help="a general symmetric D in Voigt form (N m)")
+    p.add_argument("--gamma", type=float, default=0.0, help="nonlinearity (0: linear)")
+    p.add_argument("--angles", type=int, default=25)
+    p.add_argument("--max-curvature", type=float, default=150.0)
+    p.add_argument("--steps", type=int, default=15)
 
 
 def run(args) -> int:
-    raise SystemExit("fenics-hom synthetic: not implemented yet")
+    from ..nn.synthetic import isotropic_D, make_dataset
+
+    if args.D:
+        d11, d12, d22, d13, d23, d33 = args.D
+        D = np.array([[d11, d12, d13], [d12, d22, d23], [d13, d23, d33]])
+    else:
+        D = isotropic_D(*args.isotropic)
+    if np.linalg.eigvalsh(D).min() <= 0:
+        raise SystemExit("fenics-hom synthetic: D must be positive definite")
+    make_dataset(args.out, D, args.gamma, args.angles, args.max_curvature, args.steps)
+    return 0

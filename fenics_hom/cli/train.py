@@ -1,9 +1,49 @@
-"""fenics-hom train (not yet implemented)."""
+"""fenics-hom train DATA.h5 --out MODEL_DIR [--variant ...]: fit a neural bending energy."""
+from __future__ import annotations
 
 
 def add_args(p):
-    pass
+    from ..nn.train import VARIANTS
+
+    p.add_argument("data", help="bending sweep (HDF5)")
+    p.add_argument("--out", required=True, help="model directory to write")
+    p.add_argument("--variant", choices=VARIANTS, default="moment")
+    p.add_argument("--moment-key", choices=("auto", "moment", "moment_conjugate"),
+                   default="auto", help="moment targets: the paper's int S z ('moment') or the "
+                   "exact conjugate (default when present)")
+    p.add_argument("--epochs", type=int, help="epochs at --lr (1000)")
+    p.add_argument("--epochs-fine", type=int, help="epochs at --lr-fine (500)")
+    p.add_argument("--lr", type=float)
+    p.add_argument("--lr-fine", type=float)
+    p.add_argument("--batch-size", type=int)
+    p.add_argument("--width", type=int)
+    p.add_argument("--depth", type=int)
+    p.add_argument("--weight-moment", type=float)
+    p.add_argument("--weight-third", type=float)
+    p.add_argument("--third-points", type=int)
+    p.add_argument("--validation", type=float)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--log-every", type=int)
+    p.add_argument("--threads", type=int, default=1, help="torch threads (small nets: 1 is fastest)")
 
 
 def run(args) -> int:
-    raise SystemExit("fenics-hom train: not implemented yet")
+    import torch
+
+    from ..nn.data import load_bending
+    from ..nn.train import TrainSettings, save, train, with_overrides
+
+    torch.set_num_threads(args.threads)
+    s = with_overrides(TrainSettings(), variant=args.variant, epochs=args.epochs,
+                       epochs_fine=args.epochs_fine, lr=args.lr, lr_fine=args.lr_fine,
+                       batch_size=args.batch_size, width=args.width, depth=args.depth,
+                       weight_moment=args.weight_moment, weight_third=args.weight_third,
+                       third_points=args.third_points, validation=args.validation,
+                       seed=args.seed, log_every=args.log_every)
+    data = load_bending(args.data, args.moment_key)
+    model, hist, summary = train(data, s)
+    save(args.out, model, s, data, hist, summary)
+    v = summary["validation"]
+    print(f"validation: max rel. energy error {v['energy_max']:.3e}, moment {v['moment_max']:.3e}"
+          f"; trained in {summary['train_time_s']:.0f} s -> {args.out}")
+    return 0

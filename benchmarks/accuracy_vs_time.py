@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""What accuracy costs in time, for the probe: mesh size, element order, quadrature degree.
+
+Plate: error in D and in nu against the closed form (D = E h^3 / (12 (1 - nu^2))) at small
+curvature.  Structured sheet: error in psi and |m| at k = 100 1/m against a refined tet10 run.
+Times are measured in this process: setup (meshing, forms, matrices; JIT cache warm) and solve.
+
+    docker/run python3 benchmarks/accuracy_vs_time.py [--quick]
+
+writes benchmarks/results/accuracy_vs_time.{md,json,png}.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fenics_hom.config import load, parse
+from fenics_hom.io import machine
+from fenics_hom.probe import Probe
+
+OUT = Path(__file__).parent / "results"
+
+
+def run_probe(cfg, loads):
+    t0 = time.perf_counter()
+    p = Probe(cfg)
+    setup = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    x, res = None, None
+    for k, th in loads:
+        res = p.bend(k, th, x)
+        x = p.state()
+    return res, setup, time.perf_counter() - t1, p
+
+
+def plate_rows(quick):
+    E, nu, h = 1e6, 0.3, 1e-3
+    D = E * h**3 / (12 * (1 - nu**2))
+    rows = []
+    sizes = (0.002, 0.001) if quick else (0.002, 0.001, 0.0005)
+    for element, qds in (("tet4", (1, 2)), ("tet10", (1, 2, 4))):
+        for size in sizes:
+            for layers in (2, 4):
+                for qd in qds:
+                    cfg = parse({"cell": {"type": "plate", "size": [0.004, 0.004], "thickness": h},
+                                 "material": {"model": "neo-hookean", "youngs_modulus": E,
+                                              "poisson_ratio": nu},
+                                 "mesh": {"element": element, "size": size, "layers": layers,
+                                          "quadrature_degree": qd}}, "bench-plate")
+                    r, setup, solve, p = run_probe(cfg, [(1.0, 0.0)])
+                    rows.append({"cell": "plate", "element": element, "size_mm": size * 1e3,
+                                 "layers": layers, "quadrature_degree": qd, "dofs": r.dofs,
+                                 "err_D": abs(r.moment[0] - D) / D,
+                                 "err_nu": abs(r.moment[1] / r.moment[0] - nu) / nu,
+                                 "setup_s": setup, "solve_s": solve})
+                    print(rows[-1], file=sys.stderr, flush=True)
+    return rows
+
+
+def structured_rows(quick):
+    base = load(Path(__file__).parents[1] / "cells" / "structured.toml")
+    loads = [(k, 0.3) for k in (25.0, 50.0, 75.0, 100.0)]
+
+    def cfg(element, size, layers, qd):
+        import dataclasses
+
+        return base.with_updates(mesh=dataclasses.replace(base.mesh, element=element, size=size,
+                                                          layers=layers, quadrature_degree=qd))
+
+    ref_size, ref_layers = (0.0007, 6) if quick else (0.0005, 8)
+    ref, rs, rt, _ = run_probe(cfg("tet10", ref_size, ref_layers, 4), loads)
+    print("reference", ref.dofs, rs, rt, file=sys.stderr, flush=True)
+    rows = []
+    variants = [("tet10", s, l, q) for s in (0.0015, 0.001, 0.00075) for l in (2, 4)
+                for q in (2, 4)] + [("tet4", s, l, 2) for s in (0.001, 0.0005) for l in (4, 8)]
+    if quick:
+        variants = variants[::3]
+    for element, size, layers, qd in variants:
+        r, setup, solve, _ = run_probe(cfg(element, size, layers, qd), loads)
+        rows.append({"cell": "structured", "element": element, "size_mm": size * 1e3,
+                     "layers": layers, "quadrature_degree": qd, "dofs": r.dofs,
+                     "err_psi": abs(r.energy_density - ref.energy_density) / ref.energy_density,
+                     "err_m": float(np.linalg.norm(np.subtract(r.moment, ref.moment))
+                                    / np.linalg.norm(ref.moment)),
+                     "setup_s": setup, "solve_s": solve})
+        print(rows[-1], file=sys.stderr, flush=True)
+    return rows, {"size_mm": ref_size * 1e3, "layers": ref_layers, "dofs": ref.dofs,
+                  "psi": ref.energy_density, "moment": ref.moment, "solve_s": rt}
+
+
+def plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
+    for a, (cell, key, lab) in zip(ax, (("plate", "err_D", "plate: rel. error in D"),
+                                        ("plate", "err_nu", "plate: rel. error in nu"),
+                                        ("structured", "err_m", "structured: rel. error in m"))):
+        for element, marker in (("tet4", "s"), ("tet10", "o")):
+            for qd, col in zip((1, 2, 4), ("C0", "C1", "C2")):
+                sel = [r for r in rows if r["cell"] == cell and r["element"] == element
+                       and r["quadrature_degree"] == qd]
+                if sel:
+                    a.loglog([r["solve_s"] for r in sel], [max(r[key], 1e-12) for r in sel],
+                             marker, color=col, label=f"{element}, quadrature {qd}")
+        a.set(xlabel="solve time (s)", ylabel=lab)
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    OUT.mkdir(exist_ok=True)
+    rows = plate_rows(args.quick)
+    srows, ref = structured_rows(args.quick)
+    rows += srows
+    info = {"machine": machine(), "structured_reference": ref, "rows": rows}
+    (OUT / "accuracy_vs_time.json").write_text(json.dumps(info, indent=1))
+    plot(rows, OUT / "accuracy_vs_time.png")
+    md = [f"# Probe accuracy vs time\n\nMachine: {info['machine']}\n",
+          "Plate (E = 1 MPa, nu = 0.3, h = 1 mm, 4 x 4 mm cell, k = 1 1/m): errors against "
+          "D = E h^3/(12(1 - nu^2)) and nu.\n",
+          "| element | size (mm) | layers | quadrature | dofs | err D | err nu | setup (s) | "
+          "solve (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["cell"] == "plate":
+            md.append(f"| {r['element']} | {r['size_mm']:g} | {r['layers']} | "
+                      f"{r['quadrature_degree']} | {r['dofs']} | {r['err_D']:.2e} | "
+                      f"{r['err_nu']:.2e} | {r['setup_s']:.2f} | {r['solve_s']:.2f} |")
+    md += ["", f"Structured sheet (ray to k = 100 1/m at theta = 0.3, 4 warm-started samples): "
+           f"errors against tet10, {ref['size_mm']:g} mm, {ref['layers']} layers, quadrature 4 "
+           f"({ref['dofs']} dofs, {ref['solve_s']:.1f} s).", "",
+           "| element | size (mm) | layers | quadrature | dofs | err psi | err m | setup (s) | "
+           "solve (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        if r["cell"] == "structured":
+            md.append(f"| {r['element']} | {r['size_mm']:g} | {r['layers']} | "
+                      f"{r['quadrature_degree']} | {r['dofs']} | {r['err_psi']:.2e} | "
+                      f"{r['err_m']:.2e} | {r['setup_s']:.2f} | {r['solve_s']:.2f} |")
+    md += ["", "![accuracy vs time](accuracy_vs_time.png)", ""]
+    (OUT / "accuracy_vs_time.md").write_text("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

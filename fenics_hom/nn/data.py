@@ -1,0 +1,84 @@
+"""Training data from sweep datasets (HDF5, the probe's schema), without dolfinx."""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class BendingData:
+    curvature: np.ndarray       # (n, 3) Voigt, 1/m
+    moment: np.ndarray          # (n, 3), N
+    energy: np.ndarray          # (n,), J/m^2
+    angle: np.ndarray           # (n,)
+    k: np.ndarray               # signed magnitude along the ray
+    ray: np.ndarray
+    fd_slope: np.ndarray        # d psi / d k by finite differences along each ray (N-HYLC)
+    moment_key: str
+    sha256: str
+    path: str
+
+    def __len__(self):
+        return len(self.energy)
+
+    @property
+    def max_curvature(self) -> float:
+        return float(np.abs(self.k).max())
+
+
+def file_hash(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def ray_slopes(k: np.ndarray, psi: np.ndarray, ray: np.ndarray) -> np.ndarray:
+    """dpsi/dk along each ray by finite differences (second order, the ray's own points plus
+    psi(0) = 0), as N-HYLC estimates gradients from energy data."""
+    out = np.zeros_like(psi)
+    for r in np.unique(ray):
+        idx = np.flatnonzero(ray == r)
+        order = idx[np.argsort(np.abs(k[idx]))]
+        kk = np.concatenate([[0.0], k[order]])
+        pp = np.concatenate([[0.0], psi[order]])
+        out[order] = np.gradient(pp, kk, edge_order=2)[1:]
+    return out
+
+
+def load_bending(path, moment_key: str = "auto", min_energy: float = 1e-12) -> BendingData:
+    """Read a bending sweep.  moment_key: 'moment' (paper: int S z), 'moment_conjugate' (exact
+    d psi/d kappa) or 'auto' (conjugate when present).  Samples with psi <= min_energy * max psi
+    are dropped (the relative energy loss is undefined there)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        mode = f.attrs.get("mode", "bending")
+        if isinstance(mode, bytes):
+            mode = mode.decode()
+        if mode != "bending":
+            raise ValueError(f"{path}: a {mode} dataset, not a bending sweep")
+        g = f["samples"]
+        if moment_key == "auto":
+            moment_key = "moment_conjugate" if "moment_conjugate" in g else "moment"
+        if moment_key not in g:
+            raise ValueError(f"{path}: no /samples/{moment_key}")
+        kap, m, psi = g["curvature"][()], g[moment_key][()], g["energy_density"][()]
+        k, ang, ray = g["curvature_magnitude"][()], g["angle"][()], g["ray"][()]
+    if len(psi) == 0:
+        raise ValueError(f"{path}: no samples")
+    slopes = ray_slopes(k, psi, ray)
+    keep = psi > min_energy * psi.max()
+    return BendingData(kap[keep], m[keep], psi[keep], ang[keep], k[keep], ray[keep],
+                       slopes[keep], moment_key, file_hash(path), str(path))
+
+
+def split(n: int, validation: float, seed: int):
+    """Deterministic random split: (train indices, validation indices)."""
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(n)
+    n_val = max(1, int(round(validation * n)))
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])

@@ -1,0 +1,72 @@
+"""Taylor-mode (forward) directional derivatives of the MLP, up to third order.
+
+For f(z) = softplus(net(z)) and a direction v, propagate the Taylor coefficients
+(z, z', z'', z''') of z + t v through each layer: linear layers map all orders linearly (bias
+on order 0 only); a scalar activation a applies Faa di Bruno,
+
+    y' = a' z',  y'' = a'' z'^2 + a' z'',  y''' = a''' z'^3 + 3 a'' z' z'' + a' z''',
+
+with SiLU a = z s (s the logistic): a' = s + z s1, a'' = 2 s1 + z s2, a''' = 3 s2 + z s3, and
+s1 = s(1-s), s2 = s1 (1-2s), s3 = s1 (1 - 6s + 6s^2); softplus' = s, '' = s1, ''' = s2.
+One batched forward pass gives what three nested autograd calls would, at a fraction of the
+cost, and stays differentiable for training.
+"""
+from __future__ import annotations
+
+import torch
+
+
+def _logistic_derivs(z):
+    s = torch.sigmoid(z)
+    s1 = s * (1 - s)
+    return s, s1, s1 * (1 - 2 * s), s1 * (1 - 6 * s + 6 * s * s)
+
+
+def _activate(kind, z):
+    s, s1, s2, s3 = _logistic_derivs(z[0])
+    if kind == "silu":
+        a = (z[0] * s, s + z[0] * s1, 2 * s1 + z[0] * s2, 3 * s2 + z[0] * s3)
+    else:  # softplus
+        a = (torch.nn.functional.softplus(z[0]), s, s1, s2)
+    out = [a[0]]
+    if len(z) > 1:
+        out.append(a[1] * z[1])
+    if len(z) > 2:
+        out.append(a[2] * z[1] ** 2 + a[1] * z[2])
+    if len(z) > 3:
+        out.append(a[3] * z[1] ** 3 + 3 * a[2] * z[1] * z[2] + a[1] * z[3])
+    return out
+
+
+def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
+    """[f, D f[v], D^2 f[v, v], D^3 f[v, v, v]] (each (n,)) of f(z) = softplus(net(z)) in the
+    network's scaled input z = kappa / input_scale."""
+    z = [z0, v] + [torch.zeros_like(v)] * (order - 1)
+    for layer in model.net:
+        if isinstance(layer, torch.nn.Linear):
+            z = [layer(z[0])] + [zi @ layer.weight.T for zi in z[1:]]
+        else:
+            z = _activate("silu", z)
+    return [x.squeeze(-1) for x in _activate("softplus", z)]
+
+
+def moments(model, kappa: torch.Tensor):
+    """(Phi, dPhi/dkappa) in SI units by one forward pass over the three coordinate directions."""
+    n = len(kappa)
+    z0 = (kappa / model.input_scale).repeat(3, 1)
+    v = torch.eye(3, dtype=kappa.dtype).repeat_interleave(n, dim=0)
+    f, f1 = directional(model, z0, v, order=1)
+    phi = model.energy_scale * f[:n]
+    grad = (model.energy_scale / model.input_scale) * f1.reshape(3, n).T
+    return phi, grad
+
+
+def principal_third_derivatives(model, x: torch.Tensor, a: torch.Tensor, b: torch.Tensor):
+    """(f_111, f_112, f_122, f_222) of f(x1, x2) = softplus(net(x1 a + x2 b)) by polarization
+    of pure third derivatives along a, b, a + b and a - b."""
+    n = len(x)
+    z0 = (x[:, :1] * a + x[:, 1:] * b).repeat(4, 1)
+    v = torch.cat([a, b, a + b, a - b])
+    d3 = directional(model, z0, v, order=3)[3].reshape(4, n)
+    faaa, fbbb, fp, fm = d3
+    return faaa, (fp - fm - 2 * fbbb) / 6, (fp + fm - 2 * faaa) / 6, fbbb

@@ -1,0 +1,170 @@
+"""Neural energy: derivatives, the moment-vs-energy ablation on closed-form data, commands.
+
+Synthetic data come from psi = 1/2 kappa . D kappa (exact moments m = D kappa) on the paper's
+uniaxial protocol.  Uniaxial energies only see u . D u with u = (c^2, s^2, 2cs), i.e. D11, D22,
+D13, D23 and the combination D12 + 2 D33: two plates with equal D12 + 2 D33 but different D12
+give *identical* energy data, so no energy-only method can recover D12 for both, while the
+moments tell them apart.  That is the paper's central point, tested as such.
+"""
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from fenics_hom.nn.data import load_bending, ray_slopes
+from fenics_hom.nn.model import EnergyMLP, energy_and_moment, evaluate
+from fenics_hom.nn.synthetic import isotropic_D, make_dataset
+from fenics_hom.nn.taylor import moments, principal_third_derivatives
+from fenics_hom.nn.train import TrainSettings, _directions, save, train
+
+torch.set_num_threads(1)
+FAST = dict(epochs=250, epochs_fine=60, batch_size=16, log_every=1000)
+
+
+def test_taylor_mode_matches_autograd():
+    torch.manual_seed(3)
+    m = EnergyMLP(input_scale=150.0, energy_scale=2.0)
+    k = torch.randn(7, 3, dtype=torch.float64) * 80
+    p1, g1 = energy_and_moment(m, k)
+    p2, g2 = moments(m, k)
+    assert torch.allclose(p1, p2, rtol=1e-13) and torch.allclose(g1, g2, rtol=1e-11, atol=0)
+    x = torch.randn(6, 2, dtype=torch.float64)
+    a, b = _directions(torch.rand(6, dtype=torch.float64) * math.pi)
+    xg = x.clone().requires_grad_(True)
+    f = torch.nn.functional.softplus(m.net(xg[:, :1] * a + xg[:, 1:] * b)).squeeze(-1)
+
+    def d(y):
+        return torch.autograd.grad(y.sum(), xg, create_graph=True)[0]
+
+    g = d(f)
+    h1, h2 = d(g[:, 0]), d(g[:, 1])
+    t1, t2 = d(h1[:, 0]), d(h2[:, 1])
+    ref = (t1[:, 0], t1[:, 1], t2[:, 0], t2[:, 1])
+    for r, q in zip(ref, principal_third_derivatives(m, x, a, b)):
+        assert torch.allclose(r, q, rtol=1e-9, atol=1e-14 * r.abs().max().item())
+
+
+def test_batched_hessian_matches_autograd():
+    torch.manual_seed(1)
+    m = EnergyMLP(input_scale=100.0, energy_scale=1.0)
+    kap = np.random.default_rng(0).normal(size=(5, 3)) * 50
+    phi, mom, H = evaluate(m, kap)
+    for i in range(5):
+        Hi = torch.autograd.functional.hessian(lambda z: m(z[None])[0], torch.tensor(kap[i]))
+        assert np.allclose(H[i], Hi.numpy(), rtol=1e-10, atol=1e-14)
+    assert np.allclose(H, np.transpose(H, (0, 2, 1)), rtol=1e-12, atol=1e-16)
+
+
+def test_fd_slopes_exact_for_quadratic():
+    k = np.array([10.0, 20.0, 30.0, -10.0, -20.0, -30.0])
+    ray = np.array([0, 0, 0, 1, 1, 1])
+    assert np.allclose(ray_slopes(k, 3.0 * k**2, ray), 6.0 * k, rtol=1e-12)
+
+
+def _D_pair():
+    Da = isotropic_D(1e6, 0.4, 4e-3)
+    delta = 0.3 * Da[0, 1]
+    Db = Da.copy()
+    Db[0, 1] = Db[1, 0] = Da[0, 1] - 2 * delta
+    Db[2, 2] = Da[2, 2] + delta
+    return Da, Db
+
+
+def _fit(tmp_path, name, D, variant):
+    path = tmp_path / f"{name}.h5"
+    make_dataset(path, D, angles=10, max_curvature=150.0, steps=6)
+    data = load_bending(path)
+    model, hist, summary = train(data, TrainSettings(variant=variant, **FAST), log=lambda m: None)
+    return model, data, summary
+
+
+def _biaxial_points():
+    x = np.array([[100.0, 100.0], [120.0, -60.0], [-80.0, 140.0], [60.0, 30.0]])
+    out = []
+    for t in (0.0, 0.7, 1.9):
+        c, s = math.cos(t), math.sin(t)
+        for x1, x2 in x:
+            out.append([x1 * c * c + x2 * s * s, x1 * s * s + x2 * c * c, 2 * (x1 - x2) * c * s])
+    return np.array(out)
+
+
+def _d12(model):
+    """D12 of the fitted energy: mean Hessian over biaxial states inside the data range."""
+    _, _, H = evaluate(model, _biaxial_points())
+    return H[:, 0, 1].mean()
+
+
+@pytest.fixture(scope="module")
+def fits(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fits")
+    Da, Db = _D_pair()
+    return {(v, n): _fit(tmp, f"{v}-{n}", D, v) for v in ("moment", "energy-only", "nhylc")
+            for n, D in (("a", Da), ("b", Db))}, Da, Db
+
+
+def test_moment_variant_recovers_double_curvature(fits):
+    models, Da, Db = fits
+    kap = _biaxial_points()
+    for name, D in (("a", Da), ("b", Db)):
+        model, data, summary = models[("moment", name)]
+        phi, m, _ = evaluate(model, kap, hessian=False)
+        truth = 0.5 * np.einsum("ni,ij,nj->n", kap, D, kap)
+        assert np.max(np.abs(phi - truth) / truth) < 0.01
+        assert _d12(model) == pytest.approx(D[0, 1], rel=0.05)
+        assert summary["validation"]["energy_max"] < 0.01
+
+
+def test_energy_only_methods_cannot_separate_d12(fits):
+    models, Da, Db = fits
+    gap = abs(Da[0, 1] - Db[0, 1])
+    for variant in ("energy-only", "nhylc"):
+        ma, da, sa = models[(variant, "a")]
+        mb, db, sb = models[(variant, "b")]
+        # they fit their (identical) uniaxial energy data ...
+        assert np.allclose(da.energy, db.energy, rtol=1e-12)
+        assert sa["validation"]["energy_max"] < 0.02
+        # ... and so predict the same coupling for both plates, wrong for at least one
+        err = max(abs(_d12(ma) - Da[0, 1]), abs(_d12(mb) - Db[0, 1]))
+        assert err > 0.4 * gap, (variant, _d12(ma), _d12(mb), Da[0, 1], Db[0, 1])
+
+
+def test_trained_model_is_stable_beyond_range(fits):
+    from fenics_hom.nn.report import stability
+
+    model = fits[0][("moment", "a")][0]
+    st = stability(model, 150.0)
+    for rng in st.values():
+        assert rng["energy_finite"] and rng["energy_positive"]
+    assert st["training_range"]["non_psd_fraction"] < 0.01   # the truth is convex
+
+
+def test_train_energy_report_commands(tmp_path):
+    data = tmp_path / "syn.h5"
+    exe = [sys.executable, "-m", "fenics_hom"]
+    assert subprocess.run(exe + ["synthetic", "--out", str(data), "--angles", "6", "--steps",
+                                 "4"]).returncode == 0
+    r = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "m"), "--epochs", "30",
+                              "--epochs-fine", "5"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    meta = json.loads((tmp_path / "m" / "model.json").read_text())
+    assert meta["variant"] == "moment" and meta["data"]["sha256"]
+    assert (tmp_path / "m" / "loss.png").exists()
+    e = subprocess.run(exe + ["energy", str(tmp_path / "m"), "--curvature", "50", "-20", "10",
+                              "--json"], capture_output=True, text=True)
+    out = json.loads(e.stdout)
+    assert set(out) >= {"energy_density", "moment", "hessian"}
+    assert np.array(out["hessian"]).shape == (3, 3) and out["in_training_range"]
+    far = subprocess.run(exe + ["energy", str(tmp_path / "m"), "--curvature", "400", "0", "0",
+                                "--json"], capture_output=True, text=True)
+    assert far.returncode == 0 and "outside the trained range" in far.stderr
+    strict = subprocess.run(exe + ["energy", str(tmp_path / "m"), "--curvature", "400", "0", "0",
+                                   "--strict"], capture_output=True, text=True)
+    assert strict.returncode == 2 and "150" in strict.stderr
+    rep = subprocess.run(exe + ["report", str(tmp_path / "m"), str(data)], capture_output=True,
+                         text=True)
+    assert rep.returncode == 0, rep.stderr
+    assert (tmp_path / "m" / "report" / "polar.png").exists()
