@@ -22,7 +22,8 @@ from fenics_hom.nn.taylor import moments, principal_third_derivatives
 from fenics_hom.nn.train import TrainSettings, _directions, save, train
 
 torch.set_num_threads(1)
-FAST = dict(epochs=250, epochs_fine=60, batch_size=16, log_every=1000)
+FAST = dict(epochs=400, epochs_fine=100, lr=3e-3, batch_size=16, log_every=1000)
+TINY = dict(epochs=30, epochs_fine=0, log_every=1000)
 
 
 def test_taylor_mode_matches_autograd():
@@ -74,18 +75,16 @@ def _D_pair():
     return Da, Db
 
 
-def _fit(tmp_path, name, D, variant, **kw):
+def _data(tmp_path, name, D):
     path = tmp_path / f"{name}.h5"
     make_dataset(path, D, angles=10, max_curvature=150.0, steps=6)
-    data = load_bending(path)
-    settings = TrainSettings(variant=variant, **{**FAST, **kw})
+    return load_bending(path)
+
+
+def _fit(data, variant, **kw):
+    settings = TrainSettings(variant=variant, **kw)
     model, hist, summary = train(data, settings, log=lambda m: None)
-    return model, data, summary
-
-
-def _uniaxial_points():
-    return np.array([[k, 0.0, 0.0] for k in (60.0, 100.0, -80.0)]
-                    + [[0.0, k, 0.0] for k in (60.0, 100.0, -80.0)])
+    return model, summary
 
 
 def _biaxial_points():
@@ -98,51 +97,64 @@ def _biaxial_points():
     return np.array(out)
 
 
-def _d12(model, points):
-    _, _, H = evaluate(model, points)
-    return H[:, 0, 1].mean()
+def _d12(model):
+    """The coupling a model implies: orthogonal moment per curvature at uniaxial states
+    (m2 / k1 at kappa = (k1, 0, 0), m1 / k2 at (0, k2, 0)); D12 for a quadratic energy."""
+    ks = np.array([60.0, 100.0, -80.0])
+    kap = np.concatenate([np.c_[ks, 0 * ks, 0 * ks], np.c_[0 * ks, ks, 0 * ks]])
+    _, m, _ = evaluate(model, kap, hessian=False)
+    return float(np.mean(np.concatenate([m[:3, 1] / ks, m[3:, 0] / ks])))
 
 
 @pytest.fixture(scope="module")
-def fits(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("fits")
+def plates(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("plates")
     Da, Db = _D_pair()
-    return {(v, n): _fit(tmp, f"{v}-{n}", D, v) for v in ("moment", "energy-only", "nhylc")
-            for n, D in (("a", Da), ("b", Db))}, Da, Db
+    return _data(tmp, "a", Da), _data(tmp, "b", Db), Da, Db
 
 
-def test_moment_variant_identifies_d12(fits):
-    """The orthogonal moments pin D12 = d m1 / d k2 at uniaxial states: 5 % after a short fit."""
-    models, Da, Db = fits
-    for name, D in (("a", Da), ("b", Db)):
-        model, data, summary = models[("moment", name)]
-        assert _d12(model, _uniaxial_points()) == pytest.approx(D[0, 1], rel=0.05)
-        assert summary["validation"]["energy_max"] < 0.05
+@pytest.fixture(scope="module")
+def moment_fits(plates):
+    da, db, _, _ = plates
+    return _fit(da, "moment", **FAST), _fit(db, "moment", **FAST)
 
 
-def test_energy_only_methods_cannot_separate_d12(fits):
-    models, Da, Db = fits
-    gap = abs(Da[0, 1] - Db[0, 1])
-    pts = np.concatenate([_uniaxial_points(), _biaxial_points()])
-    for variant in ("energy-only", "nhylc"):
-        ma, da, sa = models[(variant, "a")]
-        mb, db, sb = models[(variant, "b")]
-        # identical uniaxial energy data (to round-off) ...
-        assert np.allclose(da.energy, db.energy, rtol=1e-12)
-        # ... give the same network (no moment information leaks in) ...
-        pa, _, Ha = evaluate(ma, pts)
-        pb, _, Hb = evaluate(mb, pts)
-        assert np.allclose(pa, pb, rtol=1e-6) and np.allclose(Ha, Hb, rtol=1e-5, atol=1e-12)
-        # ... which cannot have both plates' D12: wrong by half the gap for one of them
-        err = max(abs(_d12(ma, _uniaxial_points()) - Da[0, 1]),
-                  abs(_d12(mb, _uniaxial_points()) - Db[0, 1]))
-        assert err >= 0.5 * gap * 0.999
+def test_moment_variant_identifies_d12(plates, moment_fits):
+    """The orthogonal moments pin D12 (5 %), and tell the two plates apart."""
+    _, _, Da, Db = plates
+    (ma, sa), (mb, sb) = moment_fits
+    assert _d12(ma) == pytest.approx(Da[0, 1], rel=0.05)
+    assert _d12(mb) == pytest.approx(Db[0, 1], rel=0.05)
+    assert sa["validation"]["energy_max"] < 0.05 and sb["validation"]["energy_max"] < 0.05
 
 
-def test_trained_model_is_stable_beyond_range(fits):
+@pytest.mark.parametrize("variant", ["energy-only", "nhylc"])
+def test_energy_only_methods_cannot_separate_d12(plates, variant):
+    """Trained on the same energies, the baselines cannot see the moments at all: with plate b's
+    moments swapped in, the network is bitwise the same, so its D12 is wrong for one plate."""
+    import dataclasses
+
+    da, db, Da, Db = plates
+    assert np.allclose(da.energy, db.energy, rtol=1e-12)   # identical energy data
+    swapped = dataclasses.replace(da, moment=db.moment)
+    ma, _ = _fit(da, variant, **TINY)
+    mb, _ = _fit(swapped, variant, **TINY)
+    pts = _biaxial_points()
+    pa, _, Ha = evaluate(ma, pts)
+    pb, _, Hb = evaluate(mb, pts)
+    assert np.array_equal(pa, pb) and np.array_equal(Ha, Hb)
+    d = _d12(ma)
+    assert max(abs(d - Da[0, 1]), abs(d - Db[0, 1])) >= 0.5 * abs(Da[0, 1] - Db[0, 1])
+    # while the moment variant does see them
+    mc, _ = _fit(da, "moment", **TINY)
+    md, _ = _fit(swapped, "moment", **TINY)
+    assert not np.array_equal(evaluate(mc, pts)[0], evaluate(md, pts)[0])
+
+
+def test_trained_model_is_stable_beyond_range(moment_fits):
     from fenics_hom.nn.report import stability
 
-    model = fits[0][("moment", "a")][0]
+    model = moment_fits[0][0]
     st = stability(model, 150.0)
     for rng in st.values():
         assert rng["energy_finite"] and rng["energy_positive"]
@@ -160,7 +172,7 @@ def test_moment_variant_recovers_biaxial_energy_full_training(tmp_path, which):
     phi, _, H = evaluate(model, kap)
     truth = 0.5 * np.einsum("ni,ij,nj->n", kap, D, kap)
     assert np.max(np.abs(phi - truth) / truth) < 0.01
-    assert H[:, 0, 1].mean() == pytest.approx(D[0, 1], rel=0.05)
+    assert _d12(model) == pytest.approx(D[0, 1], rel=0.02)
 
 
 def test_train_energy_report_commands(tmp_path):

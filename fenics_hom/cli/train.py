@@ -21,6 +21,7 @@ def add_args(p):
     p.add_argument("--weight-moment", type=float)
     p.add_argument("--weight-third", type=float)
     p.add_argument("--third-points", type=int)
+    p.add_argument("--third-units", choices=("reference", "dimensionless"))
     p.add_argument("--validation", type=float)
     p.add_argument("--seed", type=int)
     p.add_argument("--log-every", type=int)
@@ -38,7 +39,8 @@ def run(args) -> int:
                        epochs_fine=args.epochs_fine, lr=args.lr, lr_fine=args.lr_fine,
                        batch_size=args.batch_size, width=args.width, depth=args.depth,
                        weight_moment=args.weight_moment, weight_third=args.weight_third,
-                       third_points=args.third_points, validation=args.validation,
+                       third_points=args.third_points, third_units=args.third_units,
+                       validation=args.validation,
                        seed=args.seed, log_every=args.log_every)
     data = load_bending(args.data, args.moment_key)
     model, hist, summary = train(data, s)

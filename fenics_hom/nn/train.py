@@ -6,9 +6,9 @@ Loss = mean(((Phi - psi)/psi)^2)                             energy (all variant
      + w_3 mean(sum of the four third derivatives^2)          as-quadratic-as-possible
 
 The third-order term differentiates Phi(kappa(x1, x2, t)), kappa = x1 d d^T + x2 d' d'^T, with
-respect to the principal curvatures (x1, x2) at fixed direction t, in dimensionless units
-(x / max|k|, Phi / max psi: unlike the reference's raw units, the weight then means the same for
-every material and unit system), at fresh random points each step: double-curvature points with x1, x2 uniform in
+respect to the principal curvatures (x1, x2) at fixed direction t (of 100 Phi in 1/m by
+default, as the reference; or dimensionless, see TrainSettings.third_units), at fresh random
+points each step: double-curvature points with x1, x2 uniform in
 +-range_factor * max|k| (moment, energy-only) or single-curvature points x2 = 0 (nhylc).
 """
 from __future__ import annotations
@@ -40,11 +40,12 @@ class TrainSettings:
     batch_size: int = 16
     validation: float = 0.05
     weight_moment: float = 1.0
-    # dimensionless (Phi / max psi, kappa / max|k|); the reference's 100 in its raw units
-    # (1/m, 100 psi) is ~4e-4 here for a 4 mm, 1 MPa plate.  Measured on that plate's synthetic
-    # data with paper defaults otherwise: 3e-4 gave D12 16 % off, 1e-3 gave 2 % and biaxial
-    # energies within 0.84 %; 0.1 stalls training.
-    weight_third: float = 1e-3
+    weight_third: float = 100.0
+    # Units of the third derivatives: "reference" = of 100 Phi (J/m^2) in kappa (1/m), as the
+    # authors' code (weight 100); "dimensionless" = of Phi / max psi in kappa / max|k|, the same
+    # for every unit system (then ~1e-3 is a good weight for near-linear materials: measured on
+    # a 4 mm, 1 MPa plate, 3e-4 left D12 16 % off, 1e-3 gave 2 %, 0.1 stalled training).
+    third_units: str = "reference"
     third_points: int = 64
     third_range_factor: float = 200.0 / 150.0
     width: int = 32
@@ -61,6 +62,8 @@ class TrainSettings:
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise ValueError(f"variant {self.variant!r}: must be one of {VARIANTS}")
+        if self.third_units not in ("reference", "dimensionless"):
+            raise ValueError(f"third_units {self.third_units!r}: 'reference' or 'dimensionless'")
 
 
 def _directions(t: torch.Tensor):
@@ -142,10 +145,12 @@ def train(data: BendingData, settings: TrainSettings, log=None):
     u_all = torch.as_tensor(np.stack([c * c, s * s, 2 * c * s], axis=1))
     slope_all = torch.as_tensor(data.fd_slope)
     w3 = 0.0 if settings.variant == "no-third-order" else settings.weight_third
-    # third derivatives of Phi / max psi in curvature / max|k|: dimensionless, so the weight
-    # means the same whatever the units or the material's stiffness
-    third_scale = (float(model.energy_scale) / float(np.abs(data.energy).max())) * (
-        data.max_curvature / float(model.input_scale)) ** 3
+    # chain rule from the network's units (Phi / energy_scale, kappa / input_scale)
+    es, ks = float(model.energy_scale), float(model.input_scale)
+    if settings.third_units == "reference":
+        third_scale = 100.0 * es / ks**3
+    else:
+        third_scale = es / float(np.abs(data.energy).max()) * (data.max_curvature / ks) ** 3
     wm = 0.0 if settings.variant == "energy-only" else settings.weight_moment
     half_range = settings.third_range_factor * data.max_curvature
     opt = torch.optim.Adam(model.parameters(), lr=settings.lr, foreach=True)
