@@ -27,15 +27,30 @@ from fenics_hom.probe import Probe
 OUT = Path(__file__).parent / "results"
 
 
+class Failed:
+    """Stands in for a result when Newton fails (e.g. under-integrated tet10: singular)."""
+    energy_density = float("nan")
+    moment = [float("nan")] * 3
+
+    def __init__(self, dofs):
+        self.dofs = dofs
+
+
 def run_probe(cfg, loads):
+    from fenics_hom.solve import ConvergenceError
+
     t0 = time.perf_counter()
     p = Probe(cfg)
     setup = time.perf_counter() - t0
     t1 = time.perf_counter()
     x, res = None, None
-    for k, th in loads:
-        res = p.bend(k, th, x)
-        x = p.state()
+    try:
+        for k, th in loads:
+            res = p.bend(k, th, x)
+            x = p.state()
+    except ConvergenceError as exc:
+        print(f"failed: {exc}", file=sys.stderr)
+        res = Failed(int(p.pro.P.shape[0]))
     return res, setup, time.perf_counter() - t1, p
 
 

@@ -73,6 +73,17 @@ class LUSolver:
         self.factorizations += 1
 
     def solve(self, A, b: np.ndarray) -> np.ndarray:
+        from petsc4py import PETSc
+
+        try:
+            return self._solve(A, b)
+        except PETSc.Error as exc:
+            # e.g. MUMPS on a singular Hessian (under-integrated elements, a mechanism)
+            self._M = None
+            raise ConvergenceError(f"linear solve failed (PETSc error {exc.ierr}): the Hessian "
+                                   "is singular or the factorization broke down", []) from None
+
+    def _solve(self, A, b: np.ndarray) -> np.ndarray:
         if self._b is None or self._b.getSize() != len(b):
             self._x, self._b = A.createVecs()
         self._b.array[:] = b
