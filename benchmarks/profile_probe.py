@@ -2,7 +2,8 @@
 """Where a probe's time goes, and samples per minute, for the default structured cell.
 
 One warm-started ray (15 samples to k = 150 1/m) per linear-solver strategy, in this process:
-'lu' factors every Newton step, 'reuse' preconditions GMRES with the last factorization.
+'lu' factors every Newton step, 'reuse' preconditions GMRES with the last factorization,
+'frozen' runs modified Newton (refactoring only when the residual contracts slowly).
 Reports the split into residual/energy assembly, Hessian assembly, PtAP, linear solves, line
 search and post-processing, the per-sample cost in units of one factorization, and samples/min.
 
@@ -61,7 +62,7 @@ def main():
     OUT.mkdir(exist_ok=True)
     base = load(CELL)
     rows = {}
-    for linear in ("lu", "reuse"):
+    for linear in ("lu", "reuse", "frozen"):
         cfg = base.with_updates(solver=dataclasses.replace(base.solver, linear=linear))
         probe = Probe(cfg)
         wall, its = one_ray(probe)

@@ -27,7 +27,9 @@ Schema (keys not listed here are refused)::
 
     [mesh]
     element = "tet10" | "tet4"
-    size = 0.0005              # target in-plane edge length, m
+    size = 0.0005              # largest in-plane edge length, m (gmsh MeshSizeMax; features
+                               # and gmsh's boundary sizing may refine further: see the
+                               # mesh statistics, mean_edge_2d)
     layers = 4                 # element layers through the thickness (even; default from size)
     quadrature_degree = 2      # of the energy and of the moments
 
@@ -35,7 +37,8 @@ Schema (keys not listed here are refused)::
     rtol = 1e-8                # residual relative to the load's own reference residual
     max_iterations = 30
     verbose = false
-    linear = "reuse"           # or "lu" (refactor every Newton step)
+    linear = "frozen"          # "lu": refactor every Newton step; "reuse": the last factor
+                               # preconditions GMRES; "frozen": modified Newton
 """
 from __future__ import annotations
 
@@ -109,7 +112,8 @@ class Solver:
     rtol: float = 1e-8
     max_iterations: int = 30
     verbose: bool = False
-    linear: str = "reuse"    # "lu": factor every Newton step; "reuse": old factor preconditions GMRES
+    linear: str = "frozen"   # "lu": factor each Newton step; "reuse": old factor preconditions
+    # GMRES; "frozen": modified Newton, refactoring when the residual contracts slowly (fastest)
 
 
 @dataclass(frozen=True)
@@ -276,7 +280,7 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
                     max_iterations=int(ctx.number("solver", s, "max_iterations", 30, lo=0)),
                     verbose=bool(s.get("verbose", False)),
-                    linear=ctx.choice("solver", s, "linear", ("lu", "reuse"), "reuse"))
+                    linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
     return CellConfig(cell, materials, mesh, solver, source)
 
 

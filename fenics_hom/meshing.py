@@ -91,7 +91,9 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
 
     stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)), "layers": int(layers),
              "tetrahedra": int(len(tets)), "vertices": int(len(pts3)),
-             "solid_fraction": float(_area(pts2, tris) / cell.area)}
+             "solid_fraction": float(_area(pts2, tris) / cell.area),
+             "mean_edge_2d": float(np.mean(np.linalg.norm(
+                 pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
     return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area, stats)
 
 

@@ -80,7 +80,8 @@ class Probe:
         self.br = self.Pf.createVecRight()
         self.Ar = None
         self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
-                               reuse=config.solver.linear == "reuse")
+                               reuse=config.solver.linear == "reuse",
+                               frozen=config.solver.linear == "frozen")
         self.setup_time = time.perf_counter() - tic
         self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
 

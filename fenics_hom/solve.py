@@ -34,6 +34,9 @@ class NewtonResult:
 class LUSolver:
     """Direct solve with MUMPS (PETSc options under a unique prefix).
 
+    ``frozen=True`` (modified Newton): ``solve(None, b)`` reuses the current factorization and
+    ``solve(A, b)`` refactors; newton() refactors only when the residual contracts slowly, so a
+    warm-started sample often costs a few back-substitutions and no factorization.
     ``reuse=True`` keeps the last factorization as a preconditioner for GMRES on the new
     Hessian (neighbouring Newton iterates and samples have close Hessians) and refactors only
     when GMRES needs more than ``max_krylov`` iterations.  Symbolic factorization is reused
@@ -41,7 +44,7 @@ class LUSolver:
     """
 
     def __init__(self, prefix: str = "fenics_hom_newton_", options: dict | None = None,
-                 reuse: bool = False, max_krylov: int = 12):
+                 reuse: bool = False, max_krylov: int = 12, frozen: bool = False):
         from petsc4py import PETSc
 
         opts = PETSc.Options()
@@ -58,6 +61,7 @@ class LUSolver:
         self.ksp.setOptionsPrefix(prefix)
         self.ksp.setFromOptions()
         self.reuse = reuse
+        self.frozen = frozen     # modified Newton: the caller decides when to refactor
         self._x = self._b = self._M = None
         self.factorizations = 0
         self.krylov_iterations = 0
@@ -83,7 +87,19 @@ class LUSolver:
             raise ConvergenceError(f"linear solve failed (PETSc error {exc.ierr}): the Hessian "
                                    "is singular or the factorization broke down", []) from None
 
+    @property
+    def has_factor(self) -> bool:
+        return self._M is not None
+
     def _solve(self, A, b: np.ndarray) -> np.ndarray:
+        if self.frozen:
+            if A is not None:
+                self._factor(A)
+            if self._b is None or self._b.getSize() != len(b):
+                self._x, self._b = self._M.createVecs()
+            self._b.array[:] = b
+            self.ksp.solve(self._b, self._x)
+            return self._x.array.copy()
         if self._b is None or self._b.getSize() != len(b):
             self._x, self._b = A.createVecs()
         self._b.array[:] = b
@@ -130,20 +146,25 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     if not (np.isfinite(e) and np.all(np.isfinite(g))):
         fail("energy or residual is not finite at the initial guess")
     log(f"it 0 |r| = {hist[0]:.3e} (rel {hist[0] / scale if scale else 0:.2e})")
+    frozen = getattr(linear, "frozen", False)
+    limit = 10 * max_iterations if frozen else max_iterations
+    refresh = not frozen or not linear.has_factor
     it = 0
     while True:
         if hist[-1] <= rtol * scale:
             break
-        if it >= max_iterations:
-            fail(f"{max_iterations} iterations reached, relative residual "
+        if it >= limit:
+            fail(f"{limit} iterations reached, relative residual "
                  f"{hist[-1] / scale:.3e} > rtol {rtol:g}")
         it += 1
+        fresh = refresh
         tic = time.perf_counter()
-        A = problem.hessian()
+        A = problem.hessian() if refresh else None
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
-        dx = problem.linear_solve(A, -g) if hasattr(problem, "linear_solve") else linear.solve(A, -g)
+        dx = linear.solve(A, -g)
         t["solve"] += time.perf_counter() - tic
+        refresh = not frozen
         if not np.all(np.isfinite(dx)):
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
         slope = float(g @ dx)
@@ -166,6 +187,10 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
                         break
             alpha *= 0.5
         t["line_search"] += time.perf_counter() - tic
+        if not accepted and not fresh:       # a stale factorization: refactor and retry
+            problem.update(x)
+            refresh = True
+            continue
         if not accepted:
             problem.update(x)
             fail(f"line search found no acceptable step at iteration {it}")
@@ -176,5 +201,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         hist.append(float(np.linalg.norm(g)))
         if not np.all(np.isfinite(g)):
             fail(f"residual is not finite after iteration {it}")
+        if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
+            refresh = True
         log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
