@@ -146,8 +146,33 @@ class Probe:
             x[self.nr:] = h
         return x
 
-    def bend(self, k: float, theta: float, x0: np.ndarray | None = None) -> ProbeResult:
-        """Uniaxial curvature k (1/m) along theta (rad); x0 warm-starts the reduced state."""
+    def bend(self, k: float, theta: float, x0: np.ndarray | None = None,
+             continuation: bool = True) -> ProbeResult:
+        """Uniaxial curvature k (1/m) along theta (rad); x0 warm-starts the reduced state.
+
+        A cold start at large curvature (Newton from the flat cell is far from quadratic
+        convergence there) goes by continuation along the ray, in steps of k h <= 0.04 (h the
+        thickness; 10 1/m for the 4 mm structured sheet) with extrapolated guesses, as a sweep
+        does.  The step is dimensionless, so the path, too, is independent of units."""
+        n = math.ceil(abs(k) * self.cell.thickness / 0.04)
+        if x0 is not None or not continuation or n <= 1:
+            return self._bend(k, theta, x0)
+        tic = time.perf_counter()
+        its = 0
+        xs, ks = [np.zeros(self.nfree)], [0.0]
+        for j in range(1, n + 1):
+            kj = k * j / n
+            guess = xs[-1] if len(xs) < 2 else xs[-1] + (xs[-1] - xs[-2]) * (kj - ks[-1]) / (
+                ks[-1] - ks[-2])
+            res = self._bend(kj, theta, guess)
+            its += res.newton_iterations
+            xs.append(self.state())
+            ks.append(kj)
+        res.wall_time_s = time.perf_counter() - tic
+        res.newton_iterations = its
+        return res
+
+    def _bend(self, k: float, theta: float, x0: np.ndarray | None) -> ProbeResult:
         tic = time.perf_counter()
         self._set_load(k, theta, np.zeros(3))
         ref = self._reference_scale(np.zeros(self.nfree))

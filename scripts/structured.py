@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     sweep = ["sweep", args.cell, "--out", data]
     train = ["train", data, "--out", out / "model"]
     if args.quick:
-        sweep += ["--angles", "6", "--steps", "5"]
+        sweep += ["--angles", "4"]
         train += ["--epochs", "150", "--epochs-fine", "50"]
     mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
     sh(*mpi, *exe, *sweep)
