@@ -204,3 +204,24 @@ def test_train_energy_report_commands(tmp_path):
                          text=True)
     assert rep.returncode == 0, rep.stderr
     assert (tmp_path / "m" / "report" / "polar.png").exists()
+
+
+def test_membrane_energy_from_stretch_sweep(tmp_path):
+    """Stretch datasets train the membrane energy: for an SVK-like quadratic truth written in
+    the stretch schema, the fitted stress dPhi/dE matches the data."""
+    from fenics_hom.io import write_dataset
+    from fenics_hom.nn.data import load_any
+
+    rng = np.random.default_rng(0)
+    C = np.array([[4.0, 1.2, 0.0], [1.2, 4.0, 0.0], [0.0, 0.0, 1.4]]) * 1e3   # N/m
+    E = rng.uniform(-0.05, 0.1, size=(300, 3))
+    n = E @ C.T
+    psi = 0.5 * np.sum(E * n, axis=1)
+    cols = {"green_strain": E, "membrane_stress": n, "energy_density": psi,
+            "ray": np.arange(300), "step": np.zeros(300)}
+    path = tmp_path / "stretch.h5"
+    write_dataset(path, cols, {"mode": "stretch"})
+    data, kind = load_any(path)
+    assert kind == "membrane" and data.moment_key == "membrane_stress"
+    model, _, summary = train(data, TrainSettings(weight_third=0.0, **FAST), log=lambda m: None)
+    assert summary["validation"]["moment_max"] < 0.1

@@ -5,7 +5,8 @@ from __future__ import annotations
 def add_args(p):
     from ..nn.train import VARIANTS
 
-    p.add_argument("data", help="bending sweep (HDF5)")
+    p.add_argument("data", help="bending sweep (HDF5); a stretch sweep trains the membrane "
+                   "energy on (E11, E22, 2 E12) with the membrane stress as gradient target")
     p.add_argument("--out", required=True, help="model directory to write")
     p.add_argument("--variant", choices=VARIANTS, default="moment")
     p.add_argument("--moment-key", choices=("auto", "moment", "moment_conjugate"),
@@ -31,7 +32,7 @@ def add_args(p):
 def run(args) -> int:
     import torch
 
-    from ..nn.data import load_bending
+    from ..nn.data import load_any
     from ..nn.train import TrainSettings, save, train, with_overrides
 
     torch.set_num_threads(args.threads)
@@ -42,9 +43,13 @@ def run(args) -> int:
                        third_points=args.third_points, third_units=args.third_units,
                        validation=args.validation,
                        seed=args.seed, log_every=args.log_every)
-    data = load_bending(args.data, args.moment_key)
+    data, kind = load_any(args.data, args.moment_key)
+    if kind == "membrane":
+        # stretch data covers biaxial states: no third-order extrapolation term unless asked
+        s = with_overrides(s, weight_third=args.weight_third if args.weight_third is not None
+                           else 0.0, variant="moment" if args.variant == "moment" else args.variant)
     model, hist, summary = train(data, s)
-    save(args.out, model, s, data, hist, summary)
+    save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]
     print(f"validation: max rel. energy error {v['energy_max']:.3e}, moment {v['moment_max']:.3e}"
           f"; trained in {summary['train_time_s']:.0f} s -> {args.out}")

@@ -76,6 +76,39 @@ def load_bending(path, moment_key: str = "auto", min_energy: float = 1e-12) -> B
                        slopes[keep], moment_key, file_hash(path), str(path))
 
 
+def load_membrane(path, min_energy: float = 1e-12) -> BendingData:
+    """A stretch sweep as training data for the membrane energy: inputs the macro Green strain
+    (E11, E22, 2 E12), gradient targets the membrane stress (n11, n22, n12) = (1/A) int S dV.
+    Returned in the same container as bending data (field names aside) so that one trainer
+    serves both; `k` holds |E| so that input scaling uses the largest strain."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        mode = f.attrs.get("mode", "")
+        mode = mode.decode() if isinstance(mode, bytes) else mode
+        if mode != "stretch":
+            raise ValueError(f"{path}: a {mode or 'non-stretch'} dataset, not a stretch sweep")
+        g = f["samples"]
+        E, n, psi = g["green_strain"][()], g["membrane_stress"][()], g["energy_density"][()]
+        ray = g["ray"][()]
+    keep = psi > min_energy * psi.max()
+    mag = np.linalg.norm(E, axis=1)
+    return BendingData(E[keep], n[keep], psi[keep], np.zeros(keep.sum()), mag[keep], ray[keep],
+                       np.zeros(keep.sum()), "membrane_stress", file_hash(path), str(path))
+
+
+def load_any(path, moment_key: str = "auto"):
+    """(data, kind) for a bending or stretch sweep."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        mode = f.attrs.get("mode", "bending")
+        mode = mode.decode() if isinstance(mode, bytes) else mode
+    if mode == "stretch":
+        return load_membrane(path), "membrane"
+    return load_bending(path, moment_key), "bending"
+
+
 def split(n: int, validation: float, seed: int):
     """Deterministic random split: (train indices, validation indices)."""
     rng = np.random.default_rng(seed)

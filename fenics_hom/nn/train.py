@@ -190,14 +190,15 @@ def train(data: BendingData, settings: TrainSettings, log=None):
 
 
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
-         summary) -> None:
+         summary, kind: str = "bending") -> None:
     import csv
 
     d = Path(model_dir)
     d.mkdir(parents=True, exist_ok=True)
     torch.save(model.state_dict(), d / "model.pt")
-    meta = {"kind": "bending", "inputs": "curvature (k11, k22, 2 k12), 1/m",
-            "output": "energy density, J/m^2", "architecture": {"width": model.width,
+    inputs = ("curvature (k11, k22, 2 k12), 1/m" if kind == "bending"
+              else "Green strain (E11, E22, 2 E12)")
+    meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2", "architecture": {"width": model.width,
             "depth": model.depth, "activation": "SiLU", "output": "softplus", "dtype": "float64"},
             "input_scale": float(model.input_scale), "energy_scale": float(model.energy_scale),
             "variant": settings.variant, "settings": asdict(settings),
