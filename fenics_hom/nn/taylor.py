@@ -67,6 +67,11 @@ def principal_third_derivatives(model, x: torch.Tensor, a: torch.Tensor, b: torc
     n = len(x)
     z0 = (x[:, :1] * a + x[:, 1:] * b).repeat(4, 1)
     v = torch.cat([a, b, a + b, a - b])
-    d3 = directional(model, z0, v, order=3)[3].reshape(4, n)
+    return polarize(directional(model, z0, v, order=3)[3].reshape(4, n))
+
+
+def polarize(d3):
+    """Mixed third derivatives from pure ones along a, b, a + b, a - b (rows of d3):
+    (a+b)^3 +- (a-b)^3 = 2 (aaa + 3 abb) and 2 (3 aab + bbb)."""
     faaa, fbbb, fp, fm = d3
     return faaa, (fp - fm - 2 * fbbb) / 6, (fp + fm - 2 * faaa) / 6, fbbb

@@ -25,7 +25,7 @@ import torch
 
 from .data import BendingData, split
 from .model import EnergyMLP, energy_and_moment
-from .taylor import directional, principal_third_derivatives
+from .taylor import directional, polarize
 
 VARIANTS = ("moment", "energy-only", "no-third-order", "nhylc")
 
@@ -104,15 +104,8 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0):
         mm = torch.zeros((), dtype=torch.float64)
     if third is None:
         return e, mm, torch.zeros((), dtype=torch.float64)
-    faaa, fbbb, fp, fm = third_scale * f[3][3 * n:].reshape(4, -1)
-    d3 = (faaa, (fp - fm - 2 * fbbb) / 6, (fp + fm - 2 * faaa) / 6, fbbb)
+    d3 = polarize(third_scale * f[3][3 * n:].reshape(4, -1))
     return e, mm, sum(d**2 for d in d3).mean()
-
-
-def third_order_penalty(model, n, half_range, single, gen):
-    """Mean squared third derivatives of Phi/psi_s w.r.t. scaled principal curvatures."""
-    x, a, b = third_order_points(n, half_range, model.input_scale, single, gen)
-    return sum(d**2 for d in principal_third_derivatives(model, x, a, b)).mean()
 
 
 def errors(model, data: BendingData, idx) -> dict:
