@@ -129,3 +129,15 @@ def test_stretch_sweep_stores_strain_and_stress(cell, tmp_path):
     # through the work identity for small strain: psi ~ 1/2 n . E to second order
     small = np.abs(E).max(axis=1) <= 0.011
     assert np.allclose(psi[small], 0.5 * np.sum(n[small] * E[small], axis=1), rtol=3e-2)
+
+
+def test_sweep_writes_xdmf_per_ray(cell, tmp_path):
+    out = tmp_path / "s.h5"
+    r = run(["sweep", cell, "--out", out, "--angles", "1", "--steps", "2", "--max-curvature",
+             "20", "--xdmf", tmp_path / "viz"])
+    assert r.returncode == 0, r.stderr
+    files = sorted(p.name for p in (tmp_path / "viz").iterdir())
+    assert files == ["ray_000.h5", "ray_000.xdmf", "ray_001.h5", "ray_001.xdmf"]
+    text = (tmp_path / "viz" / "ray_000.xdmf").read_text()
+    assert "mapped_displacement" in text and 'Name="S"' in text
+    assert text.count('Time Value="10"') == 4 and text.count('Time Value="20"') == 4  # k steps
