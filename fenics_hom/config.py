@@ -6,7 +6,7 @@ Every value is SI (m, Pa, rad). Errors name the file, the field and the valid ra
 Schema (keys not listed here are refused)::
 
     [cell]
-    type = "plate" | "structured"
+    type = "plate" | "structured" | "layered"
     size = [Lx, Ly]            # plate: periodic lengths (m); or lattice = [[t1x, t1y], [t2x, t2y]]
     thickness = 0.001          # plate: m
     base = "name"              # material where no region applies (default: [material])
@@ -20,6 +20,11 @@ Schema (keys not listed here are refused)::
     wall_width = 0.001         # m
     height = 0.004             # m (the sheet's thickness)
 
+    # layered only: plies bottom to top (thickness m, material name); size or lattice as plate
+    [[cell.layers]]
+    thickness = 0.0003
+    material = "face"
+
     [material]                 # or [materials.NAME] for several
     model = "neo-hookean" | "saint-venant-kirchhoff"
     youngs_modulus = 1.0e6     # Pa, > 0
@@ -32,6 +37,7 @@ Schema (keys not listed here are refused)::
                                # mesh statistics, mean_edge_2d)
     layers = 4                 # element layers through the thickness (even; default from size)
     quadrature_degree = 2      # of the energy and of the moments
+    layers_per_ply = 2         # layered cells: element layers per ply
 
     [solver]
     rtol = 1e-8                # residual relative to the load's own reference residual
@@ -54,7 +60,7 @@ class ConfigError(ValueError):
 
 
 MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff")
-CELL_TYPES = ("plate", "structured")
+CELL_TYPES = ("plate", "structured", "layered")
 ELEMENTS = {"tet10": 2, "tet4": 1}
 
 
@@ -79,6 +85,12 @@ class Region:
 
 
 @dataclass(frozen=True)
+class Ply:
+    thickness: float
+    material: str
+
+
+@dataclass(frozen=True)
 class Cell:
     type: str
     lattice: tuple[tuple[float, float], tuple[float, float]]
@@ -88,6 +100,7 @@ class Cell:
     tiling: int = 16
     tiling_parameters: tuple[float, ...] = (0.11,)
     wall_width: float = 1.0e-3
+    plies: tuple[Ply, ...] = ()      # layered cells, bottom to top
 
     @property
     def area(self) -> float:
@@ -101,6 +114,7 @@ class Mesh:
     size: float = 5.0e-4
     layers: int = 0          # 0: derived from size
     quadrature_degree: int = 2
+    layers_per_ply: int = 2  # layered cells
 
     @property
     def degree(self) -> int:
@@ -206,8 +220,10 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
 
     ctype = ctx.choice("cell", c, "type", CELL_TYPES)
     common = {"type", "base"}
-    if ctype == "plate":
-        ctx.keys("cell", c, common | {"size", "lattice", "thickness", "regions"})
+    if ctype in ("plate", "layered"):
+        allowed = {"size", "lattice", "thickness", "regions"} if ctype == "plate" else \
+            {"size", "lattice", "layers"}
+        ctx.keys("cell", c, common | allowed)
         if ("size" in c) == ("lattice" in c):
             raise ConfigError(f"{source}: [cell] give exactly one of size = [Lx, Ly] or lattice")
         if "size" in c:
@@ -220,8 +236,26 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
             if not isinstance(lat, list) or len(lat) != 2:
                 ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
             lattice = (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
-        thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
         extra = {}
+        if ctype == "plate":
+            thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
+        else:
+            plies = []
+            layers = c.get("layers")
+            if not isinstance(layers, list) or not layers:
+                raise ConfigError(f"{source}: [cell] a layered cell needs [[cell.layers]] tables "
+                                  "(bottom to top) with thickness and material")
+            for i, ply in enumerate(layers):
+                sec = f"cell.layers[{i}]"
+                ctx.keys(sec, ply, {"thickness", "material"})
+                t = ctx.number(sec, ply, "thickness", lo=0.0, required=True)
+                if ply.get("material") not in materials:
+                    ctx.fail(sec, "material", ply.get("material"),
+                             f"must name a material: {sorted(materials)}")
+                plies.append(Ply(t, ply["material"]))
+            thickness = sum(p.thickness for p in plies)
+            extra = {"plies": tuple(plies)}
+            c = {**c, "base": c.get("base", plies[0].material)}
     else:
         ctx.keys("cell", c, common | {"tiling", "tiling_parameters", "area", "wall_width",
                                       "height", "regions"})
@@ -260,7 +294,7 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
 
     m = data.get("mesh", {})
-    ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree"})
+    ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply"})
     element = ctx.choice("mesh", m, "element", tuple(ELEMENTS), "tet10")
     size = ctx.number("mesh", m, "size", 5.0e-4, lo=0.0)
     if size > math.sqrt(cell.area):
@@ -273,7 +307,10 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     qd = m.get("quadrature_degree", 2)
     if isinstance(qd, bool) or not isinstance(qd, int) or not 1 <= qd <= 10:
         ctx.fail("mesh", "quadrature_degree", qd, "must be an integer in [1, 10]")
-    mesh = Mesh(element, size, layers, qd)
+    lpp = m.get("layers_per_ply", 2)
+    if isinstance(lpp, bool) or not isinstance(lpp, int) or lpp < 1:
+        ctx.fail("mesh", "layers_per_ply", lpp, "must be an integer >= 1")
+    mesh = Mesh(element, size, layers, qd, lpp)
 
     s = data.get("solver", {})
     ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})

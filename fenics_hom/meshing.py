@@ -76,10 +76,17 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
     pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
     L = math.sqrt(cell.area)
     master, _ = master_of(pts2, lattice, 1e-6 * L)
-    layers = msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / msh.size))
-    z = layer_levels(cell.thickness, layers)
+    if cell.plies:
+        z, layer_mat = ply_levels(cell.plies, msh.layers_per_ply, list(config.materials))
+        layers = len(z) - 1
+    else:
+        layers = msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / msh.size))
+        z = layer_levels(cell.thickness, layers)
     pts3, tets = extrude_tets(pts2, tris, master, z)
-    tet_mat = np.tile(mats, 3 * layers)
+    if cell.plies:   # tets are ordered layer by layer, three blocks of triangles per layer
+        tet_mat = np.repeat(layer_mat, 3 * len(tris))
+    else:
+        tet_mat = np.tile(mats, 3 * layers)
 
     domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
     mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts3, domain)
@@ -95,6 +102,19 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
              "mean_edge_2d": float(np.mean(np.linalg.norm(
                  pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
     return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area, stats)
+
+
+def ply_levels(plies, per_ply: int, names: list[str]):
+    """z-levels through a laminate (mid-surface z = 0 always a level, inserted if it falls
+    inside a ply) and the material index of every element layer."""
+    bounds = np.concatenate([[0.0], np.cumsum([p.thickness for p in plies])])
+    bounds -= 0.5 * bounds[-1]
+    z = np.unique(np.concatenate([np.linspace(bounds[i], bounds[i + 1], per_ply + 1)
+                                  for i in range(len(plies))] + [[0.0]]))
+    z = z[np.concatenate([[True], np.diff(z) > 1e-12 * (bounds[-1] - bounds[0])])]
+    mids = 0.5 * (z[:-1] + z[1:])
+    ply_of = np.searchsorted(bounds, mids) - 1
+    return z, np.array([names.index(plies[i].material) for i in ply_of])
 
 
 def _area(p, t):

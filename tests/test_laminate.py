@@ -1,0 +1,83 @@
+"""Layered cells against classical laminate theory (isotropic plies, tets).
+
+CLT (plane stress): Q = E/(1 - nu^2) [[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu)/2]] per ply,
+A, B, D = sum_k Q_k (dz, d(z^2)/2, d(z^3)/3), z from the laminate's mid-plane.  With the macro
+stretch free the in-plane force relaxes to zero and the cell's bending stiffness is
+D* = D - B A^-1 B; with F = I it is D.  An unsymmetric laminate (B != 0) tells the two apart.
+For uniform bending the exact 3D fields are piecewise quadratic displacements through the
+plies, so P2 tets with ply interfaces on element faces reproduce CLT closely.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from fenics_hom.config import parse
+from fenics_hom.probe import Probe
+
+PLIES = [(4e-4, 1.0e7, 0.3), (6e-4, 1.0e6, 0.3)]   # bottom stiff, top soft: B != 0
+
+
+def clt(plies):
+    H = sum(t for t, _, _ in plies)
+    z0 = -H / 2
+    A, B, D = (np.zeros((3, 3)) for _ in range(3))
+    for t, E, nu in plies:
+        Q = E / (1 - nu**2) * np.array([[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu) / 2]])
+        z1 = z0 + t
+        A += Q * (z1 - z0)
+        B += Q * (z1**2 - z0**2) / 2
+        D += Q * (z1**3 - z0**3) / 3
+        z0 = z1
+    return A, B, D
+
+
+def stiffness_from_probe(probe, k=0.5):
+    """Full 3x3 D from moments at three directions (least squares)."""
+    rows, rhs = [], []
+    for theta in (0.0, math.pi / 2, math.pi / 4):
+        r = probe.bend(k, theta)
+        kap = np.array(r.curvature)
+        for i in range(3):
+            rows.append(np.kron(np.eye(3)[i], kap))
+            rhs.append(r.moment[i])
+    Dv, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    return Dv.reshape(3, 3)
+
+
+@pytest.fixture(scope="module")
+def config():
+    d = {"cell": {"type": "layered", "size": [0.004, 0.004],
+                  "layers": [{"thickness": t, "material": f"m{i}"} for i, (t, _, _) in
+                             enumerate(PLIES)]},
+         "materials": {f"m{i}": {"model": "saint-venant-kirchhoff", "youngs_modulus": E,
+                                 "poisson_ratio": nu} for i, (_, E, nu) in enumerate(PLIES)},
+         "mesh": {"element": "tet10", "size": 0.001, "layers_per_ply": 2}}
+    return parse(d, "laminate.toml")
+
+
+def test_unsymmetric_laminate_free_macro_gives_reduced_stiffness(config):
+    A, B, D = clt(PLIES)
+    Dstar = D - B @ np.linalg.solve(A, B)
+    assert np.abs(D - Dstar).max() > 0.05 * np.abs(D).max()   # the relaxation matters here
+    Dp = stiffness_from_probe(Probe(config))
+    assert np.allclose(Dp, Dstar, rtol=0, atol=1e-2 * np.abs(Dstar).max())
+
+
+def test_unsymmetric_laminate_fixed_macro_gives_D(config):
+    _, _, D = clt(PLIES)
+    Dp = stiffness_from_probe(Probe(config, fix_macro=True))
+    assert np.allclose(Dp, D, rtol=0, atol=1e-2 * np.abs(D).max())
+
+
+def test_layered_schema_errors():
+    from fenics_hom.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"cell.layers\[0\]\] material"):
+        parse({"cell": {"type": "layered", "size": [0.004, 0.004],
+                        "layers": [{"thickness": 1e-3, "material": "nope"}]},
+               "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}}, "lam.toml")
+    with pytest.raises(ConfigError, match="thickness"):
+        parse({"cell": {"type": "layered", "size": [0.004, 0.004],
+                        "layers": [{"thickness": -1e-3, "material": "default"}]},
+               "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}}, "lam.toml")
