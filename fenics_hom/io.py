@@ -157,12 +157,14 @@ class CellWriter:
         self.S = fem.Function(self.T0, name="S")
         self.mat = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="material")
         self.mat.x.array[probe.cell.cell_tags.indices] = probe.cell.cell_tags.values - 1
-        q = ufl.TestFunction(self.T0)
-        from .forms.solid import stress_form
+        if probe._output_forms is None:   # compiled once per probe
+            from .forms.solid import stress_form
 
-        self.S_form = fem.form(stress_form(probe.forms, q))
-        self.vol = fem.assemble_vector(fem.form(ufl.TestFunction(fem.functionspace(
-            mesh, ("DG", 0))) * ufl.dx(domain=mesh))).array
+            S_form = fem.form(stress_form(probe.forms, ufl.TestFunction(self.T0)))
+            vol = fem.assemble_vector(fem.form(ufl.TestFunction(fem.functionspace(
+                mesh, ("DG", 0))) * ufl.dx(domain=mesh))).array
+            probe._output_forms = (S_form, vol)
+        self.S_form, self.vol = probe._output_forms
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         self.file = io.XDMFFile(mesh.comm, str(path), "w")
         self.file.write_mesh(mesh)

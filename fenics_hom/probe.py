@@ -84,6 +84,7 @@ class Probe:
                                frozen=config.solver.linear == "frozen")
         self.setup_time = time.perf_counter() - tic
         self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
+        self._output_forms = None   # stress form for XDMF output, compiled on first use
 
     # ----------------------------------------------------------------- problem protocol
     def update(self, x: np.ndarray):

@@ -99,6 +99,8 @@ def _record(ray: Ray, step: int, res) -> dict:
 
 
 def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None):
+    from .solve import ConvergenceError
+
     records, failures = [], []
     hist: list[tuple[float, np.ndarray]] = []
     writer = None
@@ -113,8 +115,6 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
             x0 = x2 + (x2 - x1) * (param - p2) / (p2 - p1)
         elif len(hist) == 1 and plan.mode == "bending":
             x0 = hist[-1][1] * (param / hist[-1][0])
-        from .solve import ConvergenceError
-
         try:
             if plan.mode == "bending":
                 res = probe.bend(param, ray.angle, x0)
