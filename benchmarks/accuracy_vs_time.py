@@ -109,6 +109,20 @@ def structured_rows(quick):
                   "psi": ref.energy_density, "moment": ref.moment, "solve_s": rt}
 
 
+def table(rows, cell, *errors):
+    """Markdown rows of one cell's results; errors: (key, column title) pairs."""
+    head = ["element", "size (mm)", "layers", "quadrature", "dofs"] + [t for _, t in errors] + [
+        "setup (s)", "solve (s)"]
+    out = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for r in rows:
+        if r["cell"] == cell:
+            vals = [r["element"], f"{r['size_mm']:g}", r["layers"], r["quadrature_degree"],
+                    r["dofs"]] + [f"{r[k]:.2e}" for k, _ in errors] + [
+                f"{r['setup_s']:.2f}", f"{r['solve_s']:.2f}"]
+            out.append("| " + " | ".join(map(str, vals)) + " |")
+    return out
+
+
 def plot(rows, path):
     import matplotlib
 
@@ -147,24 +161,12 @@ def main(argv=None):
     plot(rows, OUT / "accuracy_vs_time.png")
     md = [f"# Probe accuracy vs time\n\nMachine: {info['machine']}\n",
           "Plate (E = 1 MPa, nu = 0.3, h = 1 mm, 4 x 4 mm cell, k = 1 1/m): errors against "
-          "D = E h^3/(12(1 - nu^2)) and nu.\n",
-          "| element | size (mm) | layers | quadrature | dofs | err D | err nu | setup (s) | "
-          "solve (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["cell"] == "plate":
-            md.append(f"| {r['element']} | {r['size_mm']:g} | {r['layers']} | "
-                      f"{r['quadrature_degree']} | {r['dofs']} | {r['err_D']:.2e} | "
-                      f"{r['err_nu']:.2e} | {r['setup_s']:.2f} | {r['solve_s']:.2f} |")
+          "D = E h^3/(12(1 - nu^2)) and nu.\n"]
+    md += table(rows, "plate", ("err_D", "err D"), ("err_nu", "err nu"))
     md += ["", f"Structured sheet (ray to k = 100 1/m at theta = 0.3, 4 warm-started samples): "
            f"errors against tet10, {ref['size_mm']:g} mm, {ref['layers']} layers, quadrature 4 "
-           f"({ref['dofs']} dofs, {ref['solve_s']:.1f} s).", "",
-           "| element | size (mm) | layers | quadrature | dofs | err psi | err m | setup (s) | "
-           "solve (s) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        if r["cell"] == "structured":
-            md.append(f"| {r['element']} | {r['size_mm']:g} | {r['layers']} | "
-                      f"{r['quadrature_degree']} | {r['dofs']} | {r['err_psi']:.2e} | "
-                      f"{r['err_m']:.2e} | {r['setup_s']:.2f} | {r['solve_s']:.2f} |")
+           f"({ref['dofs']} dofs, {ref['solve_s']:.1f} s).", ""]
+    md += table(rows, "structured", ("err_psi", "err psi"), ("err_m", "err m"))
     md += ["", "![accuracy vs time](accuracy_vs_time.png)", ""]
     (OUT / "accuracy_vs_time.md").write_text("\n".join(md))
     return 0

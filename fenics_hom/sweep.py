@@ -205,12 +205,14 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
         def writer_factory(ray):
             return CellWriter(probe, Path(xdmf_dir) / f"ray_{ray.index:03d}.xdmf")
 
+    static = {"mode": plan.mode, "sweep": settings, "config": _jsonable(config.as_dict()),
+              "config_source": config.source, "config_toml": config_text,
+              "versions": versions(), "mesh": meta, "planned_samples": plan.n_samples,
+              "mpi_size": size,
+              "sign_convention": "k > 0 bends the sheet towards -z; top fibres stretch"}
+
     def attrs(complete):
-        return {"mode": plan.mode, "sweep": settings, "config": _jsonable(config.as_dict()),
-                "config_source": config.source, "config_toml": config_text,
-                "versions": versions(), "mesh": meta, "complete": complete,
-                "planned_samples": plan.n_samples, "mpi_size": size,
-                "sign_convention": "k > 0 bends the sheet towards -z; top fibres stretch"}
+        return {**static, "complete": complete}
 
     n_new = 0
 
@@ -247,10 +249,11 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
         else:
             comm.recv(source=st.source, tag=12)
             finished += 1
-    complete = len(records) + len(failures) >= plan.n_samples or all(
-        r.index in {f["ray"] for f in failures} or
-        all((r.index, s) in {(x["ray"], x["step"]) for x in records} for s, _ in r.loads)
-        for r in plan.rays)
+    # complete: every ray either finished or stopped at a recorded failure
+    have = {(int(x["ray"]), int(x["step"])) for x in records}
+    failed = {int(f["ray"]) for f in failures}
+    complete = all(r.index in failed or all((r.index, st) in have for st, _ in r.loads)
+                   for r in plan.rays)
     save(complete)
     comm.barrier()
     wall = time.perf_counter() - t0

@@ -9,14 +9,7 @@ import numpy as np
 
 from .data import BendingData
 from .model import evaluate
-
-
-def table_errors(model, data: BendingData, idx) -> dict:
-    phi, m, _ = evaluate(model, data.curvature[idx], hessian=False)
-    e = np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx])
-    mm = np.linalg.norm(m - data.moment[idx], axis=1) / np.linalg.norm(data.moment[idx], axis=1)
-    return {"energy_max": float(e.max()), "moment_max": float(mm.max()),
-            "energy_mean": float(e.mean()), "moment_mean": float(mm.mean()), "n": int(len(idx))}
+from .train import errors as table_errors
 
 
 def principal_grid(half_range: float, n: int = 41, n_angles: int = 12):

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .data import BendingData, split
-from .model import EnergyMLP, energy_and_moment
+from .model import EnergyMLP, evaluate
 from .taylor import directional, polarize
 
 VARIANTS = ("moment", "energy-only", "no-third-order", "nhylc")
@@ -110,9 +110,7 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0):
 
 def errors(model, data: BendingData, idx) -> dict:
     """Relative L2 errors per sample (energy |dPhi|/psi, moment |dm|/|m|): max and mean."""
-    kap = torch.as_tensor(data.curvature[idx])
-    phi, grad = energy_and_moment(model, kap)
-    phi, grad = phi.detach().numpy(), grad.detach().numpy()
+    phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
     e = np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx])
     m = np.linalg.norm(grad - data.moment[idx], axis=1) / np.linalg.norm(data.moment[idx], axis=1)
     return {"energy_max": float(e.max()), "energy_mean": float(e.mean()),
