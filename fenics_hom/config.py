@@ -29,9 +29,16 @@ Schema (keys not listed here are refused)::
     model = "neo-hookean" | "saint-venant-kirchhoff"
     youngs_modulus = 1.0e6     # Pa, > 0
     poisson_ratio = 0.3        # -1 < nu < 0.5
+    # or an orthotropic material (forms/materials.py: orthotropic Saint Venant-Kirchhoff)
+    model = "orthotropic"
+    youngs_moduli = [E1, E2, E3]          # Pa; axes 1, 2 in-plane, 3 the sheet normal
+    poisson_ratios = [nu12, nu13, nu23]   # nu_ij = -eps_j / eps_i under sigma_i
+    shear_moduli = [G12, G13, G23]        # Pa; optional, default Huber's estimate
+                                          # G_ij = sqrt(E_i E_j) / (2 (1 + sqrt(nu_ij nu_ji)))
+    angle = 0.0                           # rad, material axis 1 measured from x
 
     [mesh]
-    element = "tet10" | "tet4"
+    element = "tet10" | "tet4" | "prism18" | "prism6"   # P2/P1 tets, P2/P1 wedges
     size = 0.0005              # largest in-plane edge length, m (gmsh MeshSizeMax; features
                                # and gmsh's boundary sizing may refine further: see the
                                # mesh statistics, mean_edge_2d)
@@ -54,28 +61,77 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 
 class ConfigError(ValueError):
     """Invalid cell description; the message names file, field and valid range."""
 
 
-MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff")
+MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic")
 CELL_TYPES = ("plate", "structured", "layered")
-ELEMENTS = {"tet10": 2, "tet4": 1}
+ELEMENTS = {"tet10": ("tetrahedron", 2), "tet4": ("tetrahedron", 1),
+            "prism18": ("prism", 2), "prism6": ("prism", 1)}
 
 
 @dataclass(frozen=True)
 class Material:
     name: str
     model: str
-    youngs_modulus: float
-    poisson_ratio: float
+    youngs_modulus: float = 0.0     # isotropic models
+    poisson_ratio: float = 0.0
+    youngs_moduli: tuple[float, ...] = ()    # orthotropic: E1, E2, E3
+    poisson_ratios: tuple[float, ...] = ()   # nu12, nu13, nu23
+    shear_moduli: tuple[float, ...] = ()     # G12, G13, G23 (defaulted when not given)
+    angle: float = 0.0                       # rad, axis 1 from x
+
+    @property
+    def orthotropic(self) -> bool:
+        return self.model == "orthotropic"
 
     @property
     def lame(self) -> tuple[float, float]:
-        """(lambda, mu) of the 3D material."""
+        """(lambda, mu) of the 3D isotropic material."""
         E, nu = self.youngs_modulus, self.poisson_ratio
         return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+
+    @property
+    def stiffness(self) -> np.ndarray:
+        """6x6 Voigt stiffness (11, 22, 33, 23, 13, 12; engineering shears) in the material
+        axes: the inverse of the orthotropic compliance; the isotropic one for other models."""
+        if not self.orthotropic:
+            E, nu = self.youngs_modulus, self.poisson_ratio
+            Es, nus, G = (E, E, E), (nu, nu, nu), (E / (2 * (1 + nu)),) * 3
+        else:
+            Es, nus, G = self.youngs_moduli, self.poisson_ratios, self.shear_moduli
+        return orthotropic_stiffness(Es, nus, G)
+
+
+def orthotropic_compliance_normal(Es, nus) -> np.ndarray:
+    """3x3 normal block of the compliance: S_ii = 1/E_i, S_ij = -nu_ij / E_i (symmetric since
+    nu_ji = nu_ij E_j / E_i).  nus = (nu12, nu13, nu23)."""
+    (E1, E2, E3), (n12, n13, n23) = Es, nus
+    return np.array([[1 / E1, -n12 / E1, -n13 / E1],
+                     [-n12 / E1, 1 / E2, -n23 / E2],
+                     [-n13 / E1, -n23 / E2, 1 / E3]])
+
+
+def orthotropic_stiffness(Es, nus, Gs) -> np.ndarray:
+    C = np.zeros((6, 6))
+    C[:3, :3] = np.linalg.inv(orthotropic_compliance_normal(Es, nus))
+    G12, G13, G23 = Gs
+    C[3, 3], C[4, 4], C[5, 5] = G23, G13, G12
+    return C
+
+
+def huber_shear_moduli(Es, nus) -> tuple[float, float, float]:
+    """Huber's estimate G_ij = sqrt(E_i E_j) / (2 (1 + sqrt(nu_ij nu_ji))), nu_ji = nu_ij E_j/E_i;
+    exact for an isotropic material.  Order (G12, G13, G23)."""
+    out = []
+    for i, j, nu in ((0, 1, nus[0]), (0, 2, nus[1]), (1, 2, nus[2])):
+        nu_ji = nu * Es[j] / Es[i]
+        out.append(math.sqrt(Es[i] * Es[j]) / (2 * (1 + math.sqrt(max(nu * nu_ji, 0.0)))))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -118,7 +174,11 @@ class Mesh:
 
     @property
     def degree(self) -> int:
-        return ELEMENTS[self.element]
+        return ELEMENTS[self.element][1]
+
+    @property
+    def cell_shape(self) -> str:
+        return ELEMENTS[self.element][0]
 
 
 @dataclass(frozen=True)
@@ -183,9 +243,51 @@ class _Ctx:
         return v
 
 
+def _triple(ctx, section, t, key, required=True):
+    v = t.get(key)
+    if v is None:
+        if required:
+            raise ConfigError(f"{ctx.source}: [{section}] {key} is required (a list of 3 numbers)")
+        return None
+    if (not isinstance(v, list) or len(v) != 3 or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+            for x in v)):
+        ctx.fail(section, key, v, "must be a list of 3 finite numbers")
+    return tuple(float(x) for x in v)
+
+
+def _orthotropic(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
+    ctx.keys(section, t, {"model", "youngs_moduli", "poisson_ratios", "shear_moduli", "angle"})
+    Es = _triple(ctx, section, t, "youngs_moduli")
+    if min(Es) <= 0:
+        ctx.fail(section, "youngs_moduli", list(Es), "all must be > 0 (Pa)")
+    nus = _triple(ctx, section, t, "poisson_ratios")
+    # positive definite compliance <=> |nu_ij| < sqrt(E_i / E_j) and det > 0
+    for (i, j), nu, lab in (((0, 1), nus[0], "nu12"), ((0, 2), nus[1], "nu13"),
+                            ((1, 2), nus[2], "nu23")):
+        bound = math.sqrt(Es[i] / Es[j])
+        if not abs(nu) < bound:
+            ctx.fail(section, "poisson_ratios", list(nus),
+                     f"{lab} = {nu:g} must satisfy |{lab}| < sqrt(E{i + 1}/E{j + 1}) = {bound:g}")
+    S = orthotropic_compliance_normal(Es, nus)
+    if np.linalg.eigvalsh(S).min() <= 0:
+        ctx.fail(section, "poisson_ratios", list(nus), "the compliance must be positive "
+                 "definite: 1 - nu12 nu21 - nu13 nu31 - nu23 nu32 - 2 nu21 nu32 nu13 > 0")
+    Gs = _triple(ctx, section, t, "shear_moduli", required=False)
+    if Gs is None:
+        Gs = huber_shear_moduli(Es, nus)
+    elif min(Gs) <= 0:
+        ctx.fail(section, "shear_moduli", list(Gs), "all must be > 0 (Pa)")
+    angle = ctx.number(section, t, "angle", 0.0)
+    return Material(name, "orthotropic", youngs_moduli=Es, poisson_ratios=nus,
+                    shear_moduli=tuple(Gs), angle=angle)
+
+
 def _material(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
-    ctx.keys(section, t, {"model", "youngs_modulus", "poisson_ratio"})
     model = ctx.choice(section, t, "model", MATERIAL_MODELS, "neo-hookean")
+    if model == "orthotropic":
+        return _orthotropic(ctx, name, section, t)
+    ctx.keys(section, t, {"model", "youngs_modulus", "poisson_ratio"})
     E = ctx.number(section, t, "youngs_modulus", lo=0.0, required=True)
     nu = t.get("poisson_ratio")
     if nu is None:

@@ -1,4 +1,5 @@
-"""Unit cell -> periodic dolfinx tetrahedral mesh with material tags (serial, one cell a rank)."""
+"""Unit cell -> periodic dolfinx mesh (tets or wedges) with material tags (serial, one cell a
+rank)."""
 from __future__ import annotations
 
 import math
@@ -7,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import CellConfig, ConfigError
-from .meshes.extrude import extrude_tets, layer_levels
+from .meshes.extrude import extrude_prisms, extrude_tets, layer_levels
 from .meshes.lattice import master_of
 
 
@@ -82,22 +83,30 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
     else:
         layers = msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / msh.size))
         z = layer_levels(cell.thickness, layers)
-    pts3, tets = extrude_tets(pts2, tris, master, z)
-    if cell.plies:   # tets are ordered layer by layer, three blocks of triangles per layer
-        tet_mat = np.repeat(layer_mat, 3 * len(tris))
+    shape = msh.cell_shape
+    if shape == "prism":
+        pts3, tets = extrude_prisms(pts2, tris, z)
+        per_layer = 1
     else:
-        tet_mat = np.tile(mats, 3 * layers)
+        pts3, tets = extrude_tets(pts2, tris, master, z)
+        per_layer = 3
+    if cell.plies:   # cells are ordered layer by layer, per_layer blocks of triangles each
+        tet_mat = np.repeat(layer_mat, per_layer * len(tris))
+    else:
+        tet_mat = np.tile(mats, per_layer * layers)
 
-    domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", shape, 1, shape=(3,)))
     mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts3, domain)
     tdim = mesh.topology.dim
+    if shape == "prism":
+        mesh.topology.create_entities(2)   # dolfinx 0.9: P2 spaces on wedges need the faces
     orig = mesh.topology.original_cell_index
     n_local = mesh.topology.index_map(tdim).size_local
     cells = np.arange(n_local, dtype=np.int32)
     tags = dolfinx.mesh.meshtags(mesh, tdim, cells, (tet_mat[orig[:n_local]] + 1).astype(np.int32))
 
     stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)), "layers": int(layers),
-             "tetrahedra": int(len(tets)), "vertices": int(len(pts3)),
+             "cells_3d": int(len(tets)), "cell_shape": shape, "vertices": int(len(pts3)),
              "solid_fraction": float(_area(pts2, tris) / cell.area),
              "mean_edge_2d": float(np.mean(np.linalg.norm(
                  pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}

@@ -12,6 +12,19 @@ ln(1 + delta) >= 0 (a short series for small |delta|), it is rewritten exactly a
     W = mu/2 (g(delta) - I2(A) - det A) + lambda/8 (delta - g(delta))^2,
 
 every term of which is second order in E and computed without subtracting O(1) numbers.
+
+Orthotropic (the sandwich's faces): the orthotropic Saint Venant-Kirchhoff energy
+
+    W = 1/2 sum_ij C_ij e_ii e_jj + sum_{i<j} G_ij (e_ij^2 + e_ji^2),   e = R^T E R,
+
+with e the Green strain in the material axes (R: rotation by the ply angle about the normal),
+C the inverse of the normal block of the orthotropic compliance (1/E_i on the diagonal,
+-nu_ij/E_i off it) and G_ij the shear moduli.  Its linearisation is orthotropic Hooke's law;
+Li and Barbic (2015) start from the same energy and change it only under large compression
+(inversion), which bending probes of sheets do not reach.  Shear moduli default to Huber's
+estimate (config.huber_shear_moduli), which LB15 use to set them from E_i and nu_ij.  Both
+index orders of e appear in every term, so ufl.diff gives the symmetric stress (NOTES: Voigt
+energies written with e_12 only give wrong shear stresses).
 """
 from __future__ import annotations
 
@@ -40,3 +53,36 @@ def saint_venant_kirchhoff(E, lmbda, mu):
 
 
 ENERGIES = {"neo-hookean": neo_hookean, "saint-venant-kirchhoff": saint_venant_kirchhoff}
+
+
+def orthotropic_svk(E, C, G, cs):
+    """C: 3x3 normal stiffness, G: (G12, G13, G23), cs: (cos, sin) of the ply angle."""
+    R = ufl.as_matrix([[cs[0], -cs[1], 0.0], [cs[1], cs[0], 0.0], [0.0, 0.0, 1.0]])
+    e = R.T * E * R
+    W = 0.5 * sum(C[i, j] * e[i, i] * e[j, j] for i in range(3) for j in range(3))
+    for g, (i, j) in zip((G[0], G[1], G[2]), ((0, 1), (0, 2), (1, 2))):
+        W = W + g * (e[i, j] ** 2 + e[j, i] ** 2)
+    return W
+
+
+def material_constants(mesh, mat) -> tuple:
+    """fem.Constants of one material (so a material change does not recompile the forms)."""
+    import math
+
+    import numpy as np
+    from dolfinx import default_scalar_type, fem
+
+    def c(x):
+        return fem.Constant(mesh, np.array(x, dtype=default_scalar_type))  # a C-ordered copy
+
+    if mat.orthotropic:
+        C = mat.stiffness
+        return (c(C[:3, :3]), c([C[5, 5], C[4, 4], C[3, 3]]),
+                c([math.cos(mat.angle), math.sin(mat.angle)]))
+    return tuple(c(x) for x in mat.lame)
+
+
+def energy(model: str, E, constants):
+    if model == "orthotropic":
+        return orthotropic_svk(E, *constants)
+    return ENERGIES[model](E, *constants)

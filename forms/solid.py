@@ -1,4 +1,4 @@
-r"""UFL forms of the periodic bending probe on a volumetric cell (tets, any Lagrange degree).
+r"""UFL forms of the periodic bending probe on a volumetric cell (tets or wedges, any degree).
 
 Unknown: the displacement u of the rest cell X (mid-surface z = 0), and through the periodic
 constraints a symmetric macro stretch.  First displace, then map: w = X + u is bent onto a
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import ufl
 
-from .materials import ENERGIES
+from .materials import energy, material_constants
 
 QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", "p12", "dW_dk",
               "c11", "c22", "c12")
@@ -40,7 +40,7 @@ class SolidForms:
     u: object
     k: object           # fem.Constant: curvature magnitude (1/m)
     cs: object          # fem.Constant: (cos theta, sin theta)
-    lame: dict          # material index -> (lambda, mu) fem.Constants
+    lame: dict          # material index -> its fem.Constants ((lambda, mu), or (C, G, cs))
     energy: object      # compiled forms
     residual: object
     jacobian: object
@@ -84,9 +84,9 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
     used = sorted({int(t) for t in cell_mesh.cell_tags.values})
     for tag in used:
         mat = materials[cell_mesh.material_names[tag - 1]]
-        lam, mu = (fem.Constant(mesh, default_scalar_type(x)) for x in mat.lame)
-        lame[tag - 1] = (lam, mu)
-        W = ENERGIES[mat.model](E, lam, mu)
+        consts = material_constants(mesh, mat)
+        lame[tag - 1] = consts
+        W = energy(mat.model, E, consts)
         densities.append((tag, W))
         S = ufl.diff(W, E)
         P = ufl.diff(W, H)  # = dW/dF

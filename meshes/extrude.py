@@ -6,6 +6,10 @@ index), so neighbouring prisms, and prisms on opposite periodic sides, split the
 the same way: the 3D mesh is conforming and periodic by construction.  Layers below the
 mid-plane use the mirrored split, so a mid-plane-symmetric cell gets a mirror-symmetric mesh and
 m(-k) = -m(k) holds to solver precision.
+
+Prisms (wedges) need no split: a triangle times a layer, vertices in basix's order (the lower
+triangle, counter-clockwise, then the upper one).  They are conforming, periodic and
+mirror-symmetric as they stand.
 """
 from __future__ import annotations
 
@@ -39,3 +43,20 @@ def extrude_tets(points2d, tris, order_key, z_levels):
         tets.append(np.stack([a + lo, b + lo, b + hi, c + hi], axis=1))
         tets.append(np.stack([a + lo, a + hi, b + hi, c + hi], axis=1))
     return pts, np.concatenate(tets)
+
+
+def extrude_prisms(points2d, tris, z_levels):
+    """Wedges (6 vertex indices, layer by layer) and 3D points of a triangle mesh extruded
+    through z_levels."""
+    n2 = len(points2d)
+    pts = np.empty((n2 * len(z_levels), 3))
+    for k, z in enumerate(z_levels):
+        pts[k * n2:(k + 1) * n2, :2] = points2d
+        pts[k * n2:(k + 1) * n2, 2] = z
+    tris = np.array(tris, copy=True)
+    p = points2d[tris]
+    cw = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+          - (p[:, 2, 0] - p[:, 0, 0]) * (p[:, 1, 1] - p[:, 0, 1])) < 0
+    tris[cw] = tris[cw][:, [0, 2, 1]]
+    return pts, np.concatenate([np.hstack([tris + k * n2, tris + (k + 1) * n2])
+                                for k in range(len(z_levels) - 1)])

@@ -15,6 +15,8 @@ import pytest
 from fenics_hom.config import parse
 from fenics_hom.probe import Probe
 
+from .clt import probe_stiffness
+
 PLIES = [(4e-4, 1.0e7, 0.3), (6e-4, 1.0e6, 0.3)]   # bottom stiff, top soft: B != 0
 
 
@@ -32,19 +34,6 @@ def clt(plies):
     return A, B, D
 
 
-def stiffness_from_probe(probe, k=0.5):
-    """Full 3x3 D from moments at three directions (least squares)."""
-    rows, rhs = [], []
-    for theta in (0.0, math.pi / 2, math.pi / 4):
-        r = probe.bend(k, theta)
-        kap = np.array(r.curvature)
-        for i in range(3):
-            rows.append(np.kron(np.eye(3)[i], kap))
-            rhs.append(r.moment[i])
-    Dv, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
-    return Dv.reshape(3, 3)
-
-
 @pytest.fixture(scope="module")
 def config():
     d = {"cell": {"type": "layered", "size": [0.004, 0.004],
@@ -60,13 +49,13 @@ def test_unsymmetric_laminate_free_macro_gives_reduced_stiffness(config):
     A, B, D = clt(PLIES)
     Dstar = D - B @ np.linalg.solve(A, B)
     assert np.abs(D - Dstar).max() > 0.05 * np.abs(D).max()   # the relaxation matters here
-    Dp = stiffness_from_probe(Probe(config))
+    Dp = probe_stiffness(Probe(config))
     assert np.allclose(Dp, Dstar, rtol=0, atol=1e-2 * np.abs(Dstar).max())
 
 
 def test_unsymmetric_laminate_fixed_macro_gives_D(config):
     _, _, D = clt(PLIES)
-    Dp = stiffness_from_probe(Probe(config, fix_macro=True))
+    Dp = probe_stiffness(Probe(config, fix_macro=True))
     assert np.allclose(Dp, D, rtol=0, atol=1e-2 * np.abs(D).max())
 
 
