@@ -2,12 +2,16 @@
 """What accuracy costs in time, for the probe: mesh size, element order, quadrature degree.
 
 Plate: error in D and in nu against the closed form (D = E h^3 / (12 (1 - nu^2))) at small
-curvature.  Structured sheet: error in psi and |m| at k = 100 1/m against a refined tet10 run.
-Times are measured in this process: setup (meshing, forms, matrices; JIT cache warm) and solve.
+curvature, tets and wedges.  Structured sheet: error in psi and |m| at k = 100 1/m against a
+refined tet10 run.  Sandwich (the paper's, cells/sandwich.toml): error in the full 3x3 bending
+stiffness against classical laminate theory's D* = D - B A^-1 B.  Times are measured in this
+process: setup (meshing, forms, matrices; JIT cache warm) and solve.
 
-    docker/run python3 benchmarks/accuracy_vs_time.py [--quick]
+    docker/run python3 benchmarks/accuracy_vs_time.py [--quick] [--sections plate,sandwich]
 
-writes benchmarks/results/accuracy_vs_time.{md,json,png}.
+writes benchmarks/results/accuracy_vs_time.{md,json,png}; rows of sections not run are kept
+from the previous JSON.
+
 """
 from __future__ import annotations
 
@@ -59,7 +63,8 @@ def plate_rows(quick):
     D = E * h**3 / (12 * (1 - nu**2))
     rows = []
     sizes = (0.002, 0.001) if quick else (0.002, 0.001, 0.0005)
-    for element, qds in (("tet4", (1, 2)), ("tet10", (1, 2, 4))):
+    for element, qds in (("tet4", (1, 2)), ("tet10", (1, 2, 4)), ("prism6", (2,)),
+                         ("prism18", (2, 4))):
         for size in sizes:
             for layers in (2, 4):
                 for qd in qds:
@@ -109,6 +114,35 @@ def structured_rows(quick):
                   "psi": ref.energy_density, "moment": ref.moment, "solve_s": rt}
 
 
+def sandwich_rows(quick):
+    import dataclasses
+
+    from fenics_hom.laminate import bending_stiffness, probe_stiffness
+
+    base = load(Path(__file__).parents[1] / "cells" / "sandwich.toml")
+    Dstar = bending_stiffness(base)
+    rows = []
+    variants = [("prism18", s, l, q) for s in (0.002, 0.001, 0.0005) for l in (1, 2, 3)
+                for q in (2, 4)] + [("prism6", s, l, 2) for s in (0.001, 0.0005) for l in (2, 4)]
+    variants += [("tet10", s, l, 2) for s in (0.001, 0.0005) for l in (1, 2)]
+    if quick:
+        variants = variants[::4]
+    for element, size, per_ply, qd in variants:
+        cfg = base.with_updates(mesh=dataclasses.replace(
+            base.mesh, element=element, size=size, layers_per_ply=per_ply, quadrature_degree=qd))
+        t0 = time.perf_counter()
+        p = Probe(cfg)
+        setup = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        Dp = probe_stiffness(p)
+        rows.append({"cell": "sandwich", "element": element, "size_mm": size * 1e3,
+                     "layers": per_ply, "quadrature_degree": qd, "dofs": int(p.pro.P.shape[0]),
+                     "err_Dstar": float(np.abs(Dp - Dstar).max() / np.abs(Dstar).max()),
+                     "setup_s": setup, "solve_s": time.perf_counter() - t1})
+        print(rows[-1], file=sys.stderr, flush=True)
+    return rows
+
+
 def table(rows, cell, *errors):
     """Markdown rows of one cell's results; errors: (key, column title) pairs."""
     head = ["element", "size (mm)", "layers", "quadrature", "dofs"] + [t for _, t in errors] + [
@@ -129,11 +163,13 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig, ax = plt.subplots(1, 4, figsize=(20, 4.5))
     for a, (cell, key, lab) in zip(ax, (("plate", "err_D", "plate: rel. error in D"),
                                         ("plate", "err_nu", "plate: rel. error in nu"),
-                                        ("structured", "err_m", "structured: rel. error in m"))):
-        for element, marker in (("tet4", "s"), ("tet10", "o")):
+                                        ("structured", "err_m", "structured: rel. error in m"),
+                                        ("sandwich", "err_Dstar", "sandwich: rel. error in D*"))):
+        for element, marker in (("tet4", "s"), ("tet10", "o"), ("prism6", "v"),
+                                ("prism18", "^")):
             for qd, col in zip((1, 2, 4), ("C0", "C1", "C2")):
                 sel = [r for r in rows if r["cell"] == cell and r["element"] == element
                        and r["quadrature_degree"] == qd]
@@ -151,15 +187,32 @@ def plot(rows, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--sections", default="plate,structured,sandwich",
+                    help="comma-separated subset to rerun; the others keep their stored rows")
     args = ap.parse_args(argv)
     OUT.mkdir(exist_ok=True)
-    rows = plate_rows(args.quick)
-    srows, ref = structured_rows(args.quick)
-    rows += srows
-    info = {"machine": machine(), "structured_reference": ref, "rows": rows}
+    sections = set(args.sections.split(","))
+    old = OUT / "accuracy_vs_time.json"
+    info = json.loads(old.read_text()) if old.exists() else {"rows": []}
+    rows = [r for r in info["rows"] if r["cell"] not in sections]
+    machines = info.get("machines") or {c: info["machine"] for c in ("plate", "structured")
+                                        if "machine" in info}
+    if "plate" in sections:
+        rows += plate_rows(args.quick)
+    if "structured" in sections:
+        srows, info["structured_reference"] = structured_rows(args.quick)
+        rows += srows
+    if "sandwich" in sections:
+        rows += sandwich_rows(args.quick)
+    for sec in sections:
+        machines[sec] = machine()
+    info.update({"machines": machines, "rows": rows})
+    info.pop("machine", None)
+    ref = info["structured_reference"]
     (OUT / "accuracy_vs_time.json").write_text(json.dumps(info, indent=1))
     plot(rows, OUT / "accuracy_vs_time.png")
-    md = [f"# Probe accuracy vs time\n\nMachine: {info['machine']}\n",
+    md = ["# Probe accuracy vs time\n", "Machines (per section): " + "; ".join(
+        f"{k}: {v}" for k, v in sorted(machines.items())) + "\n",
           "Plate (E = 1 MPa, nu = 0.3, h = 1 mm, 4 x 4 mm cell, k = 1 1/m): errors against "
           "D = E h^3/(12(1 - nu^2)) and nu.\n"]
     md += table(rows, "plate", ("err_D", "err D"), ("err_nu", "err nu"))
@@ -167,6 +220,10 @@ def main(argv=None):
            f"errors against tet10, {ref['size_mm']:g} mm, {ref['layers']} layers, quadrature 4 "
            f"({ref['dofs']} dofs, {ref['solve_s']:.1f} s).", ""]
     md += table(rows, "structured", ("err_psi", "err psi"), ("err_m", "err m"))
+    md += ["", "Sandwich (cells/sandwich.toml: +-pi/4 orthotropic faces, soft core; 'layers' = "
+           "element layers per ply): max |D_probe - D*| / max |D*| from three small-curvature "
+           "probes (k = 0.5 1/m), against classical laminate theory.", ""]
+    md += table(rows, "sandwich", ("err_Dstar", "err D*"))
     md += ["", "![accuracy vs time](accuracy_vs_time.png)", ""]
     (OUT / "accuracy_vs_time.md").write_text("\n".join(md))
     return 0

@@ -6,7 +6,7 @@ Every value is SI (m, Pa, rad). Errors name the file, the field and the valid ra
 Schema (keys not listed here are refused)::
 
     [cell]
-    type = "plate" | "structured" | "layered"
+    type = "plate" | "structured" | "layered" | "shell"
     size = [Lx, Ly]            # plate: periodic lengths (m); or lattice = [[t1x, t1y], [t2x, t2y]]
     thickness = 0.001          # plate: m
     base = "name"              # material where no region applies (default: [material])
@@ -19,6 +19,10 @@ Schema (keys not listed here are refused)::
     area = 1.0e-4              # m^2, area of the periodic parallelogram
     wall_width = 0.001         # m
     height = 0.004             # m (the sheet's thickness)
+
+    # shell: as plate (size or lattice, thickness, base, regions), meshed with [mesh]
+    # element = "kirchhoff" (Kirchhoff-Love shell, forms/shell.py); isotropic
+    # saint-venant-kirchhoff materials (plane stress)
 
     # layered only: plies bottom to top (thickness m, material name); size or lattice as plate
     [[cell.layers]]
@@ -39,6 +43,8 @@ Schema (keys not listed here are refused)::
 
     [mesh]
     element = "tet10" | "tet4" | "prism18" | "prism6"   # P2/P1 tets, P2/P1 wedges
+              | "kirchhoff"        # shell cells: P2 triangles, C0 interior penalty
+    penalty = 10.0             # kirchhoff: interior-penalty factor alpha (> 0)
     size = 0.0005              # largest in-plane edge length, m (gmsh MeshSizeMax; features
                                # and gmsh's boundary sizing may refine further: see the
                                # mesh statistics, mean_edge_2d)
@@ -69,9 +75,9 @@ class ConfigError(ValueError):
 
 
 MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic")
-CELL_TYPES = ("plate", "structured", "layered")
+CELL_TYPES = ("plate", "structured", "layered", "shell")
 ELEMENTS = {"tet10": ("tetrahedron", 2), "tet4": ("tetrahedron", 1),
-            "prism18": ("prism", 2), "prism6": ("prism", 1)}
+            "prism18": ("prism", 2), "prism6": ("prism", 1), "kirchhoff": ("triangle", 2)}
 
 
 @dataclass(frozen=True)
@@ -171,6 +177,7 @@ class Mesh:
     layers: int = 0          # 0: derived from size
     quadrature_degree: int = 2
     layers_per_ply: int = 2  # layered cells
+    penalty: float = 10.0    # kirchhoff shells: interior-penalty factor
 
     @property
     def degree(self) -> int:
@@ -322,9 +329,9 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
 
     ctype = ctx.choice("cell", c, "type", CELL_TYPES)
     common = {"type", "base"}
-    if ctype in ("plate", "layered"):
-        allowed = {"size", "lattice", "thickness", "regions"} if ctype == "plate" else \
-            {"size", "lattice", "layers"}
+    if ctype in ("plate", "layered", "shell"):
+        allowed = {"size", "lattice", "layers"} if ctype == "layered" else \
+            {"size", "lattice", "thickness", "regions"}
         ctx.keys("cell", c, common | allowed)
         if ("size" in c) == ("lattice" in c):
             raise ConfigError(f"{source}: [cell] give exactly one of size = [Lx, Ly] or lattice")
@@ -339,7 +346,7 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
                 ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
             lattice = (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
         extra = {}
-        if ctype == "plate":
+        if ctype != "layered":
             thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
         else:
             plies = []
@@ -396,8 +403,18 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
 
     m = data.get("mesh", {})
-    ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply"})
-    element = ctx.choice("mesh", m, "element", tuple(ELEMENTS), "tet10")
+    ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply",
+                         "penalty"})
+    element = ctx.choice("mesh", m, "element", tuple(ELEMENTS),
+                         "kirchhoff" if ctype == "shell" else "tet10")
+    if (ctype == "shell") != (element == "kirchhoff"):
+        ctx.fail("mesh", "element", element, 'shell cells need element = "kirchhoff", and '
+                 '"kirchhoff" needs [cell] type = "shell"')
+    if ctype == "shell":
+        for name, mat in materials.items():
+            if mat.model != "saint-venant-kirchhoff":
+                ctx.fail(f"materials.{name}", "model", mat.model, 'shell cells support '
+                         '"saint-venant-kirchhoff" (isotropic, plane stress) only')
     size = ctx.number("mesh", m, "size", 5.0e-4, lo=0.0)
     if size > math.sqrt(cell.area):
         ctx.fail("mesh", "size", size, f"must be <= the cell's size {math.sqrt(cell.area):g} m")
@@ -412,7 +429,8 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     lpp = m.get("layers_per_ply", 2)
     if isinstance(lpp, bool) or not isinstance(lpp, int) or lpp < 1:
         ctx.fail("mesh", "layers_per_ply", lpp, "must be an integer >= 1")
-    mesh = Mesh(element, size, layers, qd, lpp)
+    penalty = ctx.number("mesh", m, "penalty", 10.0, lo=0.0)
+    mesh = Mesh(element, size, layers, qd, lpp, penalty)
 
     s = data.get("solver", {})
     ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})

@@ -21,6 +21,8 @@ class CellMesh:
     thickness: float
     area: float                     # in-plane area of the periodic parallelogram (m^2)
     stats: dict
+    facet_tags: object = None       # shells: interior facets carrying bending terms (tag 1)
+    cell_material: object = None    # shells: material index of every local cell, ghosts too
 
 
 def _pieces(config: CellConfig):
@@ -72,6 +74,8 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
     from .meshes.planar import mesh_pieces
 
     comm = MPI.COMM_SELF if comm is None else comm
+    if config.cell.type == "shell":
+        return build_shell_mesh(config, comm, verbose=verbose)
     cell, msh = config.cell, config.mesh
     lattice = np.array(cell.lattice, float)
     pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
@@ -106,11 +110,84 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
     tags = dolfinx.mesh.meshtags(mesh, tdim, cells, (tet_mat[orig[:n_local]] + 1).astype(np.int32))
 
     stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)), "layers": int(layers),
-             "cells_3d": int(len(tets)), "cell_shape": shape, "vertices": int(len(pts3)),
+             "cells": int(len(tets)), "cell_shape": shape, "vertices": int(len(pts3)),
              "solid_fraction": float(_area(pts2, tris) / cell.area),
              "mean_edge_2d": float(np.mean(np.linalg.norm(
                  pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
     return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area, stats)
+
+
+def with_ghost_layer(pts2, tris, lattice, tol):
+    """Append copies of the cells along the near sides (a_i = 0), shifted by t_i, so that every
+    far-side facet (a_i = 1) becomes interior: bending terms then couple across the seam
+    exactly as inside.  Returns points, triangles and, per triangle, the original triangle it
+    copies (itself for the cell's own)."""
+    from scipy.spatial import cKDTree
+
+    from .meshes.lattice import lattice_coordinates
+
+    a = lattice_coordinates(pts2, lattice)
+    atol = tol / np.linalg.norm(lattice, axis=1)
+    pts, new_tris, sources = list(pts2), [], [np.arange(len(tris))]
+    for i in (0, 1):
+        on_side = np.abs(a[:, i]) <= atol[i]
+        sel = tris[on_side[tris].sum(axis=1) >= 2]
+        # ghosts of the two sides meet only at the corner t1 + t2, an original vertex, so
+        # matching against the points so far (one tree per side) finds every duplicate
+        tree = cKDTree(np.asarray(pts))
+        vmap = {}
+        for v in np.unique(sel):
+            q = pts2[v] + lattice[i]
+            d, j = tree.query(q)
+            if d <= tol:
+                vmap[v] = int(j)
+            else:
+                vmap[v] = len(pts)
+                pts.append(q)
+        new_tris.append(np.array([[vmap[v] for v in t] for t in sel], int).reshape(-1, 3))
+        sources.append(np.flatnonzero(on_side[tris].sum(axis=1) >= 2))
+    return np.asarray(pts), np.concatenate([tris] + new_tris), np.concatenate(sources)
+
+
+def build_shell_mesh(config: CellConfig, comm, *, verbose: bool = False) -> CellMesh:
+    """Flat periodic triangle mesh of a shell cell plus one ghost layer beyond the far sides.
+    Cell tags: material index + 1, ghosts 0 (excluded from every cell integral)."""
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+
+    from .meshes.planar import mesh_pieces
+
+    cell, msh = config.cell, config.mesh
+    lattice = np.array(cell.lattice, float)
+    pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
+    tol = 1e-6 * math.sqrt(cell.area)
+    master_of(pts2, lattice, tol)            # refuses a non-periodic mesh with a clear message
+    pts, all_tris, source = with_ghost_layer(pts2, tris, lattice, tol)
+    ghost = np.arange(len(all_tris)) >= len(tris)
+    tags_all = np.where(ghost, 0, mats[source] + 1).astype(np.int32)
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "triangle", 1, shape=(2,)))
+    mesh = dolfinx.mesh.create_mesh(comm, all_tris.astype(np.int64), pts, domain)
+    orig = mesh.topology.original_cell_index
+    n_local = mesh.topology.index_map(2).size_local
+    cells = np.arange(n_local, dtype=np.int32)
+    cell_vals = tags_all[orig[:n_local]]
+    ctags = dolfinx.mesh.meshtags(mesh, 2, cells, cell_vals)
+    mesh.topology.create_connectivity(1, 2)
+    f2c = mesh.topology.connectivity(1, 2)
+    nf = mesh.topology.index_map(1).size_local
+    marked = [f for f in range(nf) if len(f2c.links(f)) == 2
+              and (cell_vals[f2c.links(f)] > 0).any()]
+    ftags = dolfinx.mesh.meshtags(mesh, 1, np.array(marked, np.int32),
+                                  np.ones(len(marked), np.int32))
+    stats = {"triangles_2d": int(len(tris)), "ghost_triangles": int(ghost.sum()),
+             "nodes_2d": int(len(pts2)), "cells": int(len(tris)), "cell_shape": "triangle",
+             "bending_facets": len(marked),
+             "solid_fraction": float(_area(pts2, tris) / cell.area),
+             "mean_edge_2d": float(np.mean(np.linalg.norm(
+                 pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
+    return CellMesh(mesh, ctags, tuple(config.materials), lattice, cell.thickness, cell.area,
+                    stats, ftags, mats[source][orig[:n_local]])
 
 
 def ply_levels(plies, per_ply: int, names: list[str]):

@@ -49,11 +49,13 @@ def pin_node(coords: np.ndarray, master: np.ndarray, lattice: np.ndarray) -> int
     return int(cand[np.argmin(d)])
 
 
-def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float) -> Prolongation:
+def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float, *,
+                       wrap: bool = False) -> Prolongation:
+    """wrap: nodes beyond the far sides (a shell cell's ghost layer) map to interior masters."""
     coords = np.asarray(coords, float)
     lattice = np.asarray(lattice, float)
     n = len(coords)
-    master, shift = master_of(coords, lattice, tol)
+    master, shift = master_of(coords, lattice, tol, wrap=wrap)
     pinned = pin_node(coords, master, lattice)
     is_master = master == np.arange(n)
     is_master_free = is_master.copy()

@@ -57,7 +57,7 @@ class Probe:
                  comm=None):
         from dolfinx.fem.petsc import create_matrix, create_vector
 
-        from .forms import solid
+        from .forms import shell, solid
         from .meshing import build_cell_mesh
         from .periodic import build_prolongation
 
@@ -65,11 +65,17 @@ class Probe:
         self.config = config
         self.verbose = verbose or config.solver.verbose
         self.cell = build_cell_mesh(config, comm)
-        self.forms = solid.build(self.cell, config.materials, config.mesh.degree,
-                                 config.mesh.quadrature_degree)
+        is_shell = config.cell.type == "shell"
+        if is_shell:
+            self.forms = shell.build(self.cell, config.materials, config.mesh.degree,
+                                     config.mesh.quadrature_degree, config.mesh.penalty)
+        else:
+            self.forms = solid.build(self.cell, config.materials, config.mesh.degree,
+                                     config.mesh.quadrature_degree)
         V = self.forms.V
         coords = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local]
-        self.pro = build_prolongation(coords, self.cell.lattice, 1e-6 * math.sqrt(self.cell.area))
+        self.pro = build_prolongation(coords, self.cell.lattice, 1e-6 * math.sqrt(self.cell.area),
+                                      wrap=is_shell)
         self.free_macro = not fix_macro
         self.Pf = self.pro.petsc(self.free_macro)
         self.nr = self.pro.n_reduced

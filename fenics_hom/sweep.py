@@ -196,7 +196,8 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
     if rank == 0:
         log(f"{plan.mode} sweep of {config.source}: {plan.n_samples} samples in "
             f"{len(plan.rays)} rays over {size} rank(s); {len(done)} already done; "
-            f"{probe.cell.stats['cells_3d']} {probe.cell.stats['cell_shape']} cells, {meta['dofs']} dofs")
+            f"{probe.cell.stats['cells']} {probe.cell.stats['cell_shape']} cells, "
+            f"{meta['dofs']} dofs")
 
     writer_factory = None
     if xdmf_dir:

@@ -49,6 +49,7 @@ class SolidForms:
     dx: object
     E: object = None    # the Green strain (ufl.variable)
     densities: tuple = ()  # (tag, W) per material
+    stress_terms: tuple = ()   # (measure, 3x3 stress) for output, when not from densities
 
 
 def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:
@@ -105,5 +106,8 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
 
 
 def stress_form(forms: SolidForms, q):
-    """int S : q dx, for cell averages of the second Piola-Kirchhoff stress (output only)."""
+    """int S : q dx, for cell averages of the second Piola-Kirchhoff stress (output only;
+    shells: the membrane stress resultant h C:eps)."""
+    if forms.stress_terms:
+        return sum(ufl.inner(S, q) * meas for meas, S in forms.stress_terms)
     return sum(ufl.inner(ufl.diff(W, forms.E), q) * forms.dx(tag) for tag, W in forms.densities)

@@ -3,7 +3,8 @@
 A point whose lattice coordinate a_i (X = a_1 t1 + a_2 t2) is 1 lies on a *slave* side: it is
 the image of the point at X - t_i.  Reducing every coordinate that equals 1 maps edges and
 corners of a doubly periodic cell to their master in one step, so chains (corner -> edge ->
-corner) need no special handling.
+corner) need no special handling.  With ``wrap`` (shell cells, whose ghost layer lies up to one
+cell beyond the far sides) the shift is floor(a), so ghost points map to interior masters too.
 """
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ def lattice_coordinates(xy: np.ndarray, lattice: np.ndarray) -> np.ndarray:
     return np.linalg.solve(np.asarray(lattice, float).T, np.asarray(xy, float).T).T
 
 
-def master_of(points: np.ndarray, lattice, tol: float) -> tuple[np.ndarray, np.ndarray]:
+def master_of(points: np.ndarray, lattice, tol: float, *, wrap: bool = False
+              ) -> tuple[np.ndarray, np.ndarray]:
     """For points (n, 2 or 3) return (master index, lattice shift k) with
     points[i, :2] = points[master[i], :2] + k[i] @ lattice and equal further coordinates.
     Raises PeriodicityError if a slave has no partner within tol."""
@@ -29,9 +31,12 @@ def master_of(points: np.ndarray, lattice, tol: float) -> tuple[np.ndarray, np.n
     a = lattice_coordinates(points[:, :2], lattice)
     scale = np.linalg.norm(lattice, axis=1)
     atol = tol / scale
-    if np.any(a < -atol) or np.any(a > 1 + atol):
+    if np.any(a < -atol) or np.any(a > (2 if wrap else 1) + atol):
         raise PeriodicityError("mesh has points outside the periodic parallelogram")
-    shift = (np.abs(a - 1.0) <= atol).astype(int)
+    if wrap:
+        shift = np.floor(a + atol).astype(int)
+    else:
+        shift = (np.abs(a - 1.0) <= atol).astype(int)
     target = points.copy()
     target[:, :2] -= shift @ lattice
     tree = cKDTree(points)

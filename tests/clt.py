@@ -52,15 +52,3 @@ def laminate(plies):
 def reduced(A, B, D):
     return D - B @ np.linalg.solve(A, B)
 
-
-def probe_stiffness(probe, k=0.5):
-    """Full 3x3 D from a probe's moments at three curvature directions (least squares)."""
-    rows, rhs = [], []
-    for theta in (0.0, math.pi / 2, math.pi / 4):
-        r = probe.bend(k, theta)
-        kap = np.array(r.curvature)
-        for i in range(3):
-            rows.append(np.kron(np.eye(3)[i], kap))
-            rhs.append(r.moment[i])
-    Dv, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
-    return Dv.reshape(3, 3)

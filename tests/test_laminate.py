@@ -15,7 +15,7 @@ import pytest
 from fenics_hom.config import parse
 from fenics_hom.probe import Probe
 
-from .clt import probe_stiffness
+from fenics_hom.laminate import probe_stiffness
 
 PLIES = [(4e-4, 1.0e7, 0.3), (6e-4, 1.0e6, 0.3)]   # bottom stiff, top soft: B != 0
 

@@ -15,7 +15,9 @@ import pytest
 from fenics_hom.config import ConfigError, parse
 from fenics_hom.probe import Probe
 
-from .clt import laminate, probe_stiffness, q_material, q_rotated, reduced
+from fenics_hom.laminate import bending_stiffness, probe_stiffness
+
+from .clt import laminate, q_material, q_rotated, reduced
 
 # the paper's sandwich: 4 E1 = E2 = 4 E3, nu = 0.25, core 4 E = E3, nu = 0.45
 FACE = dict(youngs_moduli=[2.0e6, 8.0e6, 2.0e6], poisson_ratios=[0.25, 0.25, 0.25])
@@ -175,3 +177,15 @@ def test_orthotropic_schema_errors():
         parse({**base, "material": ortho(0.0, youngs_modulus=1e6)}, "ply.toml")
     with pytest.raises(ConfigError, match=r"\[mesh\] element"):
         parse({**base, "material": CORE, "mesh": {"element": "prism15"}}, "ply.toml")
+
+
+@pytest.mark.parametrize("name", list(LAYUPS))
+def test_package_clt_estimate_matches_independent_clt(name):
+    """fenics_hom.laminate (static condensation + tensor rotation) against the tests' CLT
+    (compliance inversion + unit-strain rotation): two routes to the same D and D*."""
+    layers, mats = LAYUPS[name]
+    cfg = layered(layers, mats)
+    A, B, D = clt_of(layers, mats)
+    assert np.allclose(bending_stiffness(cfg, free_macro=False), D, rtol=1e-10, atol=0)
+    assert np.allclose(bending_stiffness(cfg), reduced(A, B, D), rtol=1e-10,
+                       atol=1e-12 * np.abs(D).max())

@@ -1,0 +1,47 @@
+"""One material, end to end: sweep -> ParaView files of a few bent cells -> neural energy ->
+validation report.  Each stage is a fenics-hom command run as a subprocess (the sweep under
+mpirun), so every stage is resumable and can be rerun by hand from the printed command lines."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+
+def sh(*cmd):
+    print("+", " ".join(map(str, cmd)), file=sys.stderr, flush=True)
+    subprocess.run([str(c) for c in cmd], check=True)
+
+
+def add_args(p, cell: str, out: str):
+    p.add_argument("--cell", default=cell)
+    p.add_argument("--out", default=out)
+    p.add_argument("--ranks", type=int, default=os.cpu_count() or 1, help="MPI ranks of the sweep")
+    p.add_argument("--max-curvature", type=float, default=150.0, help="sweep range, 1/m")
+    p.add_argument("--quick", action="store_true", help="a small sweep and short training "
+                   "(smoke run, minutes)")
+
+
+def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398))) -> int:
+    """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    exe = [sys.executable, "-m", "fenics_hom"]
+    data = out / "bending.h5"
+    sweep = ["sweep", args.cell, "--out", data, "--max-curvature", args.max_curvature]
+    train = ["train", data, "--out", out / "model"]
+    if args.quick:
+        sweep += ["--angles", "4"]
+        train += ["--epochs", "150", "--epochs-fine", "50"]
+    mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
+    sh(*mpi, *exe, *sweep)
+    for frac, theta in xdmf_loads:
+        k = frac * args.max_curvature
+        sh(*exe, "probe", args.cell, "--curvature", k, "--angle", theta,
+           "--xdmf", out / "paraview" / f"k{k:+.0f}_theta{theta:.2f}")
+    sh(*exe, *train)
+    sh(*exe, "report", out / "model", data, "--out", out / "report")
+    print(f"done: dataset {data}, ParaView files {out / 'paraview'}, model {out / 'model'}, "
+          f"report {out / 'report' / 'report.md'}", file=sys.stderr)
+    return 0

@@ -1,0 +1,158 @@
+r"""Kirchhoff-Love shell cells (P2 + C0 interior penalty, ghost layer at the seam) against
+closed forms.
+
+Homogeneous plate: m = D [[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu)/2]] kappa, D = E h^3/(12(1-nu^2)).
+
+Striped plate, stripes parallel to y (material a on a fraction f of the width, b elsewhere),
+thin-plate theory.  In a periodic cell the curvature fluctuation depends on x alone and
+equilibrium (m_ab,ab = 0 with x-dependence only: m11'' = 0, periodic) makes m11 uniform, while
+compatibility makes kappa22 and kappa12 uniform.  With m11 = D (kappa11 + nu kappa22) = M:
+kappa11 = M / D - nu kappa22, and averaging, <kappa11> = M <1/D> - <nu> kappa22, so
+
+    M = (<kappa11> + <nu> kappa22) / <1/D>,
+    <m22> = <D (nu kappa11 + kappa22)> = M <nu> + kappa22 <D (1 - nu^2)>,
+    <m12> = <D (1 - nu)> kappa12,
+
+i.e. D11 = 1/<1/D> (series), D12 = <nu>/<1/D>, D22 = <nu>^2/<1/D> + <D (1 - nu^2)> (parallel for
+nu = 0), D66 = <D (1 - nu)/2> (parallel), D16 = D26 = 0; <.> the area average over the stripes.
+The exact solution is piecewise quadratic with kinks on the stripe boundaries, which the mesh
+resolves, so P2 reproduces it up to the penalty's consistency.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from fenics_hom.config import ConfigError, parse
+from fenics_hom.laminate import probe_stiffness
+from fenics_hom.probe import Probe
+
+L, H = 0.01, 5e-4
+
+
+def svk(E, nu):
+    return {"model": "saint-venant-kirchhoff", "youngs_modulus": E, "poisson_ratio": nu}
+
+
+def shell(regions=(), materials=None, size=0.002, **mesh):
+    materials = materials or {"soft": svk(1e6, 0.3)}
+    return parse({"cell": {"type": "shell", "size": [L, L], "thickness": H, "base": "soft",
+                           "regions": [{"material": m, "polygon": p} for m, p in regions]},
+                  "materials": materials, "mesh": {"element": "kirchhoff", "size": size, **mesh}},
+                 "shell.toml")
+
+
+def plate_D(E, nu):
+    return E * H**3 / (12 * (1 - nu**2)) * np.array([[1, nu, 0], [nu, 1, 0],
+                                                      [0, 0, (1 - nu) / 2]])
+
+
+def close(A, B, tol):
+    return np.abs(A - B).max() <= tol * np.abs(B).max()
+
+
+def test_homogeneous_plate_matches_closed_form():
+    probe = Probe(shell())
+    assert close(probe_stiffness(probe), plate_D(1e6, 0.3), 1e-5)
+    r = probe.bend(1.0, 0.3)
+    assert abs(r.energy_density - 0.5 * np.dot(r.curvature, r.moment)) < 1e-5 * r.energy_density
+
+
+def stripes_D(f, a, b):
+    (Ea, na), (Eb, nb) = a, b
+    Da, Db = (E * H**3 / (12 * (1 - n**2)) for E, n in (a, b))
+    avg = lambda xa, xb: f * xa + (1 - f) * xb     # noqa: E731
+    inv = avg(1 / Da, 1 / Db)
+    nu = avg(na, nb)
+    return np.array([[1 / inv, nu / inv, 0],
+                     [nu / inv, nu**2 / inv + avg(Da * (1 - na**2), Db * (1 - nb**2)), 0],
+                     [0, 0, avg(Da * (1 - na) / 2, Db * (1 - nb) / 2)]])
+
+
+@pytest.mark.parametrize("props", [((5e7, 0.0), (1e6, 0.0)),      # the issue's: ratio 50, nu 0
+                                   ((2e7, 0.3), (1e6, 0.1)),      # unequal nu: D12 from <nu>
+                                   ((1e10, 0.0), (1e6, 0.0))],    # hard case: ratio 1:10^4
+                         ids=["ratio50-nu0", "unequal-nu", "ratio1e4"])
+def test_striped_plate_matches_averaging(props):
+    f = 0.4
+    cfg = shell([("stiff", [[0, 0], [f * L, 0], [f * L, L], [0, L]])],
+                {"stiff": svk(*props[0]), "soft": svk(*props[1])}, size=0.001)
+    Dref = stripes_D(f, *props)
+    Dp = probe_stiffness(Probe(cfg))
+    assert np.isfinite(Dp).all()
+    assert close(Dp, Dref, 1e-2), (Dp, Dref)
+
+
+SQUARE = 0.4 * L
+
+
+def inclusion(shift):
+    """A stiff square inclusion, its centre moved by `shift` (a multiple of L/4): the seam cuts
+    it when shift != 0.  Pieces are wrapped into the cell."""
+    from shapely.geometry import box
+
+    c = 0.5 * L + shift
+    sq = box(c - SQUARE / 2, c - SQUARE / 2, c + SQUARE / 2, c + SQUARE / 2)
+    regions = []
+    for i in (-1, 0):
+        for j in (-1, 0):
+            piece = sq.intersection(box(0, 0, L, L).__class__(
+                [(-i * L, -j * L), ((1 - i) * L, -j * L), ((1 - i) * L, (1 - j) * L),
+                 (-i * L, (1 - j) * L)]))
+            if piece.area > 0:
+                xy = np.array(piece.exterior.coords)[:-1] + [i * L, j * L]
+                regions.append(("stiff", xy.tolist()))
+    return shell(regions, {"stiff": svk(2e7, 0.3), "soft": svk(1e6, 0.3)}, size=0.001)
+
+
+def test_seam_position_does_not_matter():
+    """The same pattern with the seam through the inclusion (ghost facets carry its bending
+    terms) and away from it give the same stiffness, to discretisation accuracy."""
+    D0 = probe_stiffness(Probe(inclusion(0.0)))
+    D1 = probe_stiffness(Probe(inclusion(0.5 * L)))
+    D2 = probe_stiffness(Probe(inclusion(0.25 * L)))
+    assert D0[0, 0] > 1.3 * plate_D(1e6, 0.3)[0, 0]        # the inclusion matters
+    assert close(D1, D0, 5e-3), (D1, D0)
+    assert close(D2, D0, 5e-3), (D2, D0)
+
+
+def test_refinement_converges():
+    """D11 of the inclusion cell under refinement (4x the triangles per step from 1 mm on):
+    successive differences shrink.  The rate is about 1.2 here (the curvature is singular at
+    the inclusion's corners); benchmarks/ has the full study."""
+    vals = []
+    for size in (0.001, 0.0005, 0.00025):
+        cfg = inclusion(0.0)
+        import dataclasses
+
+        cfg = cfg.with_updates(mesh=dataclasses.replace(cfg.mesh, size=size))
+        vals.append(Probe(cfg).bend(1.0, 0.0).moment[0])
+    d1, d2 = abs(vals[1] - vals[0]), abs(vals[2] - vals[1])
+    assert d2 < 0.6 * d1, vals
+    assert d2 < 5e-3 * abs(vals[2])
+
+
+def test_moment_matches_energy_derivative_and_large_curvature():
+    probe = Probe(inclusion(0.25 * L))
+    for k in (1.0, 150.0):            # small, and the sweep range's end
+        r = probe.bend(k, 0.7)
+        assert r.relative_residual < 1e-6 and np.isfinite(r.moment).all()
+        c, s = math.cos(0.7), math.sin(0.7)
+        m_along = r.moment[0] * c * c + r.moment[1] * s * s + 2 * r.moment[2] * c * s
+        tol = 1e-3 if k == 1.0 else 0.05    # Eq. 7 ignores the membrane work at large k
+        assert abs(m_along - r.dpsi_dk) < tol * abs(r.dpsi_dk), (k, m_along, r.dpsi_dk)
+
+
+def test_shell_schema_errors():
+    base = {"cell": {"type": "shell", "size": [L, L], "thickness": H},
+            "material": svk(1e6, 0.3)}
+    with pytest.raises(ConfigError, match=r'\[mesh\] element.*kirchhoff'):
+        parse({**base, "mesh": {"element": "tet10"}}, "shell.toml")
+    with pytest.raises(ConfigError, match=r"shell.toml: \[materials.default\] model"):
+        parse({**base, "material": {"model": "neo-hookean", "youngs_modulus": 1e6,
+                                    "poisson_ratio": 0.3}}, "shell.toml")
+    with pytest.raises(ConfigError, match=r"thickness"):
+        parse({**base, "cell": {**base["cell"], "thickness": -1e-3}}, "shell.toml")
+    with pytest.raises(ConfigError, match=r"sliver"):
+        Probe(shell([("stiff", [[0.003, 0], [0.003 + 1e-6, 0], [0.003 + 1e-6, L], [0.003, L]])],
+                    {"stiff": svk(5e7, 0.0), "soft": svk(1e6, 0.0)}))
