@@ -4,9 +4,18 @@ For a node i on a far side with master j and lattice offset D = X_i - X_j (in-pl
 
     u_i = u_j + H D  (in-plane),   u3_i = u3_j,    H = F - I = [[h0, h1], [h1, h2]],
 
-which is the first-displace-then-map periodicity with a symmetric macro F.  Rigid translations
-are removed by pinning the three components of one master node on the mid-surface (the radial
-shift is nearly degenerate with F along the bending direction, so it must be pinned too).
+which is the first-displace-then-map periodicity with a symmetric macro F.  In-plane rigid
+translations are removed by pinning one master node on the mid-surface.
+
+The normal component needs more than a pin: a uniform normal shift c of the cell moves it to
+the parallel cylinder of radius 1/k + c, whose curvature is lower, and together with a
+contraction of the macro F it lowers the energy without bound (c -> infinity).  A pinned node
+holds this back only by the local stiffness around it (a point constraint, weaker the finer
+the mesh: the cell then bends less than k, and F contracts).  The fluctuation's normal
+component therefore has zero mean instead, int u3 dV = 0: u = (I - s w^T) P z, with s the
+indicator of the u3 dofs and w their integration weights over the volume.  The reduced Hessian
+is then P^T K P plus a symmetric rank-2 term, solved through the factorization of P^T K P
+(with the pin, which keeps it regular) by the Woodbury identity (MeanFreeSolver).
 """
 from __future__ import annotations
 
@@ -83,3 +92,64 @@ def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float, *,
                       shape=(3 * n, nm + 3)).tocsr()
     P.sum_duplicates()
     return Prolongation(P, nm, master, shift, pinned, coords)
+
+
+class MeanFreeNormal:
+    """u3 with zero mean: full = P z - s (r . z), r = P^T w; gradient P^T b - r (s . b)."""
+
+    def __init__(self, weights: np.ndarray, P: sp.csr_matrix):
+        w = np.asarray(weights, float)
+        self.w = w / w[2::3].sum()
+        self.r = np.asarray(P.T @ self.w).ravel()
+
+    def prolong(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
+        u[2::3] -= float(self.r[: len(z)] @ z)
+        return u
+
+    def restrict(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return g - self.r[: len(g)] * b[2::3].sum()
+
+
+class MeanFreeSolver:
+    """Linear solves with K' = P'^T K P' = Kr - r a^T - a r^T + beta r r^T (a = Pf^T K s,
+    beta = s^T K s), by Woodbury on the sparse Kr's factorization; two extra back-substitutions
+    a factorization.  Same interface as solve.LUSolver for newton()."""
+
+    def __init__(self, linear, constraint: MeanFreeNormal, probe):
+        self.linear, self.c, self.probe = linear, constraint, probe
+        self.U = self.Y = self.Cinv = None
+
+    @property
+    def frozen(self):
+        return getattr(self.linear, "frozen", False)
+
+    @property
+    def has_factor(self):
+        return self.linear.has_factor and self.Y is not None
+
+    def __getattr__(self, name):          # counters etc. of the wrapped solver
+        return getattr(self.__dict__["linear"], name)
+
+    def _rank2(self):
+        K, Pf = self.probe.A, self.probe.Pf
+        s, Ks = K.createVecs()
+        s.set(0.0)
+        s.array[2::3] = 1.0
+        K.mult(s, Ks)
+        a = Pf.createVecRight()
+        Pf.multTranspose(Ks, a)
+        beta = float(Ks.array[2::3].sum())
+        r = self.c.r[: a.getSize()]
+        self.U = np.stack([r, a.array.copy()], axis=1)
+        # K' = Kr + U C U^T with C = [[beta, -1], [-1, 0]]
+        self.Cinv = np.array([[0.0, -1.0], [-1.0, -beta]])
+
+    def solve(self, A, b: np.ndarray) -> np.ndarray:
+        if A is not None:
+            self._rank2()
+            y = self.linear.solve(A, b)
+            self.Y = np.stack([self.linear.resolve(self.U[:, j]) for j in (0, 1)], axis=1)
+        else:
+            y = self.linear.solve(None, b)
+        S = self.Cinv + self.U.T @ self.Y
+        return y - self.Y @ np.linalg.solve(S, self.U.T @ y)

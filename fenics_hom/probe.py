@@ -59,7 +59,7 @@ class Probe:
 
         from .forms import shell, solid
         from .meshing import build_cell_mesh
-        from .periodic import build_prolongation
+        from .periodic import MeanFreeNormal, MeanFreeSolver, build_prolongation
 
         tic = time.perf_counter()
         self.config = config
@@ -85,9 +85,14 @@ class Probe:
         self.b = create_vector(self.forms.residual)
         self.br = self.Pf.createVecRight()
         self.Ar = None
-        self.linear = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
-                               reuse=config.solver.linear == "reuse",
-                               frozen=config.solver.linear == "frozen")
+        from dolfinx.fem import assemble_vector as _assemble
+
+        self.mean_free = MeanFreeNormal(_assemble(self.forms.u3_weights).array,
+                                        self.pro.P)
+        self.lu = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
+                           reuse=config.solver.linear == "reuse",
+                           frozen=config.solver.linear == "frozen")
+        self.linear = MeanFreeSolver(self.lu, self.mean_free, self)
         self.setup_time = time.perf_counter() - tic
         self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
         self._output_forms = None   # stress form for XDMF output, compiled on first use
@@ -95,7 +100,7 @@ class Probe:
     # ----------------------------------------------------------------- problem protocol
     def update(self, x: np.ndarray):
         self.z[: self.nfree] = x
-        self.forms.u.x.array[:] = self.pro.P @ self.z
+        self.forms.u.x.array[:] = self.mean_free.prolong(self.pro.P @ self.z, self.z)
         self.forms.u.x.scatter_forward()
 
     def energy(self) -> float:
@@ -113,7 +118,7 @@ class Probe:
     def gradient(self) -> np.ndarray:
         self._assemble_residual()
         self.Pf.multTranspose(self.b, self.br)
-        return self.br.array.copy()
+        return self.mean_free.restrict(self.br.array.copy(), self.b.array)
 
     def hessian(self):
         from dolfinx.fem.petsc import assemble_matrix

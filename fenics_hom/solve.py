@@ -87,6 +87,12 @@ class LUSolver:
             raise ConvergenceError(f"linear solve failed (PETSc error {exc.ierr}): the Hessian "
                                    "is singular or the factorization broke down", []) from None
 
+    def resolve(self, b: np.ndarray) -> np.ndarray:
+        """Another right-hand side with the operators of the last solve (no refactoring)."""
+        self._b.array[:] = b
+        self.ksp.solve(self._b, self._x)
+        return self._x.array.copy()
+
     @property
     def has_factor(self) -> bool:
         return self._M is not None

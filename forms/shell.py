@@ -143,4 +143,5 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
                                           "thickness": h},
                        fem.form(Pi), fem.form(R), fem.form(J), fem.form(q_terms), Qs, dx)
     forms.stress_terms = ((dxc, N3),)
+    forms.u3_weights = fem.form(v[2] * dxc)     # the cell's own triangles, not the ghosts
     return forms

@@ -50,6 +50,7 @@ class SolidForms:
     E: object = None    # the Green strain (ufl.variable)
     densities: tuple = ()  # (tag, W) per material
     stress_terms: tuple = ()   # (measure, 3x3 stress) for output, when not from densities
+    u3_weights: object = None  # compiled form int v3 dV: weights of the mean normal shift
 
 
 def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:
@@ -102,7 +103,8 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)
     return SolidForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
-                      fem.form(q_terms), Qs, dx, E, tuple(densities))
+                      fem.form(q_terms), Qs, dx, E, tuple(densities),
+                      u3_weights=fem.form(v[2] * dx))
 
 
 def stress_form(forms: SolidForms, q):
