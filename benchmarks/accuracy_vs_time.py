@@ -143,6 +143,42 @@ def sandwich_rows(quick):
     return rows
 
 
+def shell_rows(quick):
+    """The bi-material honeycomb shell: D (small k) and psi at k = 100 1/m against a refined
+    run (size 0.125 mm, quadrature 4, penalty 10)."""
+    import dataclasses
+
+    from fenics_hom.laminate import probe_stiffness
+
+    base = load(Path(__file__).parents[1] / "cells" / "bimaterial.toml")
+
+    def run(size, penalty, qd):
+        cfg = base.with_updates(mesh=dataclasses.replace(base.mesh, size=size, penalty=penalty,
+                                                         quadrature_degree=qd))
+        t0 = time.perf_counter()
+        p = Probe(cfg)
+        setup = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        D = probe_stiffness(p)
+        psi = p.bend(100.0, 0.3).energy_density
+        return D, psi, setup, time.perf_counter() - t1, int(p.pro.P.shape[0])
+
+    Dref, psiref, _, tref, nref = run(0.00025 if quick else 0.000125, 10.0, 4)
+    rows = []
+    variants = [(s, a, q) for s in (0.001, 0.0005, 0.00025) for a in (5.0, 10.0, 40.0)
+                for q in (2, 4)]
+    if quick:
+        variants = variants[::5]
+    for size, penalty, qd in variants:
+        D, psi, setup, solve, dofs = run(size, penalty, qd)
+        rows.append({"cell": "shell", "element": f"kirchhoff a={penalty:g}",
+                     "size_mm": size * 1e3, "layers": 1, "quadrature_degree": qd, "dofs": dofs,
+                     "err_D": float(np.abs(D - Dref).max() / np.abs(Dref).max()),
+                     "err_psi": abs(psi - psiref) / psiref, "setup_s": setup, "solve_s": solve})
+        print(rows[-1], file=sys.stderr, flush=True)
+    return rows, {"dofs": nref, "solve_s": tref}
+
+
 def table(rows, cell, *errors):
     """Markdown rows of one cell's results; errors: (key, column title) pairs."""
     head = ["element", "size (mm)", "layers", "quadrature", "dofs"] + [t for _, t in errors] + [
@@ -163,13 +199,15 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 4, figsize=(20, 4.5))
+    fig, ax = plt.subplots(1, 5, figsize=(25, 4.5))
     for a, (cell, key, lab) in zip(ax, (("plate", "err_D", "plate: rel. error in D"),
                                         ("plate", "err_nu", "plate: rel. error in nu"),
                                         ("structured", "err_m", "structured: rel. error in m"),
-                                        ("sandwich", "err_Dstar", "sandwich: rel. error in D*"))):
+                                        ("sandwich", "err_Dstar", "sandwich: rel. error in D*"),
+                                        ("shell", "err_D", "bi-material shell: rel. error in D"))):
         for element, marker in (("tet4", "s"), ("tet10", "o"), ("prism6", "v"),
-                                ("prism18", "^")):
+                                ("prism18", "^"), ("kirchhoff a=5", "<"),
+                                ("kirchhoff a=10", "D"), ("kirchhoff a=40", ">")):
             for qd, col in zip((1, 2, 4), ("C0", "C1", "C2")):
                 sel = [r for r in rows if r["cell"] == cell and r["element"] == element
                        and r["quadrature_degree"] == qd]
@@ -187,7 +225,7 @@ def plot(rows, path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--sections", default="plate,structured,sandwich",
+    ap.add_argument("--sections", default="plate,structured,sandwich,shell",
                     help="comma-separated subset to rerun; the others keep their stored rows")
     args = ap.parse_args(argv)
     OUT.mkdir(exist_ok=True)
@@ -204,6 +242,9 @@ def main(argv=None):
         rows += srows
     if "sandwich" in sections:
         rows += sandwich_rows(args.quick)
+    if "shell" in sections:
+        shrows, info["shell_reference"] = shell_rows(args.quick)
+        rows += shrows
     for sec in sections:
         machines[sec] = machine()
     info.update({"machines": machines, "rows": rows})
@@ -224,6 +265,13 @@ def main(argv=None):
            "element layers per ply): max |D_probe - D*| / max |D*| from three small-curvature "
            "probes (k = 0.5 1/m), against classical laminate theory.", ""]
     md += table(rows, "sandwich", ("err_Dstar", "err D*"))
+    if "shell_reference" in info:
+        md += ["", "Bi-material shell (cells/bimaterial.toml; element column: interior-penalty "
+               "factor alpha): max |D - D_ref| / max |D_ref| at small curvature and the error in "
+               f"psi at k = 100 1/m, against size 0.125 mm, quadrature 4, alpha = 10 "
+               f"({info['shell_reference']['dofs']} dofs, "
+               f"{info['shell_reference']['solve_s']:.1f} s).", ""]
+        md += table(rows, "shell", ("err_D", "err D"), ("err_psi", "err psi"))
     md += ["", "![accuracy vs time](accuracy_vs_time.png)", ""]
     (OUT / "accuracy_vs_time.md").write_text("\n".join(md))
     return 0

@@ -41,7 +41,7 @@ def _pieces(config: CellConfig):
         solid = para
     parts = [(solid, names.index(cell.base))]
     for i, r in enumerate(cell.regions):
-        poly = Polygon(r.polygon)
+        poly = Polygon(_snap(np.array(r.polygon, float), np.array([t1, t2])))
         if not poly.is_valid or poly.area <= 0:
             raise ConfigError(f"{config.source}: [cell.regions[{i}]] polygon is not a simple "
                               "polygon with positive area")
@@ -62,6 +62,17 @@ def _pieces(config: CellConfig):
                     f"{config.mesh.size:g} m; refine the mesh or remove the sliver")
             pieces.append((p, m))
     return pieces
+
+
+def _snap(xy: np.ndarray, lattice: np.ndarray, rel: float = 1e-7) -> np.ndarray:
+    """Vertices within rel of a cell side (in lattice coordinates) moved onto it: coordinates
+    written with a few digits in TOML must not leave slivers along the periodic sides."""
+    from .meshes.lattice import lattice_coordinates
+
+    a = lattice_coordinates(xy, lattice)
+    for target in (0.0, 1.0):
+        a[np.abs(a - target) < rel] = target
+    return a @ lattice
 
 
 def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> CellMesh:

@@ -107,13 +107,15 @@ def inclusion(shift):
 
 def test_seam_position_does_not_matter():
     """The same pattern with the seam through the inclusion (ghost facets carry its bending
-    terms) and away from it give the same stiffness, to discretisation accuracy."""
+    terms) and away from it give the same stiffness, to discretisation accuracy (the meshes
+    differ; at 1 mm D11 moves by ~1 % under refinement, see below).  Without the ghost facets
+    the seam is a free hinge and D collapses to ~1e-7 of this (tried by hand)."""
     D0 = probe_stiffness(Probe(inclusion(0.0)))
     D1 = probe_stiffness(Probe(inclusion(0.5 * L)))
     D2 = probe_stiffness(Probe(inclusion(0.25 * L)))
     assert D0[0, 0] > 1.3 * plate_D(1e6, 0.3)[0, 0]        # the inclusion matters
-    assert close(D1, D0, 5e-3), (D1, D0)
-    assert close(D2, D0, 5e-3), (D2, D0)
+    assert close(D1, D0, 2e-2), (D1, D0)
+    assert close(D2, D0, 2e-2), (D2, D0)
 
 
 def test_refinement_converges():
@@ -156,3 +158,22 @@ def test_shell_schema_errors():
     with pytest.raises(ConfigError, match=r"sliver"):
         Probe(shell([("stiff", [[0.003, 0], [0.003 + 1e-6, 0], [0.003 + 1e-6, L], [0.003, L]])],
                     {"stiff": svk(5e7, 0.0), "soft": svk(1e6, 0.0)}))
+
+
+def test_bimaterial_sheet_has_negative_bending_poisson_ratio():
+    """cells/bimaterial.toml (ratio 50, nu = 0 in both, stiff honeycomb walls): a uniaxial
+    curvature draws an opposite-sign orthogonal moment, m22/m11 = D12/D11 < 0 (a homogeneous
+    nu = 0 sheet gives exactly 0), stable under mesh refinement."""
+    import dataclasses
+    from pathlib import Path
+
+    from fenics_hom.config import load
+
+    cfg = load(Path(__file__).parents[1] / "cells" / "bimaterial.toml")
+    ratios = []
+    for size in (5e-4, 2.5e-4):
+        cfg = cfg.with_updates(mesh=dataclasses.replace(cfg.mesh, size=size))
+        D = probe_stiffness(Probe(cfg))
+        ratios.append(D[0, 1] / D[1, 1])
+    assert ratios[-1] < -0.05, ratios
+    assert abs(ratios[1] - ratios[0]) < 0.1 * abs(ratios[1])
