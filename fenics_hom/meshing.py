@@ -125,6 +125,8 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
              "solid_fraction": float(_area(pts2, tris) / cell.area),
              "mean_edge_2d": float(np.mean(np.linalg.norm(
                  pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
+    if shape == "tetrahedron":
+        stats["tetrahedra"] = stats["cells"]     # the key earlier releases printed
     return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area, stats)
 
 

@@ -189,3 +189,20 @@ def test_package_clt_estimate_matches_independent_clt(name):
     assert np.allclose(bending_stiffness(cfg, free_macro=False), D, rtol=1e-10, atol=0)
     assert np.allclose(bending_stiffness(cfg), reduced(A, B, D), rtol=1e-10,
                        atol=1e-12 * np.abs(D).max())
+
+
+def test_sandwich_cell_file_matches_laminate_theory():
+    """cells/sandwich.toml, as the sweep runs it (prism18, 0.5 mm, 2 layers per ply, Huber shear
+    moduli): full D* within 1 % of CLT, and D12 > 0 (anticlastic), D16 != 0 (twist coupling of
+    the +-pi/4 faces)."""
+    from pathlib import Path
+
+    from fenics_hom.config import load
+
+    cfg = load(Path(__file__).parents[1] / "cells" / "sandwich.toml")
+    mats = {"fb": ortho(math.pi / 4), "core": CORE, "ft": ortho(-math.pi / 4)}
+    Dstar = reduced(*clt_of([(3e-4, "fb"), (1e-3, "core"), (3e-4, "ft")], mats))
+    Dp = probe_stiffness(Probe(cfg))
+    assert close(Dp, Dstar), (Dp, Dstar)
+    assert Dp[0, 1] > 0.1 * Dp[0, 0]
+    assert abs(Dp[0, 2]) > 1e-3 * Dp[0, 0]

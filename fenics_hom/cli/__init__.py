@@ -12,6 +12,7 @@ SUBCOMMANDS = {
     "energy": "evaluate a trained energy density, its moments and Hessian",
     "report": "validation errors and plots of a trained model against a dataset",
     "synthetic": "write a synthetic sweep dataset from a closed-form energy",
+    "simulate": "run a macro-scale scene (TOML) and write its steps and XDMF",
 }
 
 

@@ -1,0 +1,1 @@
+"""Macro scale: scenes (TOML) and the homogenized thin-sheet simulator."""

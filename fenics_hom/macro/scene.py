@@ -1,0 +1,147 @@
+"""Scenes: a macro-scale experiment as a TOML file (frozen dataclasses, validated on load).
+
+Schema (keys not listed are refused; SI units)::
+
+    [scene]
+    name = "strip"
+    effects = ["bending", "gravity"]     # subset of EFFECTS; only these are assembled
+    [geometry]
+    shape = "rectangle"                  # a [0, Lx] x [0, Ly] sheet
+    size = [0.1, 0.01]                   # m
+    mesh_size = 0.005                    # target edge length, m
+    [material]                           # closed-form isotropic sheet (plane-stress SVK) ...
+    thickness = 0.0005                   # m
+    youngs_modulus = 1.0e6               # Pa
+    poisson_ratio = 0.0
+    density = 1000.0                     # kg/m^3 (gravity)
+    # ... or a trained bending energy for the bending effect (membrane stays closed-form):
+    # bending_model = "models/structured-moment"
+    [boundary]
+    pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
+    [load]
+    gravity = [0.0, 0.0, -9.81]          # m/s^2, ramped over the steps
+    steps = 4
+    [solver]
+    rtol = 1e-9
+    max_iterations = 25
+    min_step = 0.01                      # smallest load-step fraction before giving up
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..config import ConfigError
+
+EFFECTS = ("membrane", "bending", "gravity")
+EDGES = ("left", "right", "bottom", "top")
+
+
+@dataclass(frozen=True)
+class SheetMaterial:
+    thickness: float
+    youngs_modulus: float
+    poisson_ratio: float
+    density: float = 0.0
+    bending_model: str | None = None
+
+
+@dataclass(frozen=True)
+class Scene:
+    name: str
+    effects: tuple[str, ...]
+    size: tuple[float, float]
+    mesh_size: float
+    material: SheetMaterial
+    pinned: tuple[str, ...] = ()
+    gravity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    steps: int = 1
+    rtol: float = 1e-9
+    max_iterations: int = 25
+    min_step: float = 0.01
+    source: str = "<memory>"
+    extra: dict = field(default_factory=dict)
+
+
+def _keys(src, sec, t, allowed):
+    bad = sorted(set(t) - set(allowed))
+    if bad:
+        raise ConfigError(f"{src}: [{sec}] unknown key(s) {bad}; allowed: {sorted(allowed)}")
+
+
+def _num(src, sec, t, key, default=None, lo=None, hi=None, required=False):
+    if key not in t:
+        if required:
+            raise ConfigError(f"{src}: [{sec}] {key} is required")
+        return default
+    v = t[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{src}: [{sec}] {key} = {v!r}: must be a finite number")
+    if (lo is not None and v <= lo) or (hi is not None and v >= hi):
+        raise ConfigError(f"{src}: [{sec}] {key} = {v!r}: must be in ({lo}, {hi})")
+    return float(v)
+
+
+def parse(d: dict, source: str = "<memory>") -> Scene:
+    _keys(source, "top level", d, {"scene", "geometry", "material", "boundary", "load",
+                                   "solver"})
+    s = d.get("scene", {})
+    _keys(source, "scene", s, {"name", "effects"})
+    effects = s.get("effects")
+    if not isinstance(effects, list) or not effects or any(e not in EFFECTS for e in effects):
+        raise ConfigError(f"{source}: [scene] effects = {effects!r}: must be a non-empty list "
+                          f"from {list(EFFECTS)}")
+    g = d.get("geometry", {})
+    _keys(source, "geometry", g, {"shape", "size", "mesh_size"})
+    if g.get("shape", "rectangle") != "rectangle":
+        raise ConfigError(f"{source}: [geometry] shape = {g.get('shape')!r}: must be "
+                          "'rectangle'")
+    size = g.get("size")
+    if (not isinstance(size, list) or len(size) != 2
+            or not all(isinstance(x, (int, float)) and x > 0 for x in size)):
+        raise ConfigError(f"{source}: [geometry] size = {size!r}: must be [Lx, Ly] > 0 (m)")
+    h = _num(source, "geometry", g, "mesh_size", required=True, lo=0.0)
+    m = d.get("material", {})
+    _keys(source, "material", m, {"thickness", "youngs_modulus", "poisson_ratio", "density",
+                                  "bending_model"})
+    mat = SheetMaterial(_num(source, "material", m, "thickness", required=True, lo=0.0),
+                        _num(source, "material", m, "youngs_modulus", required=True, lo=0.0),
+                        _num(source, "material", m, "poisson_ratio", 0.0, lo=-1.0, hi=0.5),
+                        _num(source, "material", m, "density", 0.0, lo=-1e-300),
+                        m.get("bending_model"))
+    if mat.bending_model is not None and "bending" not in effects:
+        raise ConfigError(f"{source}: [material] bending_model given but 'bending' is not in "
+                          "[scene] effects")
+    if "gravity" in effects and mat.density <= 0:
+        raise ConfigError(f"{source}: [material] density must be > 0 (kg/m^3) for the "
+                          "'gravity' effect")
+    b = d.get("boundary", {})
+    _keys(source, "boundary", b, {"pinned"})
+    pinned = b.get("pinned", [])
+    if any(e not in EDGES for e in pinned):
+        raise ConfigError(f"{source}: [boundary] pinned = {pinned!r}: edges from {list(EDGES)}")
+    ld = d.get("load", {})
+    _keys(source, "load", ld, {"gravity", "steps"})
+    grav = tuple(float(x) for x in ld.get("gravity", [0.0, 0.0, -9.81]))
+    steps = int(_num(source, "load", ld, "steps", 1, lo=0.0))
+    sv = d.get("solver", {})
+    _keys(source, "solver", sv, {"rtol", "max_iterations", "min_step"})
+    return Scene(str(s.get("name", Path(source).stem)), tuple(effects),
+                 (float(size[0]), float(size[1])), h, mat, tuple(pinned), grav, steps,
+                 _num(source, "solver", sv, "rtol", 1e-9, lo=0.0, hi=1.0),
+                 int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
+                 _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
+                 source)
+
+
+def load(path) -> Scene:
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            return parse(tomllib.load(fh), str(path))
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None

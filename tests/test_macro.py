@@ -1,0 +1,87 @@
+"""Macro-scale sheet (groundwork of the macro issue): effects, convergence, Newton, step cuts.
+
+Closed form: a strip (nu = 0, so no anticlastic coupling) simply supported at both ends under
+its own weight q = rho h g, small deflection: w(L/2) = 5 q L^4 / (384 D), D = E h^3 / 12.
+"""
+import numpy as np
+import pytest
+
+from fenics_hom.config import ConfigError
+from fenics_hom.macro.scene import parse
+from fenics_hom.macro.sheet import Sheet
+
+E, H, RHO, L, W = 1e6, 5e-4, 1000.0, 0.1, 0.01
+
+
+def strip(mesh_size, effects=("bending", "gravity"), g=-9.81e-3, **extra):
+    d = {"scene": {"effects": list(effects)},
+         "geometry": {"size": [L, W], "mesh_size": mesh_size},
+         "material": {"thickness": H, "youngs_modulus": E, "poisson_ratio": 0.0,
+                      "density": RHO},
+         "boundary": {"pinned": ["left", "right"]},
+         "load": {"gravity": [0.0, 0.0, g], "steps": 1}}
+    for k, v in extra.items():
+        d.setdefault(k, {}).update(v)
+    return parse(d, "strip.toml")
+
+
+def test_strip_converges_to_closed_form():
+    wref = 5 * RHO * H * 9.81e-3 * L**4 / (384 * E * H**3 / 12)
+    errs = []
+    for ms in (0.02, 0.01, 0.005):
+        s = Sheet(strip(ms))
+        s.solve()
+        w = -s.displacement_at(np.array([[L / 2, W / 2]]))[0, 2]
+        errs.append(abs(w - wref) / wref)
+    assert errs[2] < errs[1] < errs[0]
+    assert errs[2] < 3e-3, errs
+    assert np.log2(errs[1] / errs[2]) > 1.5        # at least second order here
+
+
+def test_undeclared_effect_is_not_built():
+    s = Sheet(strip(0.01))
+    assert s.terms == ["bending", "gravity"]
+    # no membrane: the in-plane dofs are not unknowns at all
+    n_nodes = len(s.V.tabulate_dof_coordinates())
+    assert len(s.free) < n_nodes
+    s2 = Sheet(strip(0.01, effects=("membrane", "bending", "gravity")))
+    assert s2.terms == ["membrane", "bending", "gravity"]
+    assert len(s2.free) > 2.5 * len(s.free)
+
+
+def test_scene_errors_name_file_and_field():
+    with pytest.raises(ConfigError, match=r"strip.toml: \[scene\] effects"):
+        strip(0.01, effects=("bending", "contact"))
+    with pytest.raises(ConfigError, match=r"bending_model given but 'bending' is not"):
+        strip(0.01, effects=("membrane", "gravity"),
+              material={"bending_model": "models/structured-moment"})
+    with pytest.raises(ConfigError, match=r"\[material\] poisson_ratio"):
+        strip(0.01, material={"poisson_ratio": 0.5})
+
+
+def test_newton_converges_quadratically_with_network_energy():
+    """The structured sheet's trained bending energy at the quadrature points: the residual
+    history ends quadratically (e_{k+1} <= C e_k^2 with a modest C, and round-off reached)."""
+    sc = strip(0.01, g=-1.0, material={"thickness": 4e-3, "density": 300.0,
+                                       "bending_model": "models/structured-moment"},
+               geometry={"size": [0.1, 0.02]})
+    s = Sheet(sc)
+    rec = s.solve()
+    hist = np.array(rec[-1]["residual_history"]) / rec[-1]["residual_history"][0]
+    assert hist[-1] < 1e-9
+    tail = hist[-3:]
+    assert tail[2] < 100 * tail[1] ** 2 + 1e-13, hist
+    assert s.max_curvature_seen < s.trained_range
+
+
+def test_failed_load_step_is_cut_and_retried():
+    """A deflection of many thicknesses in one step with few Newton iterations allowed: the
+    step is halved until it converges, then the load goes on to 1 (never skipped)."""
+    sc = strip(0.01, effects=("membrane", "bending", "gravity"), g=-5.0,
+               solver={"max_iterations": 5, "min_step": 0.001})
+    s = Sheet(sc)
+    log = []
+    rec = s.solve(log=log.append)
+    assert any("cut to" in line for line in log)
+    assert len(rec) > 1 and rec[-1]["load_factor"] == 1.0
+    assert np.isfinite(s.u.x.array).all()
