@@ -71,7 +71,7 @@ def test_newton_converges_quadratically_with_network_energy():
     assert hist[-1] < 1e-9
     tail = hist[-3:]
     assert tail[2] < 100 * tail[1] ** 2 + 1e-13, hist
-    assert s.max_curvature_seen < s.trained_range
+    assert s.model.max_curvature_seen < s.model.trained_range
 
 
 def test_failed_load_step_is_cut_and_retried():

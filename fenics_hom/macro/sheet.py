@@ -3,20 +3,11 @@ C0 interior penalty), assembled from the effects a scene declares and nothing el
 
 Kinematics (x = X + u, X = (X1, X2, 0)): tangents t_a = e_a + u_,a, normal n = t1 x t2/|.|,
 Green strain eps = sym(H) + 1/2 H^T H (in-plane block), curvature kappa_ab = -n . u_,ab
-(forms/shell.py with k = 0; kappa > 0 bends towards -z, as the probe).
-
-Effects (each a term of the energy; undeclared ones are not built, compiled or assembled):
-  membrane  int h/2 eps:C:eps                          (closed-form plane-stress SVK)
-            without it the sheet is in-plane rigid: the in-plane dofs are dropped
-  bending   int h^3/24 kappa:C:kappa, or int Phi(kappa) with a trained network Phi;
-            plus on interior facets {M_nn} theta + alpha D/(2 h_F) theta^2,
-            theta = -(n+ - n-) . n_F (M = D0 kappa, D0 the network's Hessian at 0, for Phi)
-  gravity   -int rho h g . u, ramped by the load factor
-
-Network energies are evaluated exactly at the quadrature points: Phi, m = dPhi/dkappa and the
-tangent d2Phi/dkappa2 (torch autograd, batched) go into quadrature-space functions, and the
-Jacobian int (C dkappa[du]) . dkappa[v] + m . d2kappa[v, du] is the exact derivative of the
-residual int m . dkappa[v], so Newton converges quadratically (tests/test_macro.py).
+(forms/shell.py with k = 0; kappa > 0 bends towards -z, as the probe).  The energy of the
+declared effects is macro/energy.py's; undeclared ones are not built, compiled or assembled,
+and without the membrane effect the sheet is in-plane rigid: its in-plane dofs are dropped.
+Network energies are evaluated exactly at the quadrature points, so Newton converges
+quadratically (tests/test_macro.py).
 """
 from __future__ import annotations
 
@@ -27,26 +18,17 @@ import time
 import numpy as np
 
 from ..solve import ConvergenceError, LUSolver, newton
-
-
-def _voigt(t):
-    import ufl
-
-    return ufl.as_vector([t[0, 0], t[1, 1], 2 * t[0, 1]])
+from .energy import SheetEnergy
 
 
 class Sheet:
     """Build once per scene; ``solve(loads)`` runs load steps with cutting."""
 
     def __init__(self, scene, *, verbose: bool = False, comm=None):
-        import basix
-        import basix.ufl
         import dolfinx.mesh
         import ufl
         from dolfinx import default_scalar_type, fem
         from mpi4py import MPI
-
-        from ..forms.shell import _curvature
 
         tic = time.perf_counter()
         self.scene, self.verbose = scene, verbose
@@ -60,73 +42,10 @@ class Sheet:
         self.u = u = fem.Function(V, name="u")
         v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
         mat, eff = scene.material, set(scene.effects)
-        qd = 4
-        md = {"quadrature_degree": qd}
-        dx = ufl.Measure("dx", domain=mesh, metadata=md)
-        dS = ufl.Measure("dS", domain=mesh, metadata=md)
-        c = lambda x: fem.Constant(mesh, default_scalar_type(x))   # noqa: E731
-        h, E, nu = c(mat.thickness), mat.youngs_modulus, mat.poisson_ratio
-        lam_s, mu = c(E * nu / (1 - nu**2)), c(E / (2 * (1 + nu)))
-        self.load_factor = c(0.0)
-        H = ufl.grad(u)
-        eps, kappa, n = _curvature(u, c(0.0), ufl.as_vector([1.0, 0.0, 0.0]), H)
-        I2 = ufl.Identity(2)
-        Cof = lambda e: lam_s * ufl.tr(e) * I2 + 2 * mu * e       # noqa: E731
-
-        Pi, R_extra, J_extra = 0, 0, 0
-        self.terms = []                 # effects actually assembled
-        self.network = None
-        if "membrane" in eff:
-            Pi += 0.5 * h * ufl.inner(Cof(eps), eps) * dx
-            self.terms.append("membrane")
-        if "bending" in eff:
-            if mat.bending_model:
-                from ..nn.model import evaluate
-                from ..nn.train import load_model
-
-                self.network, meta = load_model(mat.bending_model)
-                self.trained_range = float(meta["training_range"]["max_principal_curvature"])
-                _, _, D0 = evaluate(self.network, np.zeros((1, 3)))
-                D0 = D0[0]
-                Qe = basix.ufl.quadrature_element(mesh.basix_cell(), value_shape=(3,),
-                                                  degree=qd)
-                Qs = basix.ufl.quadrature_element(mesh.basix_cell(), value_shape=(), degree=qd)
-                Qt = basix.ufl.quadrature_element(mesh.basix_cell(), value_shape=(3, 3),
-                                                  degree=qd)
-                self.phi_q = fem.Function(fem.functionspace(mesh, Qs))
-                self.m_q = fem.Function(fem.functionspace(mesh, Qe))
-                self.C_q = fem.Function(fem.functionspace(mesh, Qt))
-                pts, _ = basix.make_quadrature(basix.CellType.triangle, qd)
-                kv = _voigt(kappa)
-                self._kappa_expr = fem.Expression(kv, pts)
-                dk_v = ufl.derivative(kv, u, v)
-                R_b = ufl.inner(self.m_q, dk_v) * dx
-                R_extra += R_b
-                J_extra += ufl.derivative(R_b, u, du) + ufl.inner(
-                    self.C_q * ufl.derivative(kv, u, du), dk_v) * dx
-                Pi += self.phi_q * dx
-                D0c = fem.Constant(mesh, np.array(D0, dtype=default_scalar_type))
-                Mv = D0c * kv
-                M = ufl.as_matrix([[Mv[0], Mv[2]], [Mv[2], Mv[1]]])
-                Dpen = c(max(D0[0, 0], D0[1, 1]))
-            else:
-                Pi += h**3 / 24 * ufl.inner(Cof(kappa), kappa) * dx
-                M = h**3 / 12 * Cof(kappa)
-                Dpen = h**3 / 12 * (lam_s + 2 * mu)
-            nF = ufl.FacetNormal(mesh)("+")
-            n3 = ufl.as_vector([nF[0], nF[1], 0.0])
-            theta = -ufl.dot(n("+") - n("-"), n3)
-            Mnn = 0.5 * (ufl.dot(nF, M("+") * nF) + ufl.dot(nF, M("-") * nF))
-            hF = ufl.avg(ufl.CellDiameter(mesh))
-            Pi += (Mnn * theta + c(10.0) * Dpen / (2 * hF) * theta**2) * dS   # D uniform
-            self.terms.append("bending")
-        if "gravity" in eff:
-            g = fem.Constant(mesh, np.array(scene.gravity, dtype=default_scalar_type))
-            Pi += -self.load_factor * mat.density * h * ufl.dot(g, u) * dx
-            self.terms.append("gravity")
-
-        R = ufl.derivative(Pi, u, v) + R_extra
-        J = ufl.derivative(ufl.derivative(Pi, u, v), u, du) + J_extra
+        self.load_factor = fem.Constant(mesh, default_scalar_type(0.0))
+        self.model = SheetEnergy(mesh, u, u, v, du, mat, eff, scene.gravity, self.load_factor)
+        self.terms, self.network = self.model.terms, self.model.network
+        Pi, R, J = self.model.Pi, self.model.R, self.model.J
         self.energy_form = fem.form(Pi)
         self.residual_form = fem.form(R)
         self.jacobian_form = fem.form(J)
@@ -156,19 +75,7 @@ class Sheet:
         self.u.x.array[self.free] = x
         self.u.x.scatter_forward()
         if self.network is not None:
-            self._update_network()
-
-    def _update_network(self):
-        from ..nn.model import evaluate
-
-        ncell = self.mesh.topology.index_map(2).size_local
-        cells = np.arange(ncell, dtype=np.int32)
-        kap = self._kappa_expr.eval(self.mesh, cells).reshape(-1, 3)
-        self.max_curvature_seen = float(np.abs(kap).max())
-        phi, m, Hs = evaluate(self.network, kap)
-        for f, val, bs in ((self.phi_q, phi, 1), (self.m_q, m, 3), (self.C_q, Hs, 9)):
-            dofs = f.function_space.dofmap.list.ravel()     # (cell, point) -> dof
-            f.x.array.reshape(-1, bs)[dofs] = val.reshape(-1, bs)
+            self.model.update_network()
 
     def energy(self):
         from dolfinx import fem
@@ -231,9 +138,9 @@ class Sheet:
             records.append(rec)
             log(f"load {lam:.4g}: {res.iterations} Newton iterations, residual "
                 f"{res.relative_residual:.2e}")
-            if self.network is not None and self.max_curvature_seen > self.trained_range:
-                log(f"warning: curvature {self.max_curvature_seen:.3g} 1/m beyond the "
-                    f"network's training range ({self.trained_range:g} 1/m)")
+            if self.model.max_curvature_seen > self.model.trained_range:
+                log(f"warning: curvature {self.model.max_curvature_seen:.3g} 1/m beyond the "
+                    f"network's training range ({self.model.trained_range:g} 1/m)")
         self.x = x
         return records
 
