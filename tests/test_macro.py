@@ -85,3 +85,47 @@ def test_failed_load_step_is_cut_and_retried():
     assert any("cut to" in line for line in log)
     assert len(rec) > 1 and rec[-1]["load_factor"] == 1.0
     assert np.isfinite(s.u.x.array).all()
+
+
+def test_paraboloid_disk_closed_form_trend():
+    """Closed-form plate sheet: a small disk bends membrane-free, B = -nu A (D11 B + D12 A = 0);
+    a 4x larger one cannot afford the Gaussian curvature and |B/A| drops well below nu."""
+    from fenics_hom.macro.paraboloid import ParaboloidDisk
+    from fenics_hom.macro.scene import SheetMaterial
+
+    mat = SheetMaterial(1e-3, 1e6, 0.3)
+    small = ParaboloidDisk(0.01, 0.01 / 8, mat)
+    B, C, res = small.solve(0.5)
+    assert abs(B / 0.5 + 0.3) < 2e-3 and abs(C) < 1e-6
+    large = ParaboloidDisk(0.04, 0.04 / 8, mat)
+    z = None
+    for A in (5.0, 25.0):
+        B, C, res = large.solve(A, z)
+        z = res.x
+    assert abs(B / 25.0) < 0.1 * 0.3
+
+
+def test_paraboloid_disk_homogenized_plate_reproduces_trend():
+    """The moment-trained network of the tet10 plate cell on the same disks: B/A -> -nu on the
+    small disk (within 3 %), and the same drop on the large one as the closed form (within 0.02
+    in B/A)."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from fenics_hom.macro.paraboloid import ParaboloidDisk
+    from fenics_hom.macro.scene import SheetMaterial
+
+    native = SheetMaterial(1e-3, 1e6, 0.3)
+    hom = replace(native, bending_model=str(Path(__file__).parents[1] / "models" /
+                                            "plate-moment"))
+    ratios = {}
+    for label, mat in (("native", native), ("moment", hom)):
+        for D, A in ((0.01, 1.0), (0.04, 25.0)):
+            disk = ParaboloidDisk(D, D / 8, mat)
+            z = None
+            for a in (A / 5, A):
+                B, _, res = disk.solve(a, z)
+                z = res.x
+            ratios[label, D] = B / A
+    assert abs(ratios["moment", 0.01] + 0.3) < 0.03 * 0.3, ratios
+    assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.02, ratios

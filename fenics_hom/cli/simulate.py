@@ -19,9 +19,23 @@ def run(args) -> int:
     from ..macro.scene import load
     from ..solve import ConvergenceError
 
-    scene = load(args.scene)
+    import tomllib
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    try:
+        kind = tomllib.loads(Path(args.scene).read_text()).get("scene", {}).get("experiment")
+    except (OSError, tomllib.TOMLDecodeError):
+        kind = None     # load() below names the problem
+    if kind == "paraboloid":
+        from ..experiments import paraboloid
+
+        with stdout_to_stderr(args.json):
+            rows = paraboloid.run(args.scene, out)
+        if args.json:
+            print_json({"experiment": "paraboloid", "rows": rows})
+        return 0
+    scene = load(args.scene)
     with stdout_to_stderr(args.json):
         from dolfinx import fem, io
 

@@ -1,0 +1,116 @@
+"""Paraboloid-disk experiment (paper Eq. 15, Figs. 4-5) from a scene file:
+
+    [scene]
+    name = "paraboloid-plate"
+    experiment = "paraboloid"
+    [geometry]
+    shape = "disk"
+    diameters = [0.01, 0.02, 0.04]     # m
+    elements_across = 12               # mesh size = diameter / elements_across
+    [material]                         # the sheet (membrane: closed-form plane-stress SVK)
+    thickness = 0.001
+    youngs_modulus = 1.0e6
+    poisson_ratio = 0.3
+    [paraboloid]
+    A = [1.0, 10.0, 25.0, 50.0]        # prescribed curvature parameter, 1/m (kappa11 = 2 A)
+    [models]                           # label -> "closed-form" or a trained model directory
+    native = "closed-form"
+    moment = "models/plate-moment"
+
+Writes DIR/paraboloid.csv (diameter, A, B, C per model), DIR/paraboloid.json and
+DIR/paraboloid.png (B against A, one panel per diameter).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+from ..config import ConfigError
+
+
+def load(path):
+    path = Path(path)
+    try:
+        d = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    from ..macro.scene import SheetMaterial
+
+    for sec in ("geometry", "material", "paraboloid", "models"):
+        if sec not in d:
+            raise ConfigError(f"{path}: [{sec}] section is required")
+    g, m = d["geometry"], d["material"]
+    diam = g.get("diameters")
+    if not isinstance(diam, list) or not diam or any(not (x > 0) for x in diam):
+        raise ConfigError(f"{path}: [geometry] diameters = {diam!r}: positive lengths (m)")
+    A = d["paraboloid"].get("A")
+    if not isinstance(A, list) or not A:
+        raise ConfigError(f"{path}: [paraboloid] A = {A!r}: a list of curvatures (1/m)")
+    nu = m.get("poisson_ratio", 0.0)
+    if not -1 < nu < 0.5:
+        raise ConfigError(f"{path}: [material] poisson_ratio = {nu!r}: must be in (-1, 0.5)")
+    mat = SheetMaterial(float(m["thickness"]), float(m["youngs_modulus"]), float(nu))
+    return {"name": d.get("scene", {}).get("name", path.stem), "diameters": diam,
+            "elements_across": int(g.get("elements_across", 12)), "material": mat,
+            "A": [float(a) for a in A], "models": dict(d["models"]), "source": str(path)}
+
+
+def run(scene_path, out, log=None):
+    from ..macro.paraboloid import ParaboloidDisk
+
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    sc = load(scene_path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for label, model in sc["models"].items():
+        mat = sc["material"] if model == "closed-form" else replace(sc["material"],
+                                                                   bending_model=model)
+        for D in sc["diameters"]:
+            tic = time.perf_counter()
+            disk = ParaboloidDisk(D, D / sc["elements_across"], mat)
+            z = None
+            for A in sc["A"]:
+                B, C, res = disk.solve(A, z)
+                z = res.x
+                rows.append({"model": label, "diameter": D, "A": A, "B": B, "C": C,
+                             "newton_iterations": res.iterations})
+                log(f"{label:>12s} D = {D * 100:g} cm  A = {A:7.3f}  B = {B:9.4f}  "
+                    f"C = {C:9.2e}  ({res.iterations} Newton)")
+            rows[-1]["wall_time_s"] = time.perf_counter() - tic
+    with open(out / "paraboloid.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=["model", "diameter", "A", "B", "C",
+                                            "newton_iterations"], extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+    (out / "paraboloid.json").write_text(json.dumps({"scene": sc["name"], "rows": rows},
+                                                    indent=1))
+    plot(rows, sc, out / "paraboloid.png")
+    return rows
+
+
+def plot(rows, sc, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(sc["diameters"]), figsize=(4.5 * len(sc["diameters"]), 4),
+                             squeeze=False)
+    for ax, D in zip(axes[0], sc["diameters"]):
+        for label in sc["models"]:
+            sel = [r for r in rows if r["model"] == label and r["diameter"] == D]
+            ax.plot([r["A"] for r in sel], [r["B"] for r in sel], "o-", ms=3, label=label)
+        ax.set(title=f"disk {D * 100:g} cm", xlabel="A (1/m)", ylabel="B (1/m)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
