@@ -45,3 +45,12 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398))) -> int:
     print(f"done: dataset {data}, ParaView files {out / 'paraview'}, model {out / 'model'}, "
           f"report {out / 'report' / 'report.md'}", file=sys.stderr)
     return 0
+
+
+def main(cell: str, out: str, description: str, argv=None) -> int:
+    """The whole command line of a material's script (scripts/<material>.py)."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=description.splitlines()[0])
+    add_args(p, cell, out)
+    return run(p.parse_args(argv))

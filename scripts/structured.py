@@ -4,19 +4,9 @@ validation report.  Run from the repo root:  docker/run python3 scripts/structur
 
 Every stage is resumable (the sweep picks up where it stopped) and writes under --out.
 """
-from __future__ import annotations
-
-import argparse
 import sys
 
 from fenics_hom import pipeline
 
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    pipeline.add_args(p, "cells/structured.toml", "out/structured")
-    return pipeline.run(p.parse_args(argv))
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(pipeline.main("cells/structured.toml", "out/structured", __doc__))

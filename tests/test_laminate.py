@@ -17,21 +17,14 @@ from fenics_hom.probe import Probe
 
 from fenics_hom.laminate import probe_stiffness
 
+from .clt import laminate, q_material
+
 PLIES = [(4e-4, 1.0e7, 0.3), (6e-4, 1.0e6, 0.3)]   # bottom stiff, top soft: B != 0
 
 
 def clt(plies):
-    H = sum(t for t, _, _ in plies)
-    z0 = -H / 2
-    A, B, D = (np.zeros((3, 3)) for _ in range(3))
-    for t, E, nu in plies:
-        Q = E / (1 - nu**2) * np.array([[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu) / 2]])
-        z1 = z0 + t
-        A += Q * (z1 - z0)
-        B += Q * (z1**2 - z0**2) / 2
-        D += Q * (z1**3 - z0**3) / 3
-        z0 = z1
-    return A, B, D
+    """(A, B, D) of isotropic plies (thickness, E, nu), bottom to top (tests/clt.py)."""
+    return laminate([(t, q_material(E, E, nu, E / (2 * (1 + nu)))) for t, E, nu in plies])
 
 
 @pytest.fixture(scope="module")

@@ -33,7 +33,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..config import ConfigError
+from ..config import ConfigError, _Ctx
 
 EFFECTS = ("membrane", "bending", "gravity")
 EDGES = ("left", "right", "bottom", "top")
@@ -66,22 +66,11 @@ class Scene:
 
 
 def _keys(src, sec, t, allowed):
-    bad = sorted(set(t) - set(allowed))
-    if bad:
-        raise ConfigError(f"{src}: [{sec}] unknown key(s) {bad}; allowed: {sorted(allowed)}")
+    _Ctx(src).keys(sec, t, set(allowed))
 
 
 def _num(src, sec, t, key, default=None, lo=None, hi=None, required=False):
-    if key not in t:
-        if required:
-            raise ConfigError(f"{src}: [{sec}] {key} is required")
-        return default
-    v = t[key]
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{src}: [{sec}] {key} = {v!r}: must be a finite number")
-    if (lo is not None and v <= lo) or (hi is not None and v >= hi):
-        raise ConfigError(f"{src}: [{sec}] {key} = {v!r}: must be in ({lo}, {hi})")
-    return float(v)
+    return _Ctx(src).number(sec, t, key, default, lo=lo, hi=hi, required=required)
 
 
 def parse(d: dict, source: str = "<memory>") -> Scene:
