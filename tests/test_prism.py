@@ -193,8 +193,8 @@ def test_package_clt_estimate_matches_independent_clt(name):
 
 def test_sandwich_cell_file_matches_laminate_theory():
     """cells/sandwich.toml, as the sweep runs it (prism18, 0.5 mm, 2 layers per ply, Huber shear
-    moduli): full D* within 1 % of CLT, and D12 > 0 (anticlastic), D16 != 0 (twist coupling of
-    the +-pi/4 faces)."""
+    moduli): full D* within 1 % of CLT, D12 > 0 (anticlastic) and D16 = 0 (an antisymmetric
+    angle-ply: its +-pi/4 faces couple stretch to twist through B16, B26, not D16)."""
     from pathlib import Path
 
     from fenics_hom.config import load
@@ -205,4 +205,4 @@ def test_sandwich_cell_file_matches_laminate_theory():
     Dp = probe_stiffness(Probe(cfg))
     assert close(Dp, Dstar), (Dp, Dstar)
     assert Dp[0, 1] > 0.1 * Dp[0, 0]
-    assert abs(Dp[0, 2]) > 1e-3 * Dp[0, 0]
+    assert abs(Dp[0, 2]) < 1e-3 * Dp[0, 0] and abs(Dstar[0, 2]) < 1e-12 * Dp[0, 0]
