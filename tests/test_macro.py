@@ -132,3 +132,28 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     assert abs(ratios["moment", 0.01] - ratios["native", 0.01]) < 0.15 * 0.3, ratios
     assert abs(ratios["moment", 0.04]) < 0.2 * abs(ratios["moment", 0.01]), ratios
     assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.02, ratios
+
+
+def test_compression_passes_the_bifurcation_smoothly():
+    """A plate strip compressed end to end (ends held at z = 0) from a small bump: every step
+    converges (no NaN), the buckle grows monotonically, and the first step's midpoint curvature
+    matches the inextensible half-sine a (pi/L)^2, a = (2/pi) sqrt(dL L), within 10 %."""
+    import math
+
+    from fenics_hom.experiments.compression import fit_curvatures
+
+    d = {"scene": {"effects": ["membrane", "bending"]},
+         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.01},
+         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
+         "boundary": {"pinned": ["left", "right"]},
+         "load": {"compression": 0.004, "imperfection": 0.001, "steps": 2}}
+    sc = parse(d, "compression.toml")
+    s = Sheet(sc)
+    k1 = []
+    rec = s.solve(on_step=lambda r: k1.append(fit_curvatures(
+        s.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
+    assert len(rec) == 2 and np.isfinite(s.u.x.array).all()
+    dL, L = 0.002, 0.09
+    expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
+    assert abs(abs(k1[0]) - expect) < 0.1 * expect, (k1, expect)
+    assert abs(k1[1]) > abs(k1[0]) and abs(k1[1]) < 2 * abs(k1[0])

@@ -27,13 +27,14 @@ def run(args) -> int:
         kind = tomllib.loads(Path(args.scene).read_text()).get("scene", {}).get("experiment")
     except (OSError, tomllib.TOMLDecodeError):
         kind = None     # load() below names the problem
-    if kind == "paraboloid":
-        from ..experiments import paraboloid
+    if kind in ("paraboloid", "compression"):
+        import importlib
 
+        exp = importlib.import_module(f"..experiments.{kind}", __package__)
         with stdout_to_stderr(args.json):
-            rows = paraboloid.run(args.scene, out)
+            rows = exp.run(args.scene, out)
         if args.json:
-            print_json({"experiment": "paraboloid", "rows": rows})
+            print_json({"experiment": kind, "rows": rows})
         return 0
     scene = load(args.scene)
     with stdout_to_stderr(args.json):

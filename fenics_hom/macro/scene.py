@@ -20,6 +20,10 @@ Schema (keys not listed are refused; SI units)::
     pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
     [load]
     gravity = [0.0, 0.0, -9.81]          # m/s^2, ramped over the steps
+    compression = 0.0                    # m: the left and right edges move together by this
+                                         # (each by half; they are held at z = 0, u2 = 0)
+    imperfection = 0.0                   # m: amplitude of a sin(pi x / Lx) bump in the first
+                                         # guess (the way past the first bifurcation)
     steps = 4
     [solver]
     rtol = 1e-9
@@ -63,6 +67,8 @@ class Scene:
     min_step: float = 0.01
     source: str = "<memory>"
     extra: dict = field(default_factory=dict)
+    compression: float = 0.0
+    imperfection: float = 0.0
 
 
 def _keys(src, sec, t, allowed):
@@ -115,7 +121,12 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
     if any(e not in EDGES for e in pinned):
         raise ConfigError(f"{source}: [boundary] pinned = {pinned!r}: edges from {list(EDGES)}")
     ld = d.get("load", {})
-    _keys(source, "load", ld, {"gravity", "steps"})
+    _keys(source, "load", ld, {"gravity", "steps", "compression", "imperfection"})
+    comp = _num(source, "load", ld, "compression", 0.0, lo=-1e-300, hi=float(size[0]))
+    imp = _num(source, "load", ld, "imperfection", 0.0)
+    if comp > 0 and not {"left", "right"} <= set(pinned):
+        raise ConfigError(f"{source}: [load] compression needs [boundary] pinned to include "
+                          "'left' and 'right' (the edges that move)")
     grav = tuple(float(x) for x in ld.get("gravity", [0.0, 0.0, -9.81]))
     steps = int(_num(source, "load", ld, "steps", 1, lo=0.0))
     sv = d.get("solver", {})
@@ -125,7 +136,7 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
                  _num(source, "solver", sv, "rtol", 1e-9, lo=0.0, hi=1.0),
                  int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
-                 source)
+                 source, compression=comp, imperfection=imp)
 
 
 def load(path) -> Scene:

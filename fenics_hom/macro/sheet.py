@@ -65,13 +65,20 @@ class Sheet:
               "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
         for edge in self.scene.pinned:
             fixed[on[edge]] = True
+        # prescribed values of the fixed dofs per unit load factor (the moving edges)
+        self.u_bc = np.zeros((n, 3))
+        self.u_bc[on["left"], 0] = 0.5 * self.scene.compression
+        self.u_bc[on["right"], 0] = -0.5 * self.scene.compression
+        self.u_bc[~fixed] = 0.0
+        self.u_bc = self.u_bc.ravel()
+        self.X = X
         if "membrane" not in eff:       # in-plane rigid: the in-plane dofs are not unknowns
             fixed[:, :2] = True
         return np.flatnonzero(~fixed.ravel()).astype(np.int32)
 
     # --------------------------------------------------------------- problem protocol
     def update(self, x):
-        self.u.x.array[:] = 0.0
+        self.u.x.array[:] = self.load_factor.value * self.u_bc
         self.u.x.array[self.free] = x
         self.u.x.scatter_forward()
         if self.network is not None:
@@ -106,12 +113,12 @@ class Sheet:
         return Af
 
     # --------------------------------------------------------------- load stepping
-    def solve(self, x0=None, log=None):
+    def solve(self, x0=None, log=None, on_step=None):
         """Ramp the load factor 0 -> 1 in scene.steps steps; a failed step is halved and
         retried (down to scene.min_step), never skipped.  Returns the list of step records."""
         log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
         sc = self.scene
-        x = np.zeros(len(self.free)) if x0 is None else np.asarray(x0, float)
+        x = self.initial_guess() if x0 is None else np.asarray(x0, float)
         lam, dlam, records = 0.0, 1.0 / max(1, sc.steps), []
         while lam < 1.0 - 1e-12:
             trial = min(1.0, lam + dlam)
@@ -136,6 +143,8 @@ class Sheet:
                    "residual_history": res.history, "wall_time_s": time.perf_counter() - tic,
                    "energy": self.energy()}
             records.append(rec)
+            if on_step is not None:
+                on_step(rec)
             log(f"load {lam:.4g}: {res.iterations} Newton iterations, residual "
                 f"{res.relative_residual:.2e}")
             if self.model.max_curvature_seen > self.model.trained_range:
@@ -143,6 +152,16 @@ class Sheet:
                     f"network's training range ({self.model.trained_range:g} 1/m)")
         self.x = x
         return records
+
+    def initial_guess(self):
+        """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
+        u = np.zeros((len(self.X), 3))
+        u[:, 2] = self.scene.imperfection * np.sin(np.pi * self.X[:, 0] / self.scene.size[0])
+        return u.ravel()[self.free]
+
+    def mid_surface(self):
+        """Deformed positions of the dof points (n, 3)."""
+        return self.X + self.u.x.array.reshape(-1, 3)
 
     def displacement_at(self, points):
         """u at points (n, 2) (serial; via dolfinx geometry search)."""
