@@ -72,6 +72,12 @@ def test_newton_converges_quadratically_with_network_energy():
     tail = hist[-3:]
     assert tail[2] < 100 * tail[1] ** 2 + 1e-13, hist
     assert s.model.max_curvature_seen < s.model.trained_range
+    # a curvature beyond the network's training range warns (range read from model.json;
+    # lowered here below what this load reaches)
+    s.model.trained_range = 0.5 * s.model.max_curvature_seen
+    log = []
+    s.solve(log=log.append)
+    assert any("beyond the network's training range" in line for line in log)
 
 
 def test_failed_load_step_is_cut_and_retried():
