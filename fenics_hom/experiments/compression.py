@@ -1,7 +1,8 @@
 """Compression experiment (paper Eq. 16, Figs. 6, 8, 9) from a scene file: a sheet scene
 (fenics_hom/macro/scene.py; effects membrane + bending, left/right pinned, [load] compression,
-steps, imperfection) plus a [models] table (label -> "closed-form" or a bending model dir), and
-[scene] experiment = "compression".
+steps, imperfection) plus a [models] table (label -> "closed-form", "native-tets" (the plate as
+a 3D solid of 10-node tets, macro/native.py) or a bending model dir), and [scene] experiment =
+"compression".  Wall time and unknowns per model go to compression.json (Table 2).
 
 After every load step the deformed mid-surface is fitted, by linear least squares on all dof
 points, with z = A cos(pi x/L') + B y^2 cos(pi x/L') + D (x, y from the sheet's centre,
@@ -64,10 +65,17 @@ def run(scene_path, out, log=None):
     out.mkdir(parents=True, exist_ok=True)
     rows, timing = [], {}
     for label, model in models.items():
-        sc = scene if model == "closed-form" else replace(
+        sc = scene if model in ("closed-form", "native-tets") else replace(
             scene, material=replace(scene.material, bending_model=model))
         tic = time.perf_counter()
-        sheet = Sheet(sc)
+        if model == "native-tets":    # the plate as a 3D solid: the native-scale sample
+            from ..macro.native import NativePlate
+
+            m = scene.material
+            sheet = NativePlate(sc, youngs_modulus=m.youngs_modulus,
+                                poisson_ratio=m.poisson_ratio, thickness=m.thickness)
+        else:
+            sheet = Sheet(sc)
         records = []
 
         def on_step(rec, sheet=sheet, label=label):

@@ -113,45 +113,12 @@ class Sheet:
         return Af
 
     # --------------------------------------------------------------- load stepping
+    def set_load(self, lam: float):
+        self.load_factor.value = lam
+
     def solve(self, x0=None, log=None, on_step=None):
-        """Ramp the load factor 0 -> 1 in scene.steps steps; a failed step is halved and
-        retried (down to scene.min_step), never skipped.  Returns the list of step records."""
-        log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-        sc = self.scene
-        x = self.initial_guess() if x0 is None else np.asarray(x0, float)
-        lam, dlam, records = 0.0, 1.0 / max(1, sc.steps), []
-        while lam < 1.0 - 1e-12:
-            trial = min(1.0, lam + dlam)
-            self.load_factor.value = trial
-            self.update(np.zeros_like(x))   # residual scale: the whole load at this factor,
-            ref = float(np.linalg.norm(self.gradient())) or 1.0   # not just its increment
-            tic = time.perf_counter()
-            try:
-                res = newton(self, x, ref, rtol=sc.rtol, max_iterations=sc.max_iterations,
-                             linear=self.lu, verbose=self.verbose, label=f"load {trial:.4g}")
-            except ConvergenceError as exc:
-                dlam *= 0.5
-                log(f"step to load factor {trial:.4g} failed ({exc}); cut to {dlam:.4g}")
-                if dlam < sc.min_step:
-                    raise ConvergenceError(
-                        f"{sc.source}: load step to {trial:.4g} failed even at the smallest "
-                        f"step {sc.min_step:g}: {exc}", getattr(exc, "history", [])) from None
-                continue
-            x, lam = res.x, trial
-            self.update(x)
-            rec = {"load_factor": lam, "newton_iterations": res.iterations,
-                   "residual_history": res.history, "wall_time_s": time.perf_counter() - tic,
-                   "energy": self.energy()}
-            records.append(rec)
-            if on_step is not None:
-                on_step(rec)
-            log(f"load {lam:.4g}: {res.iterations} Newton iterations, residual "
-                f"{res.relative_residual:.2e}")
-            if self.model.max_curvature_seen > self.model.trained_range:
-                log(f"warning: curvature {self.model.max_curvature_seen:.3g} 1/m beyond the "
-                    f"network's training range ({self.model.trained_range:g} 1/m)")
-        self.x = x
-        return records
+        return step_loads(self, x0, log=log, on_step=on_step)
+
 
     def initial_guess(self):
         """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
@@ -174,3 +141,46 @@ class Sheet:
         cells = geo.compute_colliding_cells(self.mesh, cand, pts)
         idx = [cells.links(i)[0] for i in range(len(pts))]
         return self.u.eval(pts, np.array(idx, np.int32)).reshape(len(pts), 3)
+
+
+def step_loads(problem, x0=None, log=None, on_step=None):
+    """Ramp the load factor 0 -> 1 in scene.steps steps; a failed step is halved and retried
+    (down to scene.min_step), never skipped.  Returns the list of step records.  problem:
+    Sheet or NativePlate (newton()'s protocol plus scene, set_load, initial_guess)."""
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    sc = problem.scene
+    x = problem.initial_guess() if x0 is None else np.asarray(x0, float)
+    lam, dlam, records = 0.0, 1.0 / max(1, sc.steps), []
+    model = getattr(problem, "model", None)
+    while lam < 1.0 - 1e-12:
+        trial = min(1.0, lam + dlam)
+        problem.set_load(trial)
+        problem.update(np.zeros_like(x))   # residual scale: the whole load at this factor,
+        ref = float(np.linalg.norm(problem.gradient())) or 1.0   # not just its increment
+        tic = time.perf_counter()
+        try:
+            res = newton(problem, x, ref, rtol=sc.rtol, max_iterations=sc.max_iterations,
+                         linear=problem.lu, verbose=problem.verbose, label=f"load {trial:.4g}")
+        except ConvergenceError as exc:
+            dlam *= 0.5
+            log(f"step to load factor {trial:.4g} failed ({exc}); cut to {dlam:.4g}")
+            if dlam < sc.min_step:
+                raise ConvergenceError(
+                    f"{sc.source}: load step to {trial:.4g} failed even at the smallest "
+                    f"step {sc.min_step:g}: {exc}", getattr(exc, "history", [])) from None
+            continue
+        x, lam = res.x, trial
+        problem.update(x)
+        rec = {"load_factor": lam, "newton_iterations": res.iterations,
+               "residual_history": res.history, "wall_time_s": time.perf_counter() - tic,
+               "energy": problem.energy()}
+        records.append(rec)
+        if on_step is not None:
+            on_step(rec)
+        log(f"load {lam:.4g}: {res.iterations} Newton iterations, residual "
+            f"{res.relative_residual:.2e}")
+        if model is not None and model.max_curvature_seen > model.trained_range:
+            log(f"warning: curvature {model.max_curvature_seen:.3g} 1/m beyond the "
+                f"network's training range ({model.trained_range:g} 1/m)")
+    problem.x = x
+    return records
