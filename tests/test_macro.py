@@ -163,3 +163,27 @@ def test_compression_passes_the_bifurcation_smoothly():
     expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
     assert abs(abs(k1[0]) - expect) < 0.1 * expect, (k1, expect)
     assert abs(k1[1]) > abs(k1[0]) and abs(k1[1]) < 2 * abs(k1[0])
+
+
+def test_native_solid_plate_buckles_like_the_sheet():
+    """The native-scale sample (the plate as 10-node tets, mid-line supports) past the first
+    bifurcation: its midpoint curvature matches the inextensible half-sine within 10 %, as the
+    sheet's does (the two models share only the scene)."""
+    import math
+
+    from fenics_hom.experiments.compression import fit_curvatures
+    from fenics_hom.macro.native import NativePlate
+
+    d = {"scene": {"effects": ["membrane", "bending"]},
+         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.015},
+         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
+         "boundary": {"pinned": ["left", "right"]},
+         "load": {"compression": 0.002, "imperfection": 0.001, "steps": 1}}
+    sc = parse(d, "compression.toml")
+    n = NativePlate(sc, youngs_modulus=1e6, poisson_ratio=0.3, thickness=1e-3)
+    n.solve()
+    k1 = fit_curvatures(n.mid_surface(), sc.size, 0.002)["kappa1"]
+    L = 0.09
+    expect = (2 / math.pi) * math.sqrt(0.002 * L) * (math.pi / (L - 0.002)) ** 2
+    assert np.isfinite(n.u.x.array).all()
+    assert abs(abs(k1) - expect) < 0.1 * expect, (k1, expect)
