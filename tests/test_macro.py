@@ -112,21 +112,24 @@ def test_paraboloid_disk_closed_form_trend():
 
 
 def test_paraboloid_disk_homogenized_plate_reproduces_trend():
-    """The moment-trained network of the tet10 plate cell on the same disks reproduces the
-    native trend: B/A near -nu on the small disk (membrane-free; within 15 %: the network saw
-    only uniaxial states, and its double-curvature response off them is what this measures,
-    -0.29 at A = 1, -0.34 at A = 5 1/m) and the drop to ~0 on the large one (within 0.02)."""
+    """Networks trained on the tet10 plate cell's uniaxial sweep, on the same disks: B/A on the
+    small disk (membrane-free, -nu) and its drop on the large one.  The double-curvature
+    response is what this measures: with the dimensionless third-order term
+    (models/plate-moment-dimless) B matches the native sheet within 3 %; the default
+    (reference-unit) term is looser (-0.34 vs -0.30 at A = 5 1/m: held to 15 %)."""
     from dataclasses import replace
     from pathlib import Path
 
     from fenics_hom.macro.paraboloid import ParaboloidDisk
     from fenics_hom.macro.scene import SheetMaterial
 
+    models = Path(__file__).parents[1] / "models"
     native = SheetMaterial(1e-3, 1e6, 0.3)
-    hom = replace(native, bending_model=str(Path(__file__).parents[1] / "models" /
-                                            "plate-moment"))
+    mats = {"native": native,
+            "moment": replace(native, bending_model=str(models / "plate-moment")),
+            "dimless": replace(native, bending_model=str(models / "plate-moment-dimless"))}
     ratios = {}
-    for label, mat in (("native", native), ("moment", hom)):
+    for label, mat in mats.items():
         for D, A in ((0.01, 5.0), (0.04, 25.0)):
             disk = ParaboloidDisk(D, D / 8, mat)
             z = None
@@ -135,9 +138,11 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
                 z = res.x
             ratios[label, D] = B / A
     assert abs(ratios["native", 0.01] + 0.3) < 0.01 * 0.3, ratios
+    assert abs(ratios["dimless", 0.01] - ratios["native", 0.01]) < 0.03 * 0.3, ratios
     assert abs(ratios["moment", 0.01] - ratios["native", 0.01]) < 0.15 * 0.3, ratios
-    assert abs(ratios["moment", 0.04]) < 0.2 * abs(ratios["moment", 0.01]), ratios
-    assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.02, ratios
+    for label in ("dimless", "moment"):
+        assert abs(ratios[label, 0.04] - ratios["native", 0.04]) < 0.02, ratios
+        assert abs(ratios[label, 0.04]) < 0.2 * abs(ratios[label, 0.01]), ratios
 
 
 def test_compression_passes_the_bifurcation_smoothly():

@@ -101,13 +101,17 @@ class SheetEnergy:
         self.R = ufl.derivative(Pi, w, v) + R_extra
         self.J = ufl.derivative(ufl.derivative(Pi, w, v), w, dw) + J_extra
 
-    def update_network(self):
+    def update_network(self, hessian: bool = False):
+        """Phi and m at the quadrature points (and the tangent with hessian=True: 10x the cost
+        of Phi and m, so only before a Jacobian assembly, not in line searches)."""
         from ..nn.model import evaluate
 
         ncell = self.mesh.topology.index_map(2).size_local
         kap = self.kappa_expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
         self.max_curvature_seen = float(np.abs(kap).max())
-        phi, m, Hs = evaluate(self.network, kap)
-        for f, val, bs in ((self.phi_q, phi, 1), (self.m_q, m, 3), (self.C_q, Hs, 9)):
+        phi, m, Hs = evaluate(self.network, kap, hessian=hessian)
+        fields = ((self.phi_q, phi, 1), (self.m_q, m, 3)) + (
+            ((self.C_q, Hs, 9),) if hessian else ())
+        for f, val, bs in fields:
             dofs = f.function_space.dofmap.list.ravel()     # (cell, point) -> dof
             f.x.array.reshape(-1, bs)[dofs] = val.reshape(-1, bs)

@@ -120,6 +120,8 @@ class ParaboloidDisk:
     def hessian(self):
         from dolfinx.fem.petsc import assemble_matrix
 
+        if self.model.network is not None:
+            self.model.update_network(hessian=True)
         if self.K is None:
             self.K = assemble_matrix(self.forms[2])
         else:

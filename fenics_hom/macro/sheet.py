@@ -101,6 +101,8 @@ class Sheet:
         from dolfinx.fem.petsc import assemble_matrix
         from petsc4py import PETSc
 
+        if self.network is not None:
+            self.model.update_network(hessian=True)
         A = assemble_matrix(self.jacobian_form)
         A.assemble()
         if self._IS is None:
