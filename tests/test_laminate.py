@@ -7,7 +7,6 @@ D* = D - B A^-1 B; with F = I it is D.  An unsymmetric laminate (B != 0) tells t
 For uniform bending the exact 3D fields are piecewise quadratic displacements through the
 plies, so P2 tets with ply interfaces on element faces reproduce CLT closely.
 """
-import math
 
 import numpy as np
 import pytest

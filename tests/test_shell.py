@@ -59,7 +59,7 @@ def test_homogeneous_plate_matches_closed_form():
 
 
 def stripes_D(f, a, b):
-    (Ea, na), (Eb, nb) = a, b
+    na, nb = a[1], b[1]
     Da, Db = (E * H**3 / (12 * (1 - n**2)) for E, n in (a, b))
     avg = lambda xa, xb: f * xa + (1 - f) * xb     # noqa: E731
     inv = avg(1 / Da, 1 / Db)

@@ -32,9 +32,8 @@ Schema (keys not listed are refused; SI units)::
 """
 from __future__ import annotations
 
-import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..config import ConfigError, _Ctx
@@ -66,7 +65,6 @@ class Scene:
     max_iterations: int = 25
     min_step: float = 0.01
     source: str = "<memory>"
-    extra: dict = field(default_factory=dict)
     compression: float = 0.0
     imperfection: float = 0.0
 
