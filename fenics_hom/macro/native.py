@@ -19,9 +19,10 @@ import time
 import numpy as np
 
 from ..solve import LUSolver
+from .sheet import DirichletProblem
 
 
-class NativePlate:
+class NativePlate(DirichletProblem):
     def __init__(self, scene, *, youngs_modulus, poisson_ratio, thickness, layers=2,
                  model="neo-hookean", verbose=False):
         import basix.ufl
@@ -79,59 +80,5 @@ class NativePlate:
         self.u_bc = self.u_bc.ravel()
         self.free = np.flatnonzero(~fixed.ravel()).astype(np.int32)
         self.mid_mask = mid
-        self.load_factor = 0.0
         self.lu = LUSolver(prefix=f"fenics_hom_native_{id(self)}_")
-        self._IS = self._A = None
         self.setup_time = time.perf_counter() - tic
-
-    # the newton() protocol, as Sheet's
-    def set_load(self, lam: float):
-        self.load_factor = lam
-
-    def update(self, x):
-        self.u.x.array[:] = self.load_factor * self.u_bc
-        self.u.x.array[self.free] = x
-        self.u.x.scatter_forward()
-
-    def energy(self):
-        from dolfinx import fem
-
-        return float(fem.assemble_scalar(self.forms[0]))
-
-    def gradient(self):
-        from dolfinx.fem.petsc import assemble_vector
-
-        b = assemble_vector(self.forms[1])
-        g = b.array[self.free].copy()
-        b.destroy()
-        return g
-
-    def hessian(self):
-        from dolfinx.fem.petsc import assemble_matrix
-        from petsc4py import PETSc
-
-        A = assemble_matrix(self.forms[2])
-        A.assemble()
-        if self._IS is None:
-            self._IS = PETSc.IS().createGeneral(self.free, comm=PETSc.COMM_SELF)
-        Af = A.createSubMatrix(self._IS, self._IS)
-        A.destroy()
-        if self._A is not None:
-            self._A.destroy()
-        self._A = Af
-        return Af
-
-    def initial_guess(self):
-        u = np.zeros((len(self.X), 3))
-        u[:, 2] = self.scene.imperfection * np.sin(np.pi * self.X[:, 0] / self.scene.size[0])
-        return u.ravel()[self.free]
-
-    def mid_surface(self):
-        """Deformed positions of the mid-plane dof points."""
-        P = self.X + self.u.x.array.reshape(-1, 3)
-        return P[self.mid_mask]
-
-    def solve(self, log=None, on_step=None):
-        from .sheet import step_loads
-
-        return step_loads(self, log=log, on_step=on_step)

@@ -21,8 +21,78 @@ from ..solve import ConvergenceError, LUSolver, newton
 from .energy import SheetEnergy
 
 
-class Sheet:
-    """Build once per scene; ``solve(loads)`` runs load steps with cutting."""
+class DirichletProblem:
+    """newton()'s protocol for a field u with fixed dofs: u = load * u_bc, u[free] = x.
+    Subclasses set u, free, u_bc, X, scene, forms (energy, residual, Jacobian), lu, verbose
+    and a mid-surface mask, and may override the hooks."""
+
+    _IS = _A = None
+    mid_mask = slice(None)
+
+    def set_load(self, lam: float):
+        self._load = lam
+
+    @property
+    def load(self) -> float:
+        return getattr(self, "_load", 0.0)
+
+    def _after_update(self):
+        pass
+
+    def _before_hessian(self):
+        pass
+
+    def update(self, x):
+        self.u.x.array[:] = self.load * self.u_bc
+        self.u.x.array[self.free] = x
+        self.u.x.scatter_forward()
+        self._after_update()
+
+    def energy(self):
+        from dolfinx import fem
+
+        return float(fem.assemble_scalar(self.forms[0]))
+
+    def gradient(self):
+        from dolfinx.fem.petsc import assemble_vector
+
+        b = assemble_vector(self.forms[1])
+        g = b.array[self.free].copy()
+        b.destroy()
+        return g
+
+    def hessian(self):
+        from dolfinx.fem.petsc import assemble_matrix
+        from petsc4py import PETSc
+
+        self._before_hessian()
+        A = assemble_matrix(self.forms[2])
+        A.assemble()
+        if self._IS is None:
+            self._IS = PETSc.IS().createGeneral(self.free, comm=PETSc.COMM_SELF)
+        Af = A.createSubMatrix(self._IS, self._IS)
+        A.destroy()
+        if self._A is not None:
+            self._A.destroy()
+        self._A = Af
+        return Af
+
+    def initial_guess(self):
+        """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
+        u = np.zeros((len(self.X), 3))
+        u[:, 2] = self.scene.imperfection * np.sin(np.pi * self.X[:, 0] / self.scene.size[0])
+        return u.ravel()[self.free]
+
+    def mid_surface(self):
+        """Deformed positions of the mid-surface dof points (n, 3)."""
+        return (self.X + self.u.x.array.reshape(-1, 3))[self.mid_mask]
+
+    def solve(self, x0=None, log=None, on_step=None):
+        return step_loads(self, x0, log=log, on_step=on_step)
+
+
+class Sheet(DirichletProblem):
+    """Build once per scene; ``solve()`` runs load steps with cutting."""
 
     def __init__(self, scene, *, verbose: bool = False, comm=None):
         import dolfinx.mesh
@@ -46,13 +116,10 @@ class Sheet:
         self.model = SheetEnergy(mesh, u, u, v, du, mat, eff, scene.gravity, self.load_factor)
         self.terms, self.network = self.model.terms, self.model.network
         Pi, R, J = self.model.Pi, self.model.R, self.model.J
-        self.energy_form = fem.form(Pi)
-        self.residual_form = fem.form(R)
-        self.jacobian_form = fem.form(J)
+        self.forms = [fem.form(f) for f in (Pi, R, J)]
         self.free = self._free_dofs(eff)
         self.setup_time = time.perf_counter() - tic
         self.lu = LUSolver(prefix=f"fenics_hom_sheet_{id(self)}_")
-        self._A = self._b = self._IS = None
 
     # --------------------------------------------------------------- dofs and constraints
     def _free_dofs(self, eff):
@@ -76,61 +143,21 @@ class Sheet:
             fixed[:, :2] = True
         return np.flatnonzero(~fixed.ravel()).astype(np.int32)
 
-    # --------------------------------------------------------------- problem protocol
-    def update(self, x):
-        self.u.x.array[:] = self.load_factor.value * self.u_bc
-        self.u.x.array[self.free] = x
-        self.u.x.scatter_forward()
-        if self.network is not None:
-            self.model.update_network()
-
-    def energy(self):
-        from dolfinx import fem
-
-        return float(fem.assemble_scalar(self.energy_form))
-
-    def gradient(self):
-        from dolfinx.fem.petsc import assemble_vector
-
-        b = assemble_vector(self.residual_form)
-        g = b.array[self.free].copy()
-        b.destroy()
-        return g
-
-    def hessian(self):
-        from dolfinx.fem.petsc import assemble_matrix
-        from petsc4py import PETSc
-
-        if self.network is not None:
-            self.model.update_network(hessian=True)
-        A = assemble_matrix(self.jacobian_form)
-        A.assemble()
-        if self._IS is None:
-            self._IS = PETSc.IS().createGeneral(self.free, comm=PETSc.COMM_SELF)
-        Af = A.createSubMatrix(self._IS, self._IS)
-        A.destroy()
-        if self._A is not None:
-            self._A.destroy()
-        self._A = Af
-        return Af
-
-    # --------------------------------------------------------------- load stepping
+    # hooks of DirichletProblem: the load factor is a fem.Constant, the network follows u
     def set_load(self, lam: float):
         self.load_factor.value = lam
 
-    def solve(self, x0=None, log=None, on_step=None):
-        return step_loads(self, x0, log=log, on_step=on_step)
+    @property
+    def load(self) -> float:
+        return float(self.load_factor.value)
 
+    def _after_update(self):
+        if self.network is not None:
+            self.model.update_network()
 
-    def initial_guess(self):
-        """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
-        u = np.zeros((len(self.X), 3))
-        u[:, 2] = self.scene.imperfection * np.sin(np.pi * self.X[:, 0] / self.scene.size[0])
-        return u.ravel()[self.free]
-
-    def mid_surface(self):
-        """Deformed positions of the dof points (n, 3)."""
-        return self.X + self.u.x.array.reshape(-1, 3)
+    def _before_hessian(self):
+        if self.network is not None:
+            self.model.update_network(hessian=True)
 
     def displacement_at(self, points):
         """u at points (n, 2) (serial; via dolfinx geometry search)."""
