@@ -65,6 +65,11 @@ class SheetEnergy:
                 from ..nn.model import evaluate
                 from ..nn.train import load_model
 
+                import torch
+
+                # a 4 x 32 network on a few thousand points: torch's thread pool costs more
+                # than it gains (backward passes 7x slower with 2 threads, measured here)
+                torch.set_num_threads(1)
                 self.network, meta = load_model(mat.bending_model)
                 self.trained_range = float(meta["training_range"]["max_principal_curvature"])
                 D0 = evaluate(self.network, np.zeros((1, 3)))[2][0]
