@@ -19,14 +19,11 @@ def run(args) -> int:
     from ..macro.scene import load
     from ..solve import ConvergenceError
 
-    import tomllib
+    from ..macro.scene import read_toml
 
+    kind = read_toml(args.scene).get("scene", {}).get("experiment")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    try:
-        kind = tomllib.loads(Path(args.scene).read_text()).get("scene", {}).get("experiment")
-    except (OSError, tomllib.TOMLDecodeError):
-        kind = None     # load() below names the problem
     if kind in ("paraboloid", "compression"):
         import importlib
 

@@ -16,7 +16,6 @@ import csv
 import json
 import sys
 import time
-import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -39,13 +38,10 @@ def fit_curvatures(P: np.ndarray, size, dL: float):
 
 
 def load(path):
-    from ..macro.scene import parse
+    from ..macro.scene import parse, read_toml
 
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
+    d = read_toml(path)
     models = d.pop("models", None)
     if not isinstance(models, dict) or not models:
         raise ConfigError(f"{path}: [models] is required (label = 'closed-form' or a model dir)")

@@ -26,7 +26,6 @@ import csv
 import json
 import sys
 import time
-import tomllib
 from dataclasses import replace
 from pathlib import Path
 
@@ -34,14 +33,10 @@ from ..config import ConfigError
 
 
 def load(path):
+    from ..macro.scene import SheetMaterial, read_toml
+
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    from ..macro.scene import SheetMaterial
+    d = read_toml(path)
 
     for sec in ("geometry", "material", "paraboloid", "models"):
         if sec not in d:

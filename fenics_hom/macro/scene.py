@@ -84,7 +84,7 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
     _keys(source, "scene", s, {"name", "effects", "experiment"})
     if s.get("experiment", "sheet") != "sheet":
         raise ConfigError(f"{source}: [scene] experiment = {s['experiment']!r}: this loader "
-                          "reads 'sheet' scenes ('paraboloid': fenics_hom.experiments)")
+                          "reads 'sheet' scenes ('paraboloid', 'compression': fenics_hom.experiments)")
     effects = s.get("effects")
     if not isinstance(effects, list) or not effects or any(e not in EFFECTS for e in effects):
         raise ConfigError(f"{source}: [scene] effects = {effects!r}: must be a non-empty list "
@@ -137,12 +137,17 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
                  source, compression=comp, imperfection=imp)
 
 
-def load(path) -> Scene:
+def read_toml(path) -> dict:
+    """A scene file's tables; a missing or malformed file is a ConfigError naming it."""
     path = Path(path)
     try:
         with open(path, "rb") as fh:
-            return parse(tomllib.load(fh), str(path))
+            return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"{path}: no such file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def load(path) -> Scene:
+    return parse(read_toml(path), str(path))
