@@ -44,7 +44,7 @@ class LUSolver:
     """
 
     def __init__(self, prefix: str = "fenics_hom_newton_", options: dict | None = None,
-                 reuse: bool = False, max_krylov: int = 12, frozen: bool = False):
+                 reuse: bool = False, max_krylov: int = 12, frozen: bool = False, comm=None):
         from petsc4py import PETSc
 
         opts = PETSc.Options()
@@ -57,7 +57,7 @@ class LUSolver:
             defaults["ksp_type"] = "preonly"
         for key, val in {**defaults, **(options or {})}.items():
             opts[prefix + key] = val
-        self.ksp = PETSc.KSP().create(PETSc.COMM_SELF)
+        self.ksp = PETSc.KSP().create(PETSc.COMM_SELF if comm is None else comm)
         self.ksp.setOptionsPrefix(prefix)
         self.ksp.setFromOptions()
         self.reuse = reuse
@@ -93,6 +93,13 @@ class LUSolver:
         self.ksp.solve(self._b, self._x)
         return self._x.array.copy()
 
+    def negative_pivots(self) -> int:
+        """Negative pivots of the last LDL^T factorization (MUMPS INFOG(12)); 0 if unknown."""
+        try:
+            return int(self.ksp.getPC().getFactorMatrix().getMumpsInfog(12))
+        except Exception:   # not a MUMPS factorization: nothing to report
+            return 0
+
     @property
     def has_factor(self) -> bool:
         return self._M is not None
@@ -101,12 +108,12 @@ class LUSolver:
         if self.frozen:
             if A is not None:
                 self._factor(A)
-            if self._b is None or self._b.getSize() != len(b):
+            if self._b is None or self._b.getLocalSize() != len(b):
                 self._x, self._b = self._M.createVecs()
             self._b.array[:] = b
             self.ksp.solve(self._b, self._x)
             return self._x.array.copy()
-        if self._b is None or self._b.getSize() != len(b):
+        if self._b is None or self._b.getLocalSize() != len(b):
             self._x, self._b = A.createVecs()
         self._b.array[:] = b
         if not self.reuse:
@@ -130,15 +137,28 @@ class LUSolver:
 
 
 def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,
-           linear: LUSolver, verbose: bool = False, label: str = "") -> NewtonResult:
+           linear: LUSolver, verbose: bool = False, label: str = "",
+           minimize: bool = False) -> NewtonResult:
+    """minimize=True (macro scenes, which seek stable equilibria): where the factorization
+    shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its
+    bifurcation, a saddle that plain Newton converges to), the Hessian is shifted by
+    sigma I until it is positive definite, so the step descends towards a minimum; at a
+    stable state no shift is needed and convergence is quadratic.  Otherwise (cells) a
+    climbing step is judged by the residual."""
     t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
+    # a distributed problem (x = this rank's share) supplies its global dot product
+    dot = getattr(problem, "dot", None) or (lambda a, b: float(a @ b))
+
+    def norm(a):
+        return float(np.sqrt(dot(a, a)))
+
     x = np.array(x0, float)
     tic = time.perf_counter()
     problem.update(x)
     g = problem.gradient()
     e = problem.energy()
     t["assemble"] += time.perf_counter() - tic
-    hist = [float(np.linalg.norm(g))]
+    hist = [norm(g)]
     scale = ref if ref > 0 else hist[0]
 
     def log(msg):
@@ -149,7 +169,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         raise ConvergenceError(f"Newton did not converge{(' at ' + label) if label else ''}: "
                                f"{msg}; residual history {['%.3e' % h for h in hist]}", hist)
 
-    if not (np.isfinite(e) and np.all(np.isfinite(g))):
+    if not (np.isfinite(e) and np.isfinite(hist[0])):
         fail("energy or residual is not finite at the initial guess")
     log(f"it 0 |r| = {hist[0]:.3e} (rel {hist[0] / scale if scale else 0:.2e})")
     frozen = getattr(linear, "frozen", False)
@@ -169,11 +189,13 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
+        if minimize and A is not None:
+            dx = _stabilized(linear, A, -g, dx, log)
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen
-        if not np.all(np.isfinite(dx)):
+        if not np.isfinite(dot(dx, dx)):
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
-        slope = float(g @ dx)
+        slope = dot(g, dx)
         tic = time.perf_counter()
         alpha, accepted = 1.0, False
         descent = slope < 0
@@ -188,7 +210,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
                     break
                 if not descent:   # indefinite Hessian (e.g. buckling): judge by the residual
                     gn = problem.gradient()
-                    if np.all(np.isfinite(gn)) and np.linalg.norm(gn) < hist[-1]:
+                    if norm(gn) < hist[-1]:   # False for NaN
                         accepted = True
                         break
             alpha *= 0.5
@@ -204,10 +226,35 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         tic = time.perf_counter()
         g = problem.gradient()
         t["assemble"] += time.perf_counter() - tic
-        hist.append(float(np.linalg.norm(g)))
-        if not np.all(np.isfinite(g)):
+        hist.append(norm(g))
+        if not np.isfinite(hist[-1]):
             fail(f"residual is not finite after iteration {it}")
         if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
             refresh = True
         log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
+
+
+def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
+    """The step of the Hessian shifted to positive definite (MUMPS's negative-pivot count,
+    INFOG(12), of the LDL^T factorization)."""
+    neg = linear.negative_pivots()
+    if not neg:
+        return dx
+    diag = A.getDiagonal()
+    scale = diag.norm(1) / max(diag.getSize(), 1)   # mean |H_ii|
+    diag.destroy()
+    # start from a quarter of the last shift that worked: neighbouring iterates need similar
+    # shifts, and climbing from 1e-4 every time cost 10x the factorizations (measured)
+    sigma, total = max(1e-4 * scale, 0.25 * getattr(linear, "last_shift", 0.0)), 0.0
+    for _ in range(max_shifts):
+        A.shift(sigma - total)
+        total = sigma
+        dx = linear.solve(A, b)
+        left = linear.negative_pivots()
+        if not left:
+            log(f"indefinite Hessian ({neg} negative pivots): shifted by {total:.3g}")
+            linear.last_shift = total
+            return dx
+        sigma *= 4.0
+    raise ConvergenceError(f"Hessian still indefinite after a shift of {total:.3g}", [])

@@ -47,14 +47,19 @@ def _side_curves(gmsh, lattice, tol):
 
 
 def mesh_pieces(pieces, lattice, size: float, *, verbose: bool = False):
-    """Mesh polygon pieces [(shapely Polygon, material index)] periodically.
+    """Mesh polygon pieces [(shapely Polygon, material index)] periodically (lattice rows
+    t1, t2), or as they are with lattice = None (a finite sample).
 
     Returns points (n, 2), triangles (m, 3) counter-clockwise, and material index per triangle.
     """
     import gmsh
 
-    lattice = np.asarray(lattice, float)
-    L = float(np.sqrt(abs(np.linalg.det(lattice))))
+    if lattice is None:
+        x0, y0, x1, y1 = np.array([p.bounds for p, _ in pieces]).T
+        L = float(max(x1.max() - x0.min(), y1.max() - y0.min()))
+    else:
+        lattice = np.asarray(lattice, float)
+        L = float(np.sqrt(abs(np.linalg.det(lattice))))
     tol = 1e-7 * L
     gmsh.initialize(["-noenv"] if hasattr(gmsh, "initialize") else [])
     try:
@@ -76,8 +81,8 @@ def mesh_pieces(pieces, lattice, size: float, *, verbose: bool = False):
             material_of = {surfaces[0][0]: surfaces[0][1]}
         occ.synchronize()
 
-        sides = _side_curves(gmsh, lattice, tol)
-        for axis in (0, 1):
+        sides = _side_curves(gmsh, lattice, tol) if lattice is not None else {}
+        for axis in (0, 1) if lattice is not None else ():
             t = lattice[axis]
             masters = sides[(axis, 0)]
             for tag, xy in sides[(axis, 1)]:

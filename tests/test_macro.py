@@ -74,7 +74,7 @@ def test_newton_converges_quadratically_with_network_energy():
     assert s.model.max_curvature_seen < s.model.trained_range
     # a curvature beyond the network's training range warns (range read from model.json;
     # lowered here below what this load reaches)
-    s.model.trained_range = 0.5 * s.model.max_curvature_seen
+    s.model.network.trained_range = 0.5 * s.model.max_curvature_seen
     log = []
     s.solve(log=log.append)
     assert any("beyond the network's training range" in line for line in log)
@@ -177,7 +177,7 @@ def test_native_solid_plate_buckles_like_the_sheet():
     import math
 
     from fenics_hom.experiments.compression import fit_curvatures
-    from fenics_hom.macro.native import NativePlate
+    from fenics_hom.macro.native import native_plate
 
     d = {"scene": {"effects": ["membrane", "bending"]},
          "geometry": {"size": [0.09, 0.05], "mesh_size": 0.015},
@@ -185,7 +185,7 @@ def test_native_solid_plate_buckles_like_the_sheet():
          "boundary": {"pinned": ["left", "right"]},
          "load": {"compression": 0.002, "imperfection": 0.001, "steps": 1}}
     sc = parse(d, "compression.toml")
-    n = NativePlate(sc, youngs_modulus=1e6, poisson_ratio=0.3, thickness=1e-3)
+    n = native_plate(sc, youngs_modulus=1e6, poisson_ratio=0.3, thickness=1e-3)
     n.solve()
     k1 = fit_curvatures(n.mid_surface(), sc.size, 0.002)["kappa1"]
     L = 0.09

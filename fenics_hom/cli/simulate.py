@@ -1,5 +1,7 @@
-"""fenics-hom simulate SCENE.toml --out DIR: a macro-scale scene (groundwork: rectangular sheets,
-closed-form or network bending energy, membrane, gravity, pinned edges)."""
+"""fenics-hom simulate SCENE.toml --out DIR: a macro-scale scene (rectangular sheets, closed-form
+or network membrane and bending energies, gravity, pinned edges; or an experiment scene:
+paraboloid, compression).  Writes DIR/steps.json and DIR/sheet.xdmf (one time stamp per load
+step)."""
 from __future__ import annotations
 
 from ._util import print_json, stdout_to_stderr
@@ -35,27 +37,21 @@ def run(args) -> int:
         return 0
     scene = load(args.scene)
     with stdout_to_stderr(args.json):
-        from dolfinx import fem, io
-
+        from ..macro.output import StepWriter
         from ..macro.sheet import Sheet
 
         sheet = Sheet(scene, verbose=args.verbose)
         try:
-            records = sheet.solve()
+            with StepWriter(sheet, out / "sheet.xdmf") as writer:   # one time stamp per step
+                records = sheet.solve(on_step=lambda rec: writer.write(rec["load_factor"]))
         except ConvergenceError as exc:
             print(f"fenics-hom simulate: {exc}")
             if args.json:
                 print_json({"error": str(exc), "converged": False})
             return 3
-        summary = {"scene": scene.name, "effects": sheet.terms, "dofs": len(sheet.free),
+        summary = {"scene": scene.name, "effects": sheet.terms, "dofs": sheet.n_unknowns(),
                    "setup_time_s": sheet.setup_time, "steps": records, "converged": True}
         (out / "steps.json").write_text(json.dumps(summary, indent=1))
-        V1 = fem.functionspace(sheet.mesh, ("Lagrange", 1, (3,)))
-        u1 = fem.Function(V1, name="u")
-        u1.interpolate(sheet.u)
-        with io.XDMFFile(sheet.mesh.comm, str(out / "sheet.xdmf"), "w") as f:
-            f.write_mesh(sheet.mesh)
-            f.write_function(u1, 1.0)
     if args.json:
         print_json(summary)
     return 0

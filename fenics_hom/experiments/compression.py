@@ -1,14 +1,23 @@
 """Compression experiment (paper Eq. 16, Figs. 6, 8, 9) from a scene file: a sheet scene
 (fenics_hom/macro/scene.py; effects membrane + bending, left/right pinned, [load] compression,
-steps, imperfection) plus a [models] table (label -> "closed-form", "native-tets" (the plate as
-a 3D solid of 10-node tets, macro/native.py) or a bending model dir), and [scene] experiment =
-"compression".  Wall time and unknowns per model go to compression.json (Table 2).
+steps, imperfection) plus a [models] table, label -> one of
+  "closed-form"        the sheet with the closed-form plate energies
+  "native-tets"        the plate as a 3D solid of 10-node tets (macro/native.py)
+  "native:CELL.toml"   the cell tiled over the sample as a 3D solid (structured sheets)
+  a model directory    the sheet with that bending network ([material] membrane_model, if
+                       given, is the membrane network of every such label)
+and [scene] experiment = "compression".  Optional tables: [native] mesh_size, layers, solver
+("mumps" or "gamg"), frozen (modified Newton, default false) for the native samples, and
+[widths] values = [...] (m) to repeat everything at several sample widths (paper Fig. 8).
+Runs under ``mpirun -n N``: every model's mesh is distributed over the ranks.
 
 After every load step the deformed mid-surface is fitted, by linear least squares on all dof
 points, with z = A cos(pi x/L') + B y^2 cos(pi x/L') + D (x, y from the sheet's centre,
 L' = Lx - dL the current length); at the midpoint kappa1 = -A (pi/L')^2 (along the
 compression), kappa2 = 2 B, Gaussian curvature kappa1 kappa2.  Writes DIR/compression.csv,
-DIR/compression.json and DIR/compression.png (kappa1, kappa2 against dL per model).
+DIR/compression.json (rows and Table-2 timings: unknowns, nodes, wall time per model and
+width), DIR/compression.png (kappa1, kappa2 against dL), DIR/<label>[-w<mm>].xdmf (the
+displacement per step) and, with several widths, DIR/gaussian_vs_width.png.
 """
 from __future__ import annotations
 
@@ -22,6 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from ..config import ConfigError
+
+NATIVE_KEYS = {"mesh_size", "layers", "solver", "frozen"}
 
 
 def fit_curvatures(P: np.ndarray, size, dL: float):
@@ -38,65 +49,148 @@ def fit_curvatures(P: np.ndarray, size, dL: float):
 
 
 def load(path):
+    """(scene, models, native options, widths)."""
     from ..macro.scene import parse, read_toml
 
     path = Path(path)
     d = read_toml(path)
     models = d.pop("models", None)
     if not isinstance(models, dict) or not models:
-        raise ConfigError(f"{path}: [models] is required (label = 'closed-form' or a model dir)")
+        raise ConfigError(f"{path}: [models] is required (label = 'closed-form', "
+                          "'native-tets', 'native:CELL.toml' or a model dir)")
+    native = d.pop("native", {})
+    bad = set(native) - NATIVE_KEYS
+    if bad:
+        raise ConfigError(f"{path}: [native] unknown key(s) {sorted(bad)}; allowed "
+                          f"{sorted(NATIVE_KEYS)}")
+    widths = d.pop("widths", {}).get("values")
+    if widths is not None and (not isinstance(widths, list) or not widths or any(
+            not isinstance(w, (int, float)) or w <= 0 for w in widths)):
+        raise ConfigError(f"{path}: [widths] values = {widths!r}: a list of widths > 0 (m)")
+    for label, model in models.items():
+        if isinstance(model, str) and model.startswith("native:"):
+            cell = Path(model[len("native:"):])
+            if not cell.exists():
+                raise ConfigError(f"{path}: [models] {label} = {model!r}: no such cell file")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
-    scene = parse(d, str(path))
+    closed = any(m in ("closed-form", "native-tets") for m in models.values())
+    scene = parse(d, str(path), bending_network=not closed)
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
-    return scene, models
+    return scene, models, native, widths
+
+
+def build(scene, model, native, comm):
+    """The problem for one [models] entry."""
+    if model == "native-tets":    # the plate as a 3D solid: the native-scale sample
+        from ..macro.native import native_plate
+
+        m = scene.material
+        return native_plate(scene, youngs_modulus=m.youngs_modulus,
+                            poisson_ratio=m.poisson_ratio, thickness=m.thickness, comm=comm,
+                            solver=native.get("solver", "mumps"),
+                            frozen=bool(native.get("frozen", False)))
+    if model.startswith("native:"):
+        from ..config import load as load_cell
+        from ..macro.native import native_cell_sample
+
+        return native_cell_sample(scene, load_cell(model[len("native:"):]),
+                                  mesh_size=native.get("mesh_size"),
+                                  layers=native.get("layers"), comm=comm,
+                                  solver=native.get("solver", "mumps"),
+                                  frozen=bool(native.get("frozen", False)))
+    from ..macro.sheet import Sheet
+
+    sc = scene if model == "closed-form" else replace(
+        scene, material=replace(scene.material, bending_model=model))
+    return Sheet(sc, comm=comm)
 
 
 def run(scene_path, out, log=None):
-    from ..macro.sheet import Sheet
+    from mpi4py import MPI
 
-    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
-    scene, models = load(scene_path)
+    comm = MPI.COMM_WORLD
+    root = comm.rank == 0
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
+    scene, models, native, widths = load(scene_path)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if root:
+        out.mkdir(parents=True, exist_ok=True)
+    comm.barrier()
     rows, timing = [], {}
-    for label, model in models.items():
-        sc = scene if model in ("closed-form", "native-tets") else replace(
-            scene, material=replace(scene.material, bending_model=model))
-        tic = time.perf_counter()
-        if model == "native-tets":    # the plate as a 3D solid: the native-scale sample
-            from ..macro.native import NativePlate
+    cases = [(w, replace(scene, size=(scene.size[0], float(w)))) for w in widths] \
+        if widths else [(scene.size[1], scene)]
+    for width, sc in cases:
+        for label, model in models.items():
+            from ..macro.output import StepWriter
 
-            m = scene.material
-            sheet = NativePlate(sc, youngs_modulus=m.youngs_modulus,
-                                poisson_ratio=m.poisson_ratio, thickness=m.thickness)
-        else:
-            sheet = Sheet(sc)
-        records = []
+            key = label if not widths else f"{label}-w{width * 1e3:.0f}"
+            tic = time.perf_counter()
+            problem = build(sc, model, native, comm)
 
-        def on_step(rec, sheet=sheet, label=label):
-            dL = rec["load_factor"] * sc.compression
-            fit = fit_curvatures(sheet.mid_surface(), sc.size, dL)
-            row = {"model": label, "dL": dL, **fit,
-                   "newton_iterations": rec["newton_iterations"]}
-            rows.append(row)
-            log(f"{label:>12s} dL = {dL * 1e3:6.2f} mm  kappa1 = {fit['kappa1']:8.3f}  "
-                f"kappa2 = {fit['kappa2']:8.3f} 1/m  ({rec['newton_iterations']} Newton)")
+            def on_step(rec, problem=problem, label=label, sc=sc, width=width):
+                dL = rec["load_factor"] * sc.compression
+                fit = fit_curvatures(problem.mid_surface(), sc.size, dL)
+                row = {"model": label, "width": width, "dL": dL, **fit,
+                       "newton_iterations": rec["newton_iterations"]}
+                rows.append(row)
+                writer.write(dL)
+                log(f"{key:>16s} dL = {dL * 1e3:6.2f} mm  kappa1 = {fit['kappa1']:8.3f}  "
+                    f"kappa2 = {fit['kappa2']:8.3f} 1/m  ({rec['newton_iterations']} Newton, "
+                    f"{rec['wall_time_s']:.1f} s)")
 
-        records = sheet.solve(on_step=on_step)
-        timing[label] = {"wall_time_s": time.perf_counter() - tic,
-                         "setup_time_s": sheet.setup_time, "dofs": int(len(sheet.free)),
-                         "steps": len(records)}
+            with StepWriter(problem, out / f"{key}.xdmf") as writer:
+                records = problem.solve(on_step=on_step)
+            timing[key] = {"model": label, "width": width,
+                           "wall_time_s": time.perf_counter() - tic,
+                           "setup_time_s": problem.setup_time,
+                           "unknowns": problem.n_unknowns(),
+                           "nodes": int(problem.V.dofmap.index_map.size_global),
+                           "steps": len(records), "ranks": comm.size,
+                           "newton_iterations": sum(r["newton_iterations"] for r in records),
+                           "factorizations": problem.lu.factorizations}
+            del problem
+    if root:
+        write(rows, timing, models, out, widths)
+    return rows, timing
+
+
+def write(rows, timing, models, out, widths):
     with open(out / "compression.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=["model", "dL", "kappa1", "kappa2", "gaussian",
-                                            "fit_rms", "newton_iterations"],
+        wr = csv.DictWriter(fh, fieldnames=["model", "width", "dL", "kappa1", "kappa2",
+                                            "gaussian", "fit_rms", "newton_iterations"],
                             extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows)
     (out / "compression.json").write_text(json.dumps({"rows": rows, "timing": timing},
                                                      indent=1))
     plot(rows, models, out / "compression.png")
-    return rows, timing
+    if widths:
+        plot_widths(rows, models, out / "gaussian_vs_width.png")
+
+
+def plot_widths(rows, models, path):
+    """Gaussian curvature at the largest dL against the sample width, per model (Fig. 8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for label in models:
+        sel = [r for r in rows if r["model"] == label]
+        if not sel:
+            continue
+        dL = max(r["dL"] for r in sel)
+        ws = sorted({r["width"] for r in sel})
+        K = [next(r["gaussian"] for r in sel if r["width"] == w and r["dL"] == dL) for w in ws]
+        ax.plot([w * 1e2 for w in ws], K, "o-", label=f"{label} (dL = {dL * 1e3:.0f} mm)")
+    ax.set(xlabel="sample width (cm)", ylabel="Gaussian curvature K (1/m^2)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def plot(rows, models, path):
@@ -106,10 +200,14 @@ def plot(rows, models, path):
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    widths = sorted({r.get("width") for r in rows})
     for label in models:
-        sel = [r for r in rows if r["model"] == label]
-        for a, key in zip(ax, ("kappa1", "kappa2")):
-            a.plot([r["dL"] * 1e3 for r in sel], [r[key] for r in sel], "o-", ms=3, label=label)
+        for w in widths:
+            sel = [r for r in rows if r["model"] == label and r.get("width") == w]
+            name = label if len(widths) == 1 else f"{label}, {w * 1e2:.1f} cm"
+            for a, key in zip(ax, ("kappa1", "kappa2")):
+                a.plot([r["dL"] * 1e3 for r in sel], [r[key] for r in sel], "o-", ms=3,
+                       label=name)
     for a, key in zip(ax, ("kappa1 (along the compression)", "kappa2 (across)")):
         a.set(xlabel="dL (mm)", ylabel=f"{key}, 1/m")
         a.grid(alpha=0.3)

@@ -3,14 +3,19 @@ r"""The sheet's energy from the effects a scene declares (UFL), for any unknown 
 U is the mid-surface displacement (a 3-vector UFL expression of the unknown function w, e.g. w
 itself, or (w1, w2, A x^2 + B y^2 + C x y) for the paraboloid disk).  Effects:
   membrane  int h/2 eps:C:eps                            (closed-form plane-stress SVK)
+            or int Psi(eps)                              (a trained membrane network Psi)
   bending   int h^3/24 kappa:C:kappa, or int Phi(kappa)  (a trained network Phi)
             + interior facets: {M_nn} theta + alpha D / (2 h_F) theta^2,
               theta = -(n+ - n-) . n_F, M = D0 kappa and D = max diag D0 for a network
               (D0 = Phi's Hessian at 0: a linearised consistency term, exact for quadratic Phi)
   gravity   -lambda int rho h g . U                       (lambda the load factor)
+and, for a scene with [load] perturbation = q, -int q sin(pi x / Lx) U3 (not ramped).
 A network is evaluated at the quadrature points (update_network): Phi, m = dPhi/dkappa and
 the tangent go into quadrature functions, and J = int (C dk[dw]) . dk[v] + m . d2k[v, dw] is
-the exact derivative of R = int m . dk[v].
+the exact derivative of R = int m . dk[v] (the same for Psi with eps, n = dPsi/deps).
+A membrane network is used relative to its rest state: Psi(eps) - Psi(0) - n(0) . eps, so a
+fit's small residual stress at eps = 0 (n(0) != 0 to ~1e-3 of the stress scale) does not make a
+flat, unloaded sheet move.
 """
 from __future__ import annotations
 
@@ -20,14 +25,79 @@ QUADRATURE_DEGREE = 4
 PENALTY = 10.0
 
 
+def perturbation_load(mesh, q, Lx):
+    """q sin(pi x / Lx) (Pa) as a UFL expression: the compression scenes' lateral nudge."""
+    import ufl
+
+    x = ufl.SpatialCoordinate(mesh)
+    return q * ufl.sin(ufl.pi * x[0] / Lx)
+
+
 def voigt(t):
     import ufl
 
     return ufl.as_vector([t[0, 0], t[1, 1], 2 * t[0, 1]])
 
 
+class QuadratureNetwork:
+    """A network energy of a Voigt 3-vector expression q(w) at the quadrature points: energy,
+    residual and exact tangent forms, and update() to re-evaluate after w changes."""
+
+    def __init__(self, mesh, q, w, v, dw, model_dir, kind, dx, relative=False):
+        import basix
+        import basix.ufl
+        import torch
+        import ufl
+        from dolfinx import fem
+
+        from ..nn.model import evaluate
+        from ..nn.train import load_model
+
+        # a 4 x 32 network on a few thousand points: torch's thread pool costs more than it
+        # gains (backward passes 7x slower with 2 threads, measured here)
+        torch.set_num_threads(1)
+        self.network, meta = load_model(model_dir)
+        if meta.get("kind", "bending") != kind:
+            raise ValueError(f"{model_dir}: a {meta.get('kind')} model where a {kind} energy "
+                             "is needed")
+        self.trained_range = float(meta["training_range"]["max_principal_curvature"])
+        phi0, n0, H0 = evaluate(self.network, np.zeros((1, 3)))
+        self.hessian0 = H0[0]
+        self.offset = (phi0[0], n0[0]) if relative else (0.0, np.zeros(3))
+        qd = dx.metadata()["quadrature_degree"]
+        self.mesh = mesh
+        self.phi_q, self.m_q, self.C_q = (
+            fem.Function(fem.functionspace(mesh, basix.ufl.quadrature_element(
+                mesh.basix_cell(), value_shape=shape, degree=qd))) for shape in ((), (3,), (3, 3)))
+        pts, _ = basix.make_quadrature(basix.CellType.triangle, qd)
+        self.expr = fem.Expression(q, pts)
+        dq_v = ufl.derivative(q, w, v)
+        R = ufl.inner(self.m_q, dq_v) * dx
+        self.Pi, self.R = self.phi_q * dx, R
+        self.J = ufl.derivative(R, w, dw) + ufl.inner(self.C_q * ufl.derivative(q, w, dw),
+                                                      dq_v) * dx
+        self.max_seen = 0.0
+
+    def update(self, hessian: bool = False):
+        from ..nn.model import evaluate
+
+        ncell = self.mesh.topology.index_map(2).size_local
+        q = self.expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
+        self.max_seen = float(np.abs(q).max()) if len(q) else 0.0
+        phi, m, Hs = evaluate(self.network, q, hessian=hessian)
+        phi = phi.ravel() - self.offset[0] - q @ self.offset[1]
+        m = m - self.offset[1]
+        fields = ((self.phi_q, phi, 1), (self.m_q, m, 3)) + (
+            ((self.C_q, Hs, 9),) if hessian else ())
+        for f, val, bs in fields:
+            # (owned cell, point) -> dof; ghost cells' points are not integrated here
+            dofs = f.function_space.dofmap.list[:ncell].ravel()
+            f.x.array.reshape(-1, bs)[dofs] = val.reshape(-1, bs)
+
+
 class SheetEnergy:
-    def __init__(self, mesh, U, w, v, dw, material, effects, gravity, load_factor):
+    def __init__(self, mesh, U, w, v, dw, material, effects, gravity, load_factor,
+                 perturbation=0.0, size_x=1.0):
         import basix
         import basix.ufl
         import ufl
@@ -44,47 +114,44 @@ class SheetEnergy:
             return fem.Constant(mesh, np.array(x, dtype=default_scalar_type))
 
         mat = material
-        h, E, nu = c(mat.thickness), mat.youngs_modulus, mat.poisson_ratio
-        lam_s, mu = c(E * nu / (1 - nu**2)), c(E / (2 * (1 + nu)))
+        h = c(mat.thickness)
+        E, nu = mat.youngs_modulus, mat.poisson_ratio
         eps, kappa, n = _curvature(U, c(0.0), ufl.as_vector([1.0, 0.0, 0.0]), ufl.grad(U))
         I2 = ufl.Identity(2)
+        closed = (("membrane" in effects and not mat.membrane_model)
+                  or ("bending" in effects and not mat.bending_model))
+        if closed:
+            if E is None:
+                raise ValueError("a closed-form membrane or bending energy needs "
+                                 "[material] youngs_modulus")
+            lam_s, mu = c(E * nu / (1 - nu**2)), c(E / (2 * (1 + nu)))
 
         def Cof(e):
             return lam_s * ufl.tr(e) * I2 + 2 * mu * e
 
         self.mesh, self.kappa, self.eps = mesh, kappa, eps
         Pi, R_extra, J_extra = 0, 0, 0
-        self.terms, self.network = [], None
-        self.max_curvature_seen, self.trained_range = 0.0, float("inf")
+        self.terms, self.network, self.membrane = [], None, None
         if "membrane" in effects:
-            Pi += 0.5 * h * ufl.inner(Cof(eps), eps) * dx
+            if mat.membrane_model:
+                self.membrane = QuadratureNetwork(mesh, voigt(eps), w, v, dw,
+                                                  mat.membrane_model, "membrane", dx,
+                                                  relative=True)
+                Pi += self.membrane.Pi
+                R_extra += self.membrane.R
+                J_extra += self.membrane.J
+            else:
+                Pi += 0.5 * h * ufl.inner(Cof(eps), eps) * dx
             self.terms.append("membrane")
         if "bending" in effects:
             kv = voigt(kappa)
             if mat.bending_model:
-                from ..nn.model import evaluate
-                from ..nn.train import load_model
-
-                import torch
-
-                # a 4 x 32 network on a few thousand points: torch's thread pool costs more
-                # than it gains (backward passes 7x slower with 2 threads, measured here)
-                torch.set_num_threads(1)
-                self.network, meta = load_model(mat.bending_model)
-                self.trained_range = float(meta["training_range"]["max_principal_curvature"])
-                D0 = evaluate(self.network, np.zeros((1, 3)))[2][0]
-                cell = mesh.basix_cell()
-                self.phi_q, self.m_q, self.C_q = (
-                    fem.Function(fem.functionspace(mesh, basix.ufl.quadrature_element(
-                        cell, value_shape=shape, degree=qd))) for shape in ((), (3,), (3, 3)))
-                pts, _ = basix.make_quadrature(basix.CellType.triangle, qd)
-                self.kappa_expr = fem.Expression(kv, pts)
-                dk_v = ufl.derivative(kv, w, v)
-                R_b = ufl.inner(self.m_q, dk_v) * dx
-                R_extra += R_b
-                J_extra += ufl.derivative(R_b, w, dw) + ufl.inner(
-                    self.C_q * ufl.derivative(kv, w, dw), dk_v) * dx
-                Pi += self.phi_q * dx
+                self.network = QuadratureNetwork(mesh, kv, w, v, dw, mat.bending_model,
+                                                 "bending", dx)
+                Pi += self.network.Pi
+                R_extra += self.network.R
+                J_extra += self.network.J
+                D0 = self.network.hessian0
                 Mv = c(D0) * kv
                 M = ufl.as_matrix([[Mv[0], Mv[2]], [Mv[2], Mv[1]]])
                 Dpen = c(max(D0[0, 0], D0[1, 1]))
@@ -102,21 +169,28 @@ class SheetEnergy:
         if "gravity" in effects:
             Pi += -load_factor * mat.density * h * ufl.dot(c(gravity), U) * dx
             self.terms.append("gravity")
+        if perturbation:
+            Pi += -perturbation_load(mesh, perturbation, size_x) * U[2] * dx
+            self.terms.append("perturbation")
         self.Pi = Pi
         self.R = ufl.derivative(Pi, w, v) + R_extra
         self.J = ufl.derivative(ufl.derivative(Pi, w, v), w, dw) + J_extra
 
-    def update_network(self, hessian: bool = False):
-        """Phi and m at the quadrature points (and the tangent with hessian=True: 10x the cost
-        of Phi and m, so only before a Jacobian assembly, not in line searches)."""
-        from ..nn.model import evaluate
+    @property
+    def networks(self):
+        return [q for q in (self.membrane, self.network) if q is not None]
 
-        ncell = self.mesh.topology.index_map(2).size_local
-        kap = self.kappa_expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
-        self.max_curvature_seen = float(np.abs(kap).max())
-        phi, m, Hs = evaluate(self.network, kap, hessian=hessian)
-        fields = ((self.phi_q, phi, 1), (self.m_q, m, 3)) + (
-            ((self.C_q, Hs, 9),) if hessian else ())
-        for f, val, bs in fields:
-            dofs = f.function_space.dofmap.list.ravel()     # (cell, point) -> dof
-            f.x.array.reshape(-1, bs)[dofs] = val.reshape(-1, bs)
+    @property
+    def max_curvature_seen(self) -> float:
+        return self.network.max_seen if self.network is not None else 0.0
+
+    @property
+    def trained_range(self) -> float:
+        return self.network.trained_range if self.network is not None else float("inf")
+
+    def update_network(self, hessian: bool = False):
+        """Network energies and gradients at the quadrature points (and the tangents with
+        hessian=True: 10x the cost, so only before a Jacobian assembly, not in line
+        searches)."""
+        for q in self.networks:
+            q.update(hessian)

@@ -1,15 +1,19 @@
 r"""Native-scale samples: the sheet as a 3D solid (10-node tets), no periodicity, same scene.
 
-A homogeneous plate of thickness h over [0, Lx] x [0, Ly], meshed as the probe's cells are
-(a 2D triangle mesh extruded through the thickness into tets, mid-plane a node layer), P2
-displacements, the neo-Hookean energy of forms/materials.py written in the Green strain:
+The sample's in-plane region [0, Lx] x [0, Ly] is a 2D triangle mesh (a homogeneous plate: a
+uniform grid; a structured sheet: the cell's walls tiled over the rectangle, cut by its sides,
+meshed with gmsh), extruded through the thickness into tets as the probe's cells are (mid-plane
+a node layer).  P2 displacements and the cell material's energy in the Green strain:
 
     Pi(u) = int W(E(u)) dV,   E = sym(grad u) + 1/2 grad u^T grad u.
 
 Boundary conditions follow the sheet scene's: the mid-plane nodes of a pinned edge are held
 (u = 0, or the prescribed compression along x for the left and right edges), which supports
-the edge on its mid-line and leaves it free to rotate, as the sheet's pinned edges.  Newton with
-MUMPS (serial; the mesh is built on one rank), load stepping with cuts as the sheet.
+the edge on its mid-line and leaves it free to rotate, as the sheet's pinned edges.
+
+The mesh is built on rank 0 and distributed by dolfinx (``mpirun -n N``); the unknowns are each
+rank's owned free dofs.  Linear solver: MUMPS (Cholesky, default) or GMRES + GAMG with the
+rigid-body near-nullspace (``solver = "gamg"``), see benchmarks/native_solver.py.
 """
 from __future__ import annotations
 
@@ -21,10 +25,51 @@ import numpy as np
 from ..solve import LUSolver
 from .sheet import DirichletProblem
 
+SOLVERS = {
+    "mumps": {},
+    "gamg": {"ksp_type": "gmres", "ksp_rtol": 1e-6, "ksp_atol": 0.0, "ksp_max_it": 3000,
+             "ksp_gmres_restart": 100, "pc_type": "gamg", "pc_gamg_threshold": 0.01,
+             "mg_levels_ksp_type": "chebyshev", "mg_levels_pc_type": "jacobi"},
+}
 
-class NativePlate(DirichletProblem):
-    def __init__(self, scene, *, youngs_modulus, poisson_ratio, thickness, layers=2,
-                 model="neo-hookean", verbose=False):
+
+def plate_mesh2d(Lx: float, Ly: float, h: float):
+    """Uniform right-triangle grid of the rectangle (points, triangles)."""
+    nx, ny = (max(1, math.ceil(L / h)) for L in (Lx, Ly))
+    xs, ys = np.linspace(0, Lx, nx + 1), np.linspace(0, Ly, ny + 1)
+    pts = np.array([[x, y] for y in ys for x in xs])
+    tris = []
+    for j in range(ny):
+        for i in range(nx):
+            a, b = j * (nx + 1) + i, j * (nx + 1) + i + 1
+            c, d = a + nx + 1, b + nx + 1
+            tris += [[a, b, d], [a, d, c]]
+    return pts, np.array(tris)
+
+
+def structured_mesh2d(cell, Lx: float, Ly: float, h: float):
+    """The structured cell's walls over the rectangle (not periodic), meshed with gmsh."""
+    from shapely.geometry import MultiPolygon, box
+
+    from ..meshes.planar import mesh_pieces
+    from ..meshes.tiling import wall_polygons
+
+    walls = wall_polygons(cell.tiling, cell.tiling_parameters, cell.area, cell.wall_width,
+                          region=box(0.0, 0.0, Lx, Ly))
+    polys = walls.geoms if isinstance(walls, MultiPolygon) else [walls]
+    # wall pieces cut off by the sample's sides float free (a singular stiffness): keep the
+    # connected sheet, the largest piece
+    main = max(polys, key=lambda p: p.area)
+    pts, tris, _ = mesh_pieces([(main, 0)], None, h)
+    return pts, tris
+
+
+class NativeSolid(DirichletProblem):
+    """A sample of a 2D mesh (pts2, tris) extruded to z_levels, one isotropic material."""
+
+    def __init__(self, scene, pts2, tris, z_levels, *, youngs_modulus, poisson_ratio,
+                 model="neo-hookean", solver="mumps", verbose=False, comm=None,
+                 quadrature_degree=2, frozen=False):
         import basix.ufl
         import dolfinx.mesh
         import ufl
@@ -32,53 +77,131 @@ class NativePlate(DirichletProblem):
         from mpi4py import MPI
 
         from ..forms.materials import ENERGIES
-        from ..meshes.extrude import extrude_tets, layer_levels
+        from ..meshes.extrude import extrude_tets
 
+        if solver not in SOLVERS:
+            raise ValueError(f"native solver {solver!r}: one of {sorted(SOLVERS)}")
         tic = time.perf_counter()
-        self.scene, self.verbose = scene, verbose
+        comm = MPI.COMM_WORLD if comm is None else comm
+        self.scene, self.verbose, self.solver = scene, verbose, solver
         Lx, Ly = scene.size
-        nx, ny = (max(1, math.ceil(L / scene.mesh_size)) for L in (Lx, Ly))
-        xs, ys = np.linspace(0, Lx, nx + 1), np.linspace(0, Ly, ny + 1)
-        P2d = np.array([[x, y] for y in ys for x in xs])
-        tris = []
-        for j in range(ny):
-            for i in range(nx):
-                a, b = j * (nx + 1) + i, j * (nx + 1) + i + 1
-                c, d = a + nx + 1, b + nx + 1
-                tris += [[a, b, d], [a, d, c]]
-        z = layer_levels(thickness, layers)
-        pts, tets = extrude_tets(P2d, np.array(tris), np.arange(len(P2d)), z)
+        thickness = float(z_levels[-1] - z_levels[0])
+        if comm.rank == 0:
+            pts, tets = extrude_tets(pts2, np.asarray(tris), np.arange(len(pts2)), z_levels)
+        else:
+            pts, tets = np.zeros((0, 3)), np.zeros((0, 4), np.int64)
         domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
-        self.mesh = mesh = dolfinx.mesh.create_mesh(MPI.COMM_SELF, tets.astype(np.int64), pts,
-                                                    domain)
+        self.mesh = mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts, domain)
         self.V = V = fem.functionspace(mesh, ("Lagrange", 2, (3,)))
-        self.u = u = fem.Function(V)
+        self.u = u = fem.Function(V, name="u")
         v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
         E, nu = youngs_modulus, poisson_ratio
         lam = fem.Constant(mesh, default_scalar_type(E * nu / ((1 + nu) * (1 - 2 * nu))))
         mu = fem.Constant(mesh, default_scalar_type(E / (2 * (1 + nu))))
         H = ufl.grad(u)
         Eg = ufl.variable(ufl.sym(H) + 0.5 * H.T * H)
-        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 2})
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": quadrature_degree})
         Pi = ENERGIES[model](Eg, lam, mu) * dx
+        if scene.perturbation:
+            # the sheet's lateral pressure as a body force over the solid: the same total force
+            # on the sample (the solid fills a fraction of the box for structured sheets)
+            from .energy import perturbation_load
+
+            one = fem.Constant(mesh, default_scalar_type(1.0))
+            vol = comm.allreduce(fem.assemble_scalar(fem.form(one * dx)))
+            Pi += -(Lx * Ly / vol) * perturbation_load(mesh, scene.perturbation, Lx) * u[2] * dx
         R = ufl.derivative(Pi, u, v)
         self.forms = [fem.form(f) for f in (Pi, R, ufl.derivative(R, u, du))]
         X = V.tabulate_dof_coordinates()
         self.X = X
         tol = 1e-9 * max(Lx, Ly)
-        mid = np.abs(X[:, 2]) < 1e-9 * thickness + 1e-15
+        mid = np.abs(X[:, 2] - 0.5 * (z_levels[0] + z_levels[-1])) < 1e-9 * thickness
         on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
               "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
         fixed = np.zeros((len(X), 3), bool)
         for edge in scene.pinned:
             fixed[on[edge] & mid] = True
-        if not fixed.any():
-            raise ValueError("native plate: no pinned edge, the solid floats")
+        if not comm.allreduce(int(fixed.sum())):
+            raise ValueError("native sample: no pinned edge, the solid floats")
         self.u_bc = np.zeros((len(X), 3))
         self.u_bc[on["left"] & mid, 0] = 0.5 * scene.compression
         self.u_bc[on["right"] & mid, 0] = -0.5 * scene.compression
         self.u_bc = self.u_bc.ravel()
-        self.free = np.flatnonzero(~fixed.ravel()).astype(np.int32)
+        self._set_free(fixed)
         self.mid_mask = mid
-        self.lu = LUSolver(prefix=f"fenics_hom_native_{id(self)}_")
+        # frozen: modified Newton (refactor only when the residual contracts slowly)
+        self.lu = LUSolver(prefix=f"fenics_hom_native_{id(self)}_", options=SOLVERS[solver],
+                           comm=comm, frozen=frozen)
+        self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(3).size_local)),
+                      "nodes": int(V.dofmap.index_map.size_global),
+                      "unknowns": self.n_unknowns(), "ranks": comm.size,
+                      "solver": solver}
         self.setup_time = time.perf_counter() - tic
+
+    def _after_hessian(self, A):
+        if self.solver != "gamg":
+            return
+        from petsc4py import PETSc
+
+        # rigid-body modes of the free dofs (three translations, three rotations)
+        Xf = self.X.reshape(-1, 3)
+        blk, comp = self.free // 3, self.free % 3
+        x = Xf[blk]
+        modes = np.zeros((6, len(self.free)))
+        for c in range(3):
+            modes[c, comp == c] = 1.0
+        for r, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+            modes[3 + r, comp == i] = -x[comp == i, j]
+            modes[3 + r, comp == j] = x[comp == j, i]
+        vecs = []
+        for m in modes:
+            vec = A.createVecLeft()
+            vec.array[:] = m
+            vecs.append(vec)
+        basis = _orthonormal(vecs)
+        A.setNearNullSpace(PETSc.NullSpace().create(vectors=basis, comm=A.comm))
+
+
+def _orthonormal(vecs):
+    """Modified Gram-Schmidt on PETSc vectors (a near-nullspace must be orthonormal)."""
+    out = []
+    for v in vecs:
+        for q in out:
+            v.axpy(-v.dot(q), q)
+        v.scale(1.0 / v.norm())
+        out.append(v)
+    return out
+
+
+def native_plate(scene, *, youngs_modulus, poisson_ratio, thickness, layers=2, **kw):
+    """The homogeneous plate of a sheet scene as a native 3D sample."""
+    from ..meshes.extrude import layer_levels
+
+    pts2, tris = plate_mesh2d(*scene.size, scene.mesh_size)
+    return NativeSolid(scene, pts2, tris, layer_levels(thickness, layers),
+                       youngs_modulus=youngs_modulus, poisson_ratio=poisson_ratio, **kw)
+
+
+def native_cell_sample(scene, cell_config, *, mesh_size=None, layers=None, **kw):
+    """A structured (or plate) cell tiled over the scene's rectangle, its material and mesh
+    settings (overridable: a native sample is often meshed more coarsely than the probe)."""
+    from ..meshes.extrude import layer_levels
+
+    cell, msh = cell_config.cell, cell_config.mesh
+    h = mesh_size or msh.size
+    nl = layers or msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / h))
+    if cell.type == "structured":
+        pts2, tris = structured_mesh2d(cell, *scene.size, h)
+    elif cell.type == "plate":
+        pts2, tris = plate_mesh2d(*scene.size, h)
+    else:
+        raise ValueError(f"{cell_config.source}: native samples of '{cell.type}' cells are not "
+                         "built (plate and structured cells only)")
+    if len(cell_config.materials) != 1:
+        raise ValueError(f"{cell_config.source}: native samples take one material")
+    (mat,) = cell_config.materials.values()
+    if mat.model not in ("neo-hookean", "saint-venant-kirchhoff"):
+        raise ValueError(f"{cell_config.source}: native samples take isotropic materials")
+    return NativeSolid(scene, pts2, tris, layer_levels(cell.thickness, nl),
+                       youngs_modulus=mat.youngs_modulus, poisson_ratio=mat.poisson_ratio,
+                       model=mat.model, **kw)

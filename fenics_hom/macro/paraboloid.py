@@ -101,7 +101,7 @@ class ParaboloidDisk:
         self.z = np.asarray(z, float)
         self.w.x.array[:] = self.P @ self.z
         self.w.x.scatter_forward()
-        if self.model.network is not None:
+        if self.model.networks:
             self.model.update_network()
 
     def energy(self):
@@ -120,7 +120,7 @@ class ParaboloidDisk:
     def hessian(self):
         from dolfinx.fem.petsc import assemble_matrix
 
-        if self.model.network is not None:
+        if self.model.networks:
             self.model.update_network(hessian=True)
         if self.K is None:
             self.K = assemble_matrix(self.forms[2])

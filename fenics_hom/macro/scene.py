@@ -14,8 +14,9 @@ Schema (keys not listed are refused; SI units)::
     youngs_modulus = 1.0e6               # Pa
     poisson_ratio = 0.0
     density = 1000.0                     # kg/m^3 (gravity)
-    # ... or a trained bending energy for the bending effect (membrane stays closed-form):
+    # ... or trained energies (then youngs_modulus may be left out if both are networks):
     # bending_model = "models/structured-moment"
+    # membrane_model = "models/structured-membrane"   (a stretch-sweep model)
     [boundary]
     pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
     [load]
@@ -24,6 +25,9 @@ Schema (keys not listed are refused; SI units)::
                                          # (each by half; they are held at z = 0, u2 = 0)
     imperfection = 0.0                   # m: amplitude of a sin(pi x / Lx) bump in the first
                                          # guess (the way past the first bifurcation)
+    perturbation = 0.0                   # Pa: a lateral pressure q sin(pi x / Lx), held at
+                                         # every step: makes the bifurcation imperfect, so the
+                                         # flat state is no equilibrium Newton can land on
     steps = 4
     [solver]
     rtol = 1e-9
@@ -45,10 +49,11 @@ EDGES = ("left", "right", "bottom", "top")
 @dataclass(frozen=True)
 class SheetMaterial:
     thickness: float
-    youngs_modulus: float
+    youngs_modulus: float | None      # None: every declared energy is a network
     poisson_ratio: float
     density: float = 0.0
     bending_model: str | None = None
+    membrane_model: str | None = None
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,7 @@ class Scene:
     source: str = "<memory>"
     compression: float = 0.0
     imperfection: float = 0.0
+    perturbation: float = 0.0
 
 
 def _keys(src, sec, t, allowed):
@@ -77,7 +83,9 @@ def _num(src, sec, t, key, default=None, lo=None, hi=None, required=False):
     return _Ctx(src).number(sec, t, key, default, lo=lo, hi=hi, required=required)
 
 
-def parse(d: dict, source: str = "<memory>") -> Scene:
+def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -> Scene:
+    """bending_network: the bending energy will be a network given elsewhere (the compression
+    experiment's [models]), so a closed-form modulus is not needed for it."""
     _keys(source, "top level", d, {"scene", "geometry", "material", "boundary", "load",
                                    "solver"})
     s = d.get("scene", {})
@@ -101,15 +109,22 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
     h = _num(source, "geometry", g, "mesh_size", required=True, lo=0.0)
     m = d.get("material", {})
     _keys(source, "material", m, {"thickness", "youngs_modulus", "poisson_ratio", "density",
-                                  "bending_model"})
+                                  "bending_model", "membrane_model"})
+    networks_only = (("membrane" not in effects or m.get("membrane_model"))
+                     and ("bending" not in effects or m.get("bending_model") or bending_network))
     mat = SheetMaterial(_num(source, "material", m, "thickness", required=True, lo=0.0),
-                        _num(source, "material", m, "youngs_modulus", required=True, lo=0.0),
+                        _num(source, "material", m, "youngs_modulus", None, lo=0.0,
+                             required=not networks_only),
                         _num(source, "material", m, "poisson_ratio", 0.0, lo=-1.0, hi=0.5),
                         _num(source, "material", m, "density", 0.0, lo=-1e-300),
-                        m.get("bending_model"))
-    if mat.bending_model is not None and "bending" not in effects:
-        raise ConfigError(f"{source}: [material] bending_model given but 'bending' is not in "
-                          "[scene] effects")
+                        m.get("bending_model"), m.get("membrane_model"))
+    for key, eff in (("bending_model", "bending"), ("membrane_model", "membrane")):
+        model = getattr(mat, key)
+        if model is not None and eff not in effects:
+            raise ConfigError(f"{source}: [material] {key} given but '{eff}' is not in "
+                              "[scene] effects")
+        if model is not None:
+            _check_model(source, key, model, eff)
     if "gravity" in effects and mat.density <= 0:
         raise ConfigError(f"{source}: [material] density must be > 0 (kg/m^3) for the "
                           "'gravity' effect")
@@ -119,9 +134,11 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
     if any(e not in EDGES for e in pinned):
         raise ConfigError(f"{source}: [boundary] pinned = {pinned!r}: edges from {list(EDGES)}")
     ld = d.get("load", {})
-    _keys(source, "load", ld, {"gravity", "steps", "compression", "imperfection"})
+    _keys(source, "load", ld, {"gravity", "steps", "compression", "imperfection",
+                               "perturbation"})
     comp = _num(source, "load", ld, "compression", 0.0, lo=-1e-300, hi=float(size[0]))
     imp = _num(source, "load", ld, "imperfection", 0.0)
+    pert = _num(source, "load", ld, "perturbation", 0.0)
     if comp > 0 and not {"left", "right"} <= set(pinned):
         raise ConfigError(f"{source}: [load] compression needs [boundary] pinned to include "
                           "'left' and 'right' (the edges that move)")
@@ -134,7 +151,22 @@ def parse(d: dict, source: str = "<memory>") -> Scene:
                  _num(source, "solver", sv, "rtol", 1e-9, lo=0.0, hi=1.0),
                  int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
-                 source, compression=comp, imperfection=imp)
+                 source, compression=comp, imperfection=imp, perturbation=pert)
+
+
+def _check_model(source, key, model, kind):
+    """A model directory that exists and holds a `kind` energy (bending or membrane)."""
+    import json
+
+    f = Path(model) / "model.json"
+    if not f.exists():
+        raise ConfigError(f"{source}: [material] {key} = {model!r}: no model.json there (a "
+                          "directory written by `fenics-hom train`)")
+    got = json.loads(f.read_text()).get("kind", "bending")
+    if got != kind:
+        raise ConfigError(f"{source}: [material] {key} = {model!r} is a {got} model; the "
+                          f"'{kind}' effect needs a {kind} model (trained on a "
+                          f"{'stretch' if kind == 'membrane' else 'bending'} sweep)")
 
 
 def read_toml(path) -> dict:

@@ -23,11 +23,29 @@ from .energy import SheetEnergy
 
 class DirichletProblem:
     """newton()'s protocol for a field u with fixed dofs: u = load * u_bc, u[free] = x.
-    Subclasses set u, free, u_bc, X, scene, forms (energy, residual, Jacobian), lu, verbose
-    and a mid-surface mask, and may override the hooks."""
+    Subclasses set u, V, u_bc, X, scene, forms (energy, residual, Jacobian), lu, verbose and a
+    mid-surface mask, call _set_free(fixed), and may override the hooks.
+
+    Distributed meshes: x is this rank's share (its owned free dofs); energies and dot products
+    are summed over the ranks, the Hessian is the distributed submatrix of the free dofs."""
 
     _IS = _A = None
     mid_mask = slice(None)
+
+    def _set_free(self, fixed):
+        """fixed: (local dof blocks, 3) bool.  Free = owned and not fixed."""
+        imap = self.V.dofmap.index_map
+        fixed = np.array(fixed, bool, copy=True)
+        fixed[imap.size_local:] = True            # ghosts belong to their owners' share
+        self.free = np.flatnonzero(~fixed.ravel()).astype(np.int32)
+        self._global_free = (self.free + 3 * imap.local_range[0]).astype(np.int32)
+        self.comm = self.V.mesh.comm
+
+    def dot(self, a, b) -> float:
+        return float(self.comm.allreduce(float(np.dot(a, b))))
+
+    def n_unknowns(self) -> int:
+        return int(self.comm.allreduce(len(self.free)))
 
     def set_load(self, lam: float):
         self._load = lam
@@ -51,12 +69,14 @@ class DirichletProblem:
     def energy(self):
         from dolfinx import fem
 
-        return float(fem.assemble_scalar(self.forms[0]))
+        return float(self.comm.allreduce(fem.assemble_scalar(self.forms[0])))
 
     def gradient(self):
         from dolfinx.fem.petsc import assemble_vector
+        from petsc4py import PETSc
 
         b = assemble_vector(self.forms[1])
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         g = b.array[self.free].copy()
         b.destroy()
         return g
@@ -69,13 +89,26 @@ class DirichletProblem:
         A = assemble_matrix(self.forms[2])
         A.assemble()
         if self._IS is None:
-            self._IS = PETSc.IS().createGeneral(self.free, comm=PETSc.COMM_SELF)
+            self._IS = PETSc.IS().createGeneral(self._global_free, comm=self.comm)
         Af = A.createSubMatrix(self._IS, self._IS)
         A.destroy()
         if self._A is not None:
             self._A.destroy()
         self._A = Af
+        self._after_hessian(Af)
         return Af
+
+    def _after_hessian(self, A):
+        pass
+
+    def predictor(self) -> np.ndarray:
+        """Free dofs of the affine in-plane field that matches the moving edges per unit load
+        (u1 = dL (1/2 - x/Lx)): a load step starts from the last state plus this increment,
+        the pre-buckling answer, instead of a jump at the edges alone."""
+        Lx = self.scene.size[0]
+        lin = np.zeros((len(self.X), 3))
+        lin[:, 0] = self.scene.compression * (0.5 - self.X[:, 0] / Lx)
+        return lin.ravel()[self.free]
 
     def initial_guess(self):
         """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
@@ -84,11 +117,20 @@ class DirichletProblem:
         return u.ravel()[self.free]
 
     def mid_surface(self):
-        """Deformed positions of the mid-surface dof points (n, 3)."""
-        return (self.X + self.u.x.array.reshape(-1, 3))[self.mid_mask]
+        """Deformed positions of the mid-surface dof points (n, 3), of all ranks."""
+        n_owned = self.V.dofmap.index_map.size_local
+        P = (self.X + self.u.x.array.reshape(-1, 3))
+        mask = np.zeros(len(P), bool)
+        mask[self.mid_mask] = True
+        mask[n_owned:] = False
+        return np.vstack(self.comm.allgather(P[mask]))
+
+    def log(self, msg):
+        if self.comm.rank == 0:
+            print(msg, file=sys.stderr, flush=True)
 
     def solve(self, x0=None, log=None, on_step=None):
-        return step_loads(self, x0, log=log, on_step=on_step)
+        return step_loads(self, x0, log=log or self.log, on_step=on_step)
 
 
 class Sheet(DirichletProblem):
@@ -113,13 +155,14 @@ class Sheet(DirichletProblem):
         v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
         mat, eff = scene.material, set(scene.effects)
         self.load_factor = fem.Constant(mesh, default_scalar_type(0.0))
-        self.model = SheetEnergy(mesh, u, u, v, du, mat, eff, scene.gravity, self.load_factor)
+        self.model = SheetEnergy(mesh, u, u, v, du, mat, eff, scene.gravity, self.load_factor,
+                                 scene.perturbation, Lx)
         self.terms, self.network = self.model.terms, self.model.network
         Pi, R, J = self.model.Pi, self.model.R, self.model.J
         self.forms = [fem.form(f) for f in (Pi, R, J)]
-        self.free = self._free_dofs(eff)
+        self._free_dofs(eff)
         self.setup_time = time.perf_counter() - tic
-        self.lu = LUSolver(prefix=f"fenics_hom_sheet_{id(self)}_")
+        self.lu = LUSolver(prefix=f"fenics_hom_sheet_{id(self)}_", comm=comm)
 
     # --------------------------------------------------------------- dofs and constraints
     def _free_dofs(self, eff):
@@ -141,7 +184,7 @@ class Sheet(DirichletProblem):
         self.X = X
         if "membrane" not in eff:       # in-plane rigid: the in-plane dofs are not unknowns
             fixed[:, :2] = True
-        return np.flatnonzero(~fixed.ravel()).astype(np.int32)
+        self._set_free(fixed)
 
     # hooks of DirichletProblem: the load factor is a fem.Constant, the network follows u
     def set_load(self, lam: float):
@@ -152,11 +195,11 @@ class Sheet(DirichletProblem):
         return float(self.load_factor.value)
 
     def _after_update(self):
-        if self.network is not None:
+        if self.model.networks:
             self.model.update_network()
 
     def _before_hessian(self):
-        if self.network is not None:
+        if self.model.networks:
             self.model.update_network(hessian=True)
 
     def displacement_at(self, points):
@@ -174,22 +217,30 @@ class Sheet(DirichletProblem):
 
 def step_loads(problem, x0=None, log=None, on_step=None):
     """Ramp the load factor 0 -> 1 in scene.steps steps; a failed step is halved and retried
-    (down to scene.min_step), never skipped.  Returns the list of step records.  problem:
+    (down to scene.min_step), never skipped, and the step doubles back after each success.  Returns the list of step records.  problem:
     Sheet or NativePlate (newton()'s protocol plus scene, set_load, initial_guess)."""
-    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    log = log or getattr(problem, "log", None) or (
+        lambda msg: print(msg, file=sys.stderr, flush=True))
     sc = problem.scene
     x = problem.initial_guess() if x0 is None else np.asarray(x0, float)
     lam, dlam, records = 0.0, 1.0 / max(1, sc.steps), []
+    dlam0 = dlam
+    pred = problem.predictor()
     model = getattr(problem, "model", None)
     while lam < 1.0 - 1e-12:
-        trial = min(1.0, lam + dlam)
+        # never step past the scene's next load step, so every one of them is reported
+        grid = (np.floor(lam / dlam0 + 1e-9) + 1.0) * dlam0
+        trial = min(1.0, lam + dlam, grid)
         problem.set_load(trial)
         problem.update(np.zeros_like(x))   # residual scale: the whole load at this factor,
-        ref = float(np.linalg.norm(problem.gradient())) or 1.0   # not just its increment
+        g0 = problem.gradient()            # not just its increment
+        ref = float(np.sqrt(problem.dot(g0, g0))) or 1.0
         tic = time.perf_counter()
         try:
-            res = newton(problem, x, ref, rtol=sc.rtol, max_iterations=sc.max_iterations,
-                         linear=problem.lu, verbose=problem.verbose, label=f"load {trial:.4g}")
+            res = newton(problem, x + (trial - lam) * pred, ref, rtol=sc.rtol,
+                         max_iterations=sc.max_iterations,
+                         linear=problem.lu, verbose=problem.verbose, label=f"load {trial:.4g}",
+                         minimize=True)
         except ConvergenceError as exc:
             dlam *= 0.5
             log(f"step to load factor {trial:.4g} failed ({exc}); cut to {dlam:.4g}")
@@ -199,6 +250,7 @@ def step_loads(problem, x0=None, log=None, on_step=None):
                     f"step {sc.min_step:g}: {exc}", getattr(exc, "history", [])) from None
             continue
         x, lam = res.x, trial
+        dlam = min(2.0 * dlam, dlam0)      # a cut step grows back once steps succeed again
         problem.update(x)
         rec = {"load_factor": lam, "newton_iterations": res.iterations,
                "residual_history": res.history, "wall_time_s": time.perf_counter() - tic,
