@@ -96,6 +96,14 @@ def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,
             tmp.unlink()
 
 
+def atomic_write_text(path: str | Path, text: str):
+    """Write a text file via a temporary file renamed over it: never half-written."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def read_dataset(path: str | Path) -> tuple[dict, dict, list[dict]]:
     """(columns, attrs, failures) of a dataset written by write_dataset."""
     import h5py

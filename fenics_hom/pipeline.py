@@ -1,5 +1,6 @@
 """One material, end to end: sweep -> ParaView files of a few bent cells -> neural energy ->
-validation report.  Each stage is a fenics-hom command run as a subprocess (the sweep under
+validation report [-> stretch sweep -> membrane energy] [-> macro experiments (scenes) run with
+the networks trained here].  Each stage is a fenics-hom command run as a subprocess (the sweep under
 mpirun), so every stage is resumable and can be rerun by hand from the printed command lines."""
 from __future__ import annotations
 
@@ -23,8 +24,11 @@ def add_args(p, cell: str, out: str):
                    "(smoke run, minutes)")
 
 
-def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398))) -> int:
-    """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView."""
+def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=False,
+        scenes=()) -> int:
+    """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
+    membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
+    this run's networks (their "moment" model and membrane_model replaced)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -42,15 +46,33 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398))) -> int:
            "--xdmf", out / "paraview" / f"k{k:+.0f}_theta{theta:.2f}")
     sh(*exe, *train)
     sh(*exe, "report", out / "model", data, "--out", out / "report")
-    print(f"done: dataset {data}, ParaView files {out / 'paraview'}, model {out / 'model'}, "
-          f"report {out / 'report' / 'report.md'}", file=sys.stderr)
+    done = [f"dataset {data}", f"ParaView files {out / 'paraview'}", f"model {out / 'model'}",
+            f"report {out / 'report' / 'report.md'}"]
+    if membrane:
+        stretch = out / "stretch.h5"
+        sh(*mpi, *exe, "sweep", args.cell, "--mode", "stretch", "--out", stretch,
+           *(["--angles", "4"] if args.quick else []))
+        sh(*exe, "train", stretch, "--out", out / "membrane",
+           *(["--epochs", "150", "--epochs-fine", "50"] if args.quick else []))
+        done.append(f"membrane model {out / 'membrane'}")
+    for scene in scenes:
+        dest = out / Path(scene).stem
+        sh(*mpi, *exe, "simulate", scene, "--out", dest, "--model", f"moment={out / 'model'}",
+           *(["--membrane-model", out / "membrane"] if membrane else []))
+        done.append(f"experiment {dest}")
+    print("done: " + ", ".join(done), file=sys.stderr)
     return 0
 
 
-def main(cell: str, out: str, description: str, argv=None) -> int:
+def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
+         scenes=()) -> int:
     """The whole command line of a material's script (scripts/<material>.py)."""
     import argparse
 
     p = argparse.ArgumentParser(description=description.splitlines()[0])
     add_args(p, cell, out)
-    return run(p.parse_args(argv))
+    p.add_argument("--scene", action="append", default=None,
+                   help=f"compression scene(s) to run with the trained networks (default: "
+                        f"{', '.join(scenes) or 'none'})")
+    args = p.parse_args(argv)
+    return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes)

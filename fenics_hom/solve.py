@@ -143,8 +143,10 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its
     bifurcation, a saddle that plain Newton converges to), the Hessian is shifted by
     sigma I until it is positive definite, so the step descends towards a minimum; at a
-    stable state no shift is needed and convergence is quadratic.  Otherwise (cells) a
-    climbing step is judged by the residual."""
+    stable state no shift is needed and convergence is quadratic (a fitted energy that is not
+    convex at the equilibrium makes it linear: the structured sheet's first membrane network
+    needed 25-60 iterations a step, the one trained with the third-order term 4-7).
+    Otherwise (cells) a climbing step is judged by the residual."""
     t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
     # a distributed problem (x = this rank's share) supplies its global dot product
     dot = getattr(problem, "dot", None) or (lambda a, b: float(a @ b))

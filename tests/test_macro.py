@@ -157,13 +157,16 @@ def test_compression_passes_the_bifurcation_smoothly():
          "geometry": {"size": [0.09, 0.05], "mesh_size": 0.01},
          "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
          "boundary": {"pinned": ["left", "right"]},
-         "load": {"compression": 0.004, "imperfection": 0.001, "steps": 2}}
+         "load": {"compression": 0.004, "imperfection": 0.001, "perturbation": 0.02,
+                  "steps": 2}}
     sc = parse(d, "compression.toml")
     s = Sheet(sc)
-    k1 = []
-    rec = s.solve(on_step=lambda r: k1.append(fit_curvatures(
+    k1 = {}
+    rec = s.solve(on_step=lambda r: k1.__setitem__(r["load_factor"], fit_curvatures(
         s.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
-    assert len(rec) == 2 and np.isfinite(s.u.x.array).all()
+    assert rec[-1]["load_factor"] == 1.0 and np.isfinite(s.u.x.array).all()
+    assert 0.5 in k1                     # every scene step is reported (cuts add steps)
+    k1 = [k1[0.5], k1[1.0]]
     dL, L = 0.002, 0.09
     expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
     assert abs(abs(k1[0]) - expect) < 0.1 * expect, (k1, expect)
@@ -183,7 +186,8 @@ def test_native_solid_plate_buckles_like_the_sheet():
          "geometry": {"size": [0.09, 0.05], "mesh_size": 0.015},
          "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
          "boundary": {"pinned": ["left", "right"]},
-         "load": {"compression": 0.002, "imperfection": 0.001, "steps": 1}}
+         "load": {"compression": 0.002, "imperfection": 0.001, "perturbation": 0.02,
+                  "steps": 1}}
     sc = parse(d, "compression.toml")
     n = native_plate(sc, youngs_modulus=1e6, poisson_ratio=0.3, thickness=1e-3)
     n.solve()

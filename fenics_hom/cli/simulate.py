@@ -12,6 +12,10 @@ def add_args(p):
     p.add_argument("--out", required=True, help="directory for steps.json and sheet.xdmf")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     p.add_argument("-v", "--verbose", action="store_true", help="Newton residuals on stderr")
+    p.add_argument("--model", action="append", default=[], metavar="LABEL=DIR",
+                   help="compression scenes: add or replace a [models] entry (repeatable)")
+    p.add_argument("--membrane-model", metavar="DIR",
+                   help="compression scenes: replace [material] membrane_model")
 
 
 def run(args) -> int:
@@ -30,8 +34,18 @@ def run(args) -> int:
         import importlib
 
         exp = importlib.import_module(f"..experiments.{kind}", __package__)
+        extra = {}
+        if kind == "compression":
+            bad = [m for m in args.model if "=" not in m]
+            if bad:
+                raise SystemExit(f"fenics-hom simulate: --model {bad[0]!r}: use LABEL=DIR")
+            extra = {"models": dict(m.split("=", 1) for m in args.model),
+                     "membrane_model": args.membrane_model}
+        elif args.model or args.membrane_model:
+            raise SystemExit("fenics-hom simulate: --model/--membrane-model are for "
+                             "compression scenes")
         with stdout_to_stderr(args.json):
-            rows = exp.run(args.scene, out)
+            rows = exp.run(args.scene, out, **extra)
         if args.json:
             print_json({"experiment": kind, "rows": rows})
         return 0

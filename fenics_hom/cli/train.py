@@ -45,9 +45,13 @@ def run(args) -> int:
                        seed=args.seed, log_every=args.log_every)
     data, kind = load_any(args.data, args.moment_key)
     if kind == "membrane":
-        # stretch data covers biaxial states: no third-order extrapolation term unless asked
+        # stretch data: the dimensionless third-order term at 1e-3 by default.  Measured on the
+        # structured cell: without it the fit wiggles between the 1 % strain steps (A22 = 3 A11
+        # at 2 % stretch, A66 far from (A11 - A12)/2, a macro Newton needing 25+ iterations a
+        # step); with it A11 = A22, A66 = (A11 - A12)/2 at rest, validation 0.45 % / 0.77 %.
         s = with_overrides(s, weight_third=args.weight_third if args.weight_third is not None
-                           else 0.0, variant="moment" if args.variant == "moment" else args.variant)
+                           else 1e-3, third_units=args.third_units or "dimensionless",
+                           variant="moment" if args.variant == "moment" else args.variant)
     model, hist, summary = train(data, s)
     save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]

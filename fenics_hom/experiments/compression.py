@@ -106,13 +106,21 @@ def build(scene, model, native, comm):
     return Sheet(sc, comm=comm)
 
 
-def run(scene_path, out, log=None):
+def run(scene_path, out, log=None, models=None, membrane_model=None):
+    """models: {label: model} entries that replace or extend the scene's [models];
+    membrane_model: replaces [material] membrane_model (e.g. a pipeline's own training)."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
     root = comm.rank == 0
     log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
-    scene, models, native, widths = load(scene_path)
+    scene, scene_models, native, widths = load(scene_path)
+    models = {**scene_models, **(models or {})}
+    if membrane_model:
+        from ..macro.scene import _check_model
+
+        _check_model(str(scene_path), "membrane_model", membrane_model, "membrane")
+        scene = replace(scene, material=replace(scene.material, membrane_model=membrane_model))
     out = Path(out)
     if root:
         out.mkdir(parents=True, exist_ok=True)
@@ -120,11 +128,29 @@ def run(scene_path, out, log=None):
     rows, timing = [], {}
     cases = [(w, replace(scene, size=(scene.size[0], float(w)))) for w in widths] \
         if widths else [(scene.size[1], scene)]
+    from ..nn.data import file_hash
+
     for width, sc in cases:
         for label, model in models.items():
             from ..macro.output import StepWriter
 
             key = label if not widths else f"{label}-w{width * 1e3:.0f}"
+            # a finished case is kept in DIR/cases/KEY.json and reused while the scene file
+            # and the model are the same (long runs resume where they stopped)
+            stamp = {"scene_sha256": file_hash(scene_path), "model": model,
+                     "model_sha256": _model_hash(model), "width": width,
+                     "membrane_sha256": None if model.startswith("native")
+                     else _model_hash(sc.material.membrane_model),
+                     "ranks": comm.size}
+            cached = out / "cases" / f"{key}.json"
+            if cached.exists():
+                old = json.loads(cached.read_text())
+                if old.get("stamp") == stamp:
+                    rows += old["rows"]
+                    timing[key] = old["timing"]
+                    log(f"{key}: reused {cached}")
+                    continue
+            n_rows = len(rows)
             tic = time.perf_counter()
             problem = build(sc, model, native, comm)
 
@@ -150,9 +176,23 @@ def run(scene_path, out, log=None):
                            "newton_iterations": sum(r["newton_iterations"] for r in records),
                            "factorizations": problem.lu.factorizations}
             del problem
+            if root:
+                from ..io import atomic_write_text
+
+                cached.parent.mkdir(exist_ok=True)
+                atomic_write_text(cached, json.dumps({"stamp": stamp, "rows": rows[n_rows:],
+                                                      "timing": timing[key]}, indent=1))
     if root:
         write(rows, timing, models, out, widths)
     return rows, timing
+
+
+def _model_hash(model):
+    """The weights' hash of a model directory (None for closed-form and native entries)."""
+    from ..nn.data import file_hash
+
+    f = Path(str(model)) / "model.pt" if model else None
+    return file_hash(f) if f is not None and f.exists() else None
 
 
 def write(rows, timing, models, out, widths):

@@ -1,0 +1,98 @@
+"""`fenics-hom simulate`: the sheet scene's outputs (JSON, one XDMF time stamp per load step)
+and the compression experiment's contract (models from the command line, finished cases
+reused on a rerun, Table-2 timing keys)."""
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).parents[1]
+
+STRIP = """
+[scene]
+effects = ["bending", "gravity"]
+[geometry]
+size = [0.1, 0.01]
+mesh_size = 0.02
+[material]
+thickness = 0.0005
+youngs_modulus = 1.0e6
+density = 1000.0
+[boundary]
+pinned = ["left", "right"]
+[load]
+gravity = [0.0, 0.0, -0.01]
+steps = 3
+"""
+
+COMPRESSION = """
+[scene]
+experiment = "compression"
+effects = ["membrane", "bending"]
+[geometry]
+size = [0.06, 0.02]
+mesh_size = 0.01
+[material]
+thickness = 0.001
+youngs_modulus = 1.0e6
+poisson_ratio = 0.3
+[boundary]
+pinned = ["left", "right"]
+[load]
+compression = 0.002
+imperfection = 0.001
+perturbation = 0.02
+steps = 1
+[models]
+native = "closed-form"
+"""
+
+
+def simulate(*args):
+    return subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, timeout=900)
+
+
+def test_sheet_scene_writes_json_and_one_time_stamp_per_step(tmp_path):
+    scene = tmp_path / "strip.toml"
+    scene.write_text(STRIP)
+    p = simulate(scene, "--out", tmp_path / "out", "--json")
+    assert p.returncode == 0, p.stderr
+    summary = json.loads(p.stdout)
+    assert summary["converged"] and summary["effects"] == ["bending", "gravity"]
+    assert [r["load_factor"] for r in summary["steps"]] == [1 / 3, 2 / 3, 1.0]
+    xdmf = (tmp_path / "out" / "sheet.xdmf").read_text()
+    assert len(re.findall(r"<Time Value=", xdmf)) == 3
+
+
+def test_compression_models_from_the_command_line_and_reuse(tmp_path):
+    scene = tmp_path / "c.toml"
+    scene.write_text(COMPRESSION)
+    out = tmp_path / "out"
+    model = ROOT / "models" / "plate-moment"
+    p = simulate(scene, "--out", out, "--model", f"moment={model}")
+    assert p.returncode == 0, p.stderr
+    d = json.loads((out / "compression.json").read_text())
+    assert {r["model"] for r in d["rows"]} == {"native", "moment"}
+    for t in d["timing"].values():
+        assert {"unknowns", "nodes", "wall_time_s", "steps", "ranks"} <= set(t)
+    assert (out / "native.xdmf").exists() and (out / "moment.xdmf").exists()
+    # a rerun reuses the finished cases (same scene file, same models) and says so
+    p2 = simulate(scene, "--out", out, "--model", f"moment={model}")
+    assert p2.returncode == 0 and p2.stderr.count("reused") == 2, p2.stderr
+    assert json.loads((out / "compression.json").read_text())["rows"] == d["rows"]
+
+
+def test_compression_cli_errors_are_clear(tmp_path):
+    scene = tmp_path / "c.toml"
+    scene.write_text(COMPRESSION)
+    p = simulate(scene, "--out", tmp_path / "o", "--model", "moment")
+    assert p.returncode != 0 and "use LABEL=DIR" in p.stderr
+    p = simulate(scene, "--out", tmp_path / "o", "--membrane-model",
+                 ROOT / "models" / "plate-moment")
+    assert p.returncode != 0 and "is a bending model" in p.stderr
+    bad = tmp_path / "bad.toml"
+    bad.write_text(COMPRESSION.replace('[models]', '[native]\ncells = 3\n[models]'))
+    p = simulate(bad, "--out", tmp_path / "o")
+    assert p.returncode == 2 and "[native] unknown key" in p.stderr, p.stderr
