@@ -136,12 +136,12 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
 
             key = label if not widths else f"{label}-w{width * 1e3:.0f}"
             # a finished case is kept in DIR/cases/KEY.json and reused while the scene file
-            # and the model are the same (long runs resume where they stopped)
+            # and the models are the same, on any number of ranks (long runs resume where they
+            # stopped; the timing record keeps the ranks it was measured on)
             stamp = {"scene_sha256": file_hash(scene_path), "model": model,
                      "model_sha256": _model_hash(model), "width": width,
                      "membrane_sha256": None if model.startswith("native")
-                     else _model_hash(sc.material.membrane_model),
-                     "ranks": comm.size}
+                     else _model_hash(sc.material.membrane_model)}
             cached = out / "cases" / f"{key}.json"
             if cached.exists():
                 old = json.loads(cached.read_text())
@@ -207,6 +207,46 @@ def write(rows, timing, models, out, widths):
     plot(rows, models, out / "compression.png")
     if widths:
         plot_widths(rows, models, out / "gaussian_vs_width.png")
+    (out / "compression.md").write_text(tables(rows, timing, models))
+
+
+def tables(rows, timing, models) -> str:
+    """Markdown: kappa1 / kappa2 per model and load step, errors against the first native
+    model (or the first model), and the timing table (Table 2) with speed-ups."""
+    labels = list(models)
+    ref = next((l for l in labels if str(models[l]).startswith("native")), labels[0])
+    out = []
+    for w in sorted({r["width"] for r in rows}):
+        sel = {(r["model"], round(r["dL"], 9)): r for r in rows if r["width"] == w}
+        steps = sorted({d for (l, d) in sel if l == ref})
+        out += [f"Width {w * 1e2:.2f} cm: kappa1 / kappa2 (1/m), and relative errors against "
+                f"'{ref}' (|dk1| / |k1|, |dk2| / |k2|)\n",
+                "| dL (mm) | " + " | ".join(labels) + " | " + " | ".join(
+                    f"err {l}" for l in labels if l != ref) + " |",
+                "|---" * (1 + 2 * len(labels) - 1) + "|"]
+        for d in steps:
+            cells, errs = [], []
+            r0 = sel[(ref, d)]
+            for l in labels:
+                r = sel.get((l, d))
+                cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" if r else "-")
+                if l != ref:
+                    errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
+                                f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
+                                if r else "-")
+            out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
+        out.append("")
+    out += ["Timings (Table 2; wall time includes setup and form compilation when not "
+            "cached)\n", "| case | ranks | nodes | unknowns | load steps | Newton iterations "
+            "| factorizations | wall (s) | speed-up vs native |", "|---" * 9 + "|"]
+    for key, t in timing.items():
+        nat = next((v for k, v in timing.items() if v["width"] == t["width"]
+                    and str(models.get(v["model"], "")).startswith("native")), None)
+        sp = f"{nat['wall_time_s'] / t['wall_time_s']:.1f}x" if nat else "-"
+        out.append(f"| {key} | {t['ranks']} | {t['nodes']} | {t['unknowns']} | {t['steps']} | "
+                   f"{t['newton_iterations']} | {t['factorizations']} | "
+                   f"{t['wall_time_s']:.1f} | {sp} |")
+    return "\n".join(out) + "\n"
 
 
 def plot_widths(rows, models, path):
