@@ -28,7 +28,8 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         scenes=()) -> int:
     """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
     membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
-    this run's networks (their "moment" model and membrane_model replaced)."""
+    this run's networks (paths, or (path, label) pairs: the [models] label whose model is
+    replaced, "moment" by default; membrane_model replaced too with membrane=True)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -56,8 +57,9 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
            *(["--epochs", "150", "--epochs-fine", "50"] if args.quick else []))
         done.append(f"membrane model {out / 'membrane'}")
     for scene in scenes:
+        scene, label = scene if isinstance(scene, tuple) else (scene, "moment")
         dest = out / Path(scene).stem
-        sh(*mpi, *exe, "simulate", scene, "--out", dest, "--model", f"moment={out / 'model'}",
+        sh(*mpi, *exe, "simulate", scene, "--out", dest, "--model", f"{label}={out / 'model'}",
            *(["--membrane-model", out / "membrane"] if membrane else []))
         done.append(f"experiment {dest}")
     print("done: " + ", ".join(done), file=sys.stderr)
@@ -72,7 +74,7 @@ def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
     p = argparse.ArgumentParser(description=description.splitlines()[0])
     add_args(p, cell, out)
     p.add_argument("--scene", action="append", default=None,
-                   help=f"compression scene(s) to run with the trained networks (default: "
-                        f"{', '.join(scenes) or 'none'})")
+                   help="compression scene(s) to run with the trained networks (default: "
+                        f"{', '.join(str(x) for x in scenes) or 'none'})")
     args = p.parse_args(argv)
     return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes)

@@ -15,6 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+MAX_SHIFTED = 10      # shifted (indefinite-Hessian) iterations per Newton solve, at most
+
+
 class ConvergenceError(RuntimeError):
     def __init__(self, message: str, history: list[float]):
         super().__init__(message)
@@ -143,10 +146,11 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its
     bifurcation, a saddle that plain Newton converges to), the Hessian is shifted by
     sigma I until it is positive definite, so the step descends towards a minimum; at a
-    stable state no shift is needed and convergence is quadratic (a fitted energy that is not
-    convex at the equilibrium makes it linear: the structured sheet's first membrane network
-    needed 25-60 iterations a step, the one trained with the third-order term 4-7).
-    Otherwise (cells) a climbing step is judged by the residual."""
+    stable state no shift is needed and convergence is quadratic.  After MAX_SHIFTED shifted
+    iterations plain Newton takes over: a fitted network energy that is slightly non-convex
+    at the equilibrium would otherwise keep the shift on and stall (measured: the plate's
+    default moment network stalled at a relative residual of 1e-3).  Otherwise (cells) a
+    climbing step is judged by the residual."""
     t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
     # a distributed problem (x = this rank's share) supplies its global dot product
     dot = getattr(problem, "dot", None) or (lambda a, b: float(a @ b))
@@ -177,7 +181,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     frozen = getattr(linear, "frozen", False)
     limit = 10 * max_iterations if frozen else max_iterations
     refresh = not frozen or not linear.has_factor
-    it = 0
+    it = shifted = 0
     while True:
         if hist[-1] <= rtol * scale:
             break
@@ -191,8 +195,9 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
-        if minimize and A is not None:
-            dx = _stabilized(linear, A, -g, dx, log)
+        if minimize and A is not None and shifted < MAX_SHIFTED:
+            dx, was = _stabilized(linear, A, -g, dx, log)
+            shifted += was
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen
         if not np.isfinite(dot(dx, dx)):
@@ -242,7 +247,7 @@ def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
     INFOG(12), of the LDL^T factorization)."""
     neg = linear.negative_pivots()
     if not neg:
-        return dx
+        return dx, False
     diag = A.getDiagonal()
     scale = diag.norm(1) / max(diag.getSize(), 1)   # mean |H_ii|
     diag.destroy()
@@ -257,6 +262,6 @@ def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
         if not left:
             log(f"indefinite Hessian ({neg} negative pivots): shifted by {total:.3g}")
             linear.last_shift = total
-            return dx
+            return dx, True
         sigma *= 4.0
     raise ConvergenceError(f"Hessian still indefinite after a shift of {total:.3g}", [])
