@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-MAX_SHIFTED = 10      # shifted (indefinite-Hessian) iterations per Newton solve, at most
+MAX_SHIFTED = 60      # shifted (indefinite-Hessian) iterations per Newton solve, at most
 
 
 class ConvergenceError(RuntimeError):
@@ -146,11 +146,12 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its
     bifurcation, a saddle that plain Newton converges to), the Hessian is shifted by
     sigma I until it is positive definite, so the step descends towards a minimum; at a
-    stable state no shift is needed and convergence is quadratic.  After MAX_SHIFTED shifted
-    iterations plain Newton takes over: a fitted network energy that is slightly non-convex
-    at the equilibrium would otherwise keep the shift on and stall (measured: the plate's
-    default moment network stalled at a relative residual of 1e-3).  Otherwise (cells) a
-    climbing step is judged by the residual."""
+    stable state no shift is needed and convergence is quadratic.  When shifted steps stall
+    (the energy falls by less than 1e-4 over five of them) plain Newton takes over: a fitted
+    network energy that is slightly non-convex at its equilibrium would otherwise keep the
+    shift on (measured: the plate's default moment network stalled at a relative residual of
+    1e-3), while leaving a flat saddle releases energy quickly.  Otherwise (cells) a climbing
+    step is judged by the residual."""
     t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
     # a distributed problem (x = this rank's share) supplies its global dot product
     dot = getattr(problem, "dot", None) or (lambda a, b: float(a @ b))
@@ -181,7 +182,8 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     frozen = getattr(linear, "frozen", False)
     limit = 10 * max_iterations if frozen else max_iterations
     refresh = not frozen or not linear.has_factor
-    it = shifted = 0
+    it = 0
+    shifting, shifted_energies = True, []
     while True:
         if hist[-1] <= rtol * scale:
             break
@@ -195,9 +197,15 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
-        if minimize and A is not None and shifted < MAX_SHIFTED:
+        if minimize and A is not None and shifting:
             dx, was = _stabilized(linear, A, -g, dx, log)
-            shifted += was
+            if was:
+                shifted_energies.append(e)
+                # stop shifting once shifted steps stall (energy down by < 1e-4 over 5 of
+                # them) or after MAX_SHIFTED: plain Newton then finishes
+                stall = (len(shifted_energies) > 5 and shifted_energies[-6] - e
+                         < 1e-4 * max(abs(e), 1e-300))
+                shifting = not stall and len(shifted_energies) < MAX_SHIFTED
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen
         if not np.isfinite(dot(dx, dx)):
@@ -251,9 +259,9 @@ def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
     diag = A.getDiagonal()
     scale = diag.norm(1) / max(diag.getSize(), 1)   # mean |H_ii|
     diag.destroy()
-    # start from a quarter of the last shift that worked: neighbouring iterates need similar
-    # shifts, and climbing from 1e-4 every time cost 10x the factorizations (measured)
-    sigma, total = max(1e-4 * scale, 0.25 * getattr(linear, "last_shift", 0.0)), 0.0
+    # start from half the last shift that worked (neighbouring iterates need similar shifts)
+    # and grow it tenfold: each try is a factorization
+    sigma, total = max(1e-4 * scale, 0.5 * getattr(linear, "last_shift", 0.0)), 0.0
     for _ in range(max_shifts):
         A.shift(sigma - total)
         total = sigma
@@ -263,5 +271,5 @@ def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
             log(f"indefinite Hessian ({neg} negative pivots): shifted by {total:.3g}")
             linear.last_shift = total
             return dx, True
-        sigma *= 4.0
+        sigma *= 10.0
     raise ConvergenceError(f"Hessian still indefinite after a shift of {total:.3g}", [])
