@@ -32,6 +32,7 @@ def main(argv=None):
     p.add_argument("--size", type=float, default=0.0015)
     p.add_argument("--layers", type=int, default=2)
     p.add_argument("--out", default="benchmarks/results/native_solver")
+    p.add_argument("--gmres", action="store_true", help="also GMRES + GAMG (minutes more)")
     a = p.parse_args(argv)
     sc = parse({"scene": {"effects": ["membrane", "bending"]},
                 "geometry": {"size": [0.09306, a.periods * 0.010746], "mesh_size": 0.005},
@@ -39,7 +40,8 @@ def main(argv=None):
                 "boundary": {"pinned": ["left", "right"]}}, "benchmark")
     cell = load("cells/structured.toml")
     rows = []
-    for name, ksp in (("mumps", None), ("gamg-cg", "cg"), ("gamg-gmres", "gmres")):
+    cases = [("mumps", None), ("gamg-cg", "cg")] + ([("gamg-gmres", "gmres")] if a.gmres else [])
+    for name, ksp in cases:
         solver = "mumps" if ksp is None else "gamg"
         s = native_cell_sample(sc, cell, mesh_size=a.size, layers=a.layers, solver=solver)
         if ksp is not None:
@@ -59,8 +61,8 @@ def main(argv=None):
         t = time.perf_counter() - tic
         its = s.lu.ksp.getIterationNumber()
         res = float(np.linalg.norm(_matvec(A, x) - b) / np.linalg.norm(b)) if ok else float("nan")
-        rows.append({"solver": name, "converged": ok, "time_s": t, "iterations": its,
-                     "relative_residual": res, **s.stats})
+        rows.append({**s.stats, "solver": name, "converged": ok, "time_s": t,
+                     "iterations": its, "relative_residual": res})
         print(rows[-1], flush=True)
     base = rows[0]["time_s"]
     for r in rows:
@@ -72,7 +74,8 @@ def main(argv=None):
     lines = [f"# Native-sample linear solvers\n\nMachine: {info}. Structured sheet, "
              f"{a.periods} periods wide, {a.size * 1e3:g} mm, {a.layers} layers, "
              f"{rows[0]['unknowns']} unknowns, {MPI.COMM_WORLD.size} rank(s); ksp_rtol 1e-6 "
-             "for the Krylov solvers (3000 iterations at most).\n",
+             "for the Krylov solvers (3000 iterations at most; PETSc's default test, on the "
+             "preconditioned residual); 'residual' is the true |A x - b| / |b|.\n",
              "| solver | converged | iterations | time (s) | time / MUMPS | residual |",
              "|---|---|---|---|---|---|"]
     lines += [f"| {r['solver']} | {r['converged']} | {r['iterations']} | {r['time_s']:.2f} | "

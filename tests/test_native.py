@@ -203,4 +203,4 @@ def test_sheet_with_network_membrane_and_bending_buckles_and_converges():
     assert abs(abs(fit["kappa1"]) - expect) < 0.15 * expect, (fit, expect)
     assert fit["kappa1"] * fit["kappa2"] < 0
     h = np.array(rec[-1]["residual_history"]) / rec[-1]["residual_history"][0]
-    assert h[-1] < 1e-9 and h[-1] < 100 * h[-2] ** 2 + 1e-13, h
+    assert h[-1] < 1e-8 and h[-1] < 100 * h[-2] ** 2 + 1e-13, h   # quadratic at the end

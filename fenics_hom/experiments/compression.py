@@ -214,23 +214,25 @@ def tables(rows, timing, models) -> str:
     """Markdown: kappa1 / kappa2 per model and load step, errors against the first native
     model (or the first model), and the timing table (Table 2) with speed-ups."""
     labels = list(models)
-    ref = next((l for l in labels if str(models[l]).startswith("native")), labels[0])
+    # errors only against a native-scale model (a closed-form sheet is not ground truth)
+    ref = next((l for l in labels if str(models[l]).startswith("native")), None)
+    others = [l for l in labels if l != ref] if ref else []
     out = []
     for w in sorted({r["width"] for r in rows}):
         sel = {(r["model"], round(r["dL"], 9)): r for r in rows if r["width"] == w}
-        steps = sorted({d for (l, d) in sel if l == ref})
-        out += [f"Width {w * 1e2:.2f} cm: kappa1 / kappa2 (1/m), and relative errors against "
-                f"'{ref}' (|dk1| / |k1|, |dk2| / |k2|)\n",
-                "| dL (mm) | " + " | ".join(labels) + " | " + " | ".join(
-                    f"err {l}" for l in labels if l != ref) + " |",
-                "|---" * (1 + 2 * len(labels) - 1) + "|"]
+        steps = sorted({d for (l, d) in sel if l == (ref or labels[0])})
+        out += [f"Width {w * 1e2:.2f} cm: kappa1 / kappa2 (1/m)" + (
+                    f", and relative errors against '{ref}' (|dk1| / |k1|, |dk2| / |k2|)"
+                    if ref else " (no native-scale model: no errors)") + "\n",
+                "| dL (mm) | " + " | ".join(labels + [f"err {l}" for l in others]) + " |",
+                "|---" * (1 + len(labels) + len(others)) + "|"]
         for d in steps:
             cells, errs = [], []
-            r0 = sel[(ref, d)]
+            r0 = sel.get((ref, d))
             for l in labels:
                 r = sel.get((l, d))
                 cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" if r else "-")
-                if l != ref:
+                if ref and l != ref:
                     errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
                                 f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
                                 if r else "-")
