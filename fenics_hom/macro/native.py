@@ -114,19 +114,10 @@ class NativeSolid(DirichletProblem):
         self.forms = [fem.form(f) for f in (Pi, R, ufl.derivative(R, u, du))]
         X = V.tabulate_dof_coordinates()
         self.X = X
-        tol = 1e-9 * max(Lx, Ly)
         mid = np.abs(X[:, 2] - 0.5 * (z_levels[0] + z_levels[-1])) < 1e-9 * thickness
-        on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
-              "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
-        fixed = np.zeros((len(X), 3), bool)
-        for edge in scene.pinned:
-            fixed[on[edge] & mid] = True
+        fixed = self._pin_edges(X, mid)        # supported on the mid-line
         if not comm.allreduce(int(fixed.sum())):
             raise ValueError("native sample: no pinned edge, the solid floats")
-        self.u_bc = np.zeros((len(X), 3))
-        self.u_bc[on["left"] & mid, 0] = 0.5 * scene.compression
-        self.u_bc[on["right"] & mid, 0] = -0.5 * scene.compression
-        self.u_bc = self.u_bc.ravel()
         self._set_free(fixed)
         self.mid_mask = mid
         # frozen: modified Newton (refactor only when the residual contracts slowly)

@@ -41,6 +41,25 @@ class DirichletProblem:
         self._global_free = (self.free + 3 * imap.local_range[0]).astype(np.int32)
         self.comm = self.V.mesh.comm
 
+    def _pin_edges(self, X, support):
+        """Fixed dofs (n, 3) of the scene's pinned edges at the dof points in `support` (all
+        of them for the sheet, the mid-plane for solids), and self.u_bc: their prescribed
+        values per unit load factor (the left and right edges move together by
+        scene.compression, each by half)."""
+        Lx, Ly = self.scene.size
+        tol = 1e-9 * max(Lx, Ly)
+        on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
+              "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
+        fixed = np.zeros((len(X), 3), bool)
+        for edge in self.scene.pinned:
+            fixed[on[edge] & support] = True
+        u_bc = np.zeros((len(X), 3))
+        u_bc[on["left"] & support, 0] = 0.5 * self.scene.compression
+        u_bc[on["right"] & support, 0] = -0.5 * self.scene.compression
+        u_bc[~fixed] = 0.0
+        self.u_bc = u_bc.ravel()
+        return fixed
+
     def dot(self, a, b) -> float:
         return float(self.comm.allreduce(float(np.dot(a, b))))
 
@@ -167,20 +186,7 @@ class Sheet(DirichletProblem):
     # --------------------------------------------------------------- dofs and constraints
     def _free_dofs(self, eff):
         X = self.V.tabulate_dof_coordinates()
-        n = len(X)
-        fixed = np.zeros((n, 3), bool)
-        Lx, Ly = self.scene.size
-        tol = 1e-9 * max(Lx, Ly)
-        on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
-              "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
-        for edge in self.scene.pinned:
-            fixed[on[edge]] = True
-        # prescribed values of the fixed dofs per unit load factor (the moving edges)
-        self.u_bc = np.zeros((n, 3))
-        self.u_bc[on["left"], 0] = 0.5 * self.scene.compression
-        self.u_bc[on["right"], 0] = -0.5 * self.scene.compression
-        self.u_bc[~fixed] = 0.0
-        self.u_bc = self.u_bc.ravel()
+        fixed = self._pin_edges(X, np.ones(len(X), bool))
         self.X = X
         if "membrane" not in eff:       # in-plane rigid: the in-plane dofs are not unknowns
             fixed[:, :2] = True
