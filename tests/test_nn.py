@@ -1,4 +1,5 @@
-"""Neural energy: derivatives, the moment-vs-energy ablation on closed-form data, commands.
+"""Neural energy: derivatives, the moment-vs-energy ablation on closed-form data, the default
+preset against plate theory at any stiffness scale, commands.
 
 Synthetic data come from psi = 1/2 kappa . D kappa (exact moments m = D kappa) on the paper's
 uniaxial protocol.  Uniaxial energies only see u . D u with u = (c^2, s^2, 2cs), i.e. D11, D22,
@@ -19,16 +20,24 @@ from fenics_hom.nn.data import load_bending, ray_slopes
 from fenics_hom.nn.model import EnergyMLP, energy_and_moment, evaluate
 from fenics_hom.nn.synthetic import isotropic_D, make_dataset
 from fenics_hom.nn.taylor import moments, principal_third_derivatives
-from fenics_hom.nn.train import TrainSettings, _directions, save, train
+from fenics_hom.nn.train import TrainSettings, _directions, preset, save, train
 
 torch.set_num_threads(1)
-FAST = dict(epochs=400, epochs_fine=100, lr=3e-3, batch_size=16, log_every=1000)
-TINY = dict(epochs=30, epochs_fine=0, log_every=1000)
+FAST = dict(epochs=100, polish_iterations=500, log_every=10**9)
+TINY = dict(epochs=30, polish_iterations=20, log_every=10**9)
+# isotropic plates: a 0.2 mm soft film and a 3 mm board, D 3.4e8 apart (same nu, so their
+# uniaxial data differ by a factor only)
+FILM = (1.0e5, 0.35, 0.2e-3)
+BOARD = (1.0e10, 0.35, 3.0e-3)
 
 
-def test_taylor_mode_matches_autograd():
+@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True}])
+def test_taylor_mode_matches_autograd(arch):
     torch.manual_seed(3)
-    m = EnergyMLP(input_scale=150.0, energy_scale=2.0)
+    m = EnergyMLP(input_scale=150.0, energy_scale=2.0, **arch)
+    if m.quadratic:
+        with torch.no_grad():
+            m.quad.copy_(torch.randn(6, dtype=torch.float64))
     k = torch.randn(7, 3, dtype=torch.float64) * 80
     p1, g1 = energy_and_moment(m, k)
     p2, g2 = moments(m, k)
@@ -36,7 +45,7 @@ def test_taylor_mode_matches_autograd():
     x = torch.randn(6, 2, dtype=torch.float64)
     a, b = _directions(torch.rand(6, dtype=torch.float64) * math.pi)
     xg = x.clone().requires_grad_(True)
-    f = torch.nn.functional.softplus(m.net(xg[:, :1] * a + xg[:, 1:] * b)).squeeze(-1)
+    f = m(150.0 * (xg[:, :1] * a + xg[:, 1:] * b)) / 2.0
 
     def d(y):
         return torch.autograd.grad(y.sum(), xg, create_graph=True)[0]
@@ -49,9 +58,17 @@ def test_taylor_mode_matches_autograd():
         assert torch.allclose(r, q, rtol=1e-9, atol=1e-14 * r.abs().max().item())
 
 
-def test_batched_hessian_matches_autograd():
+def test_rest_model_has_no_energy_or_moment_at_rest():
+    torch.manual_seed(0)
+    m = EnergyMLP(input_scale=10.0, energy_scale=3.0, output="linear", rest=True)
+    phi, mom, _ = evaluate(m, np.zeros((1, 3)))
+    assert abs(phi[0]) < 1e-15 and np.abs(mom).max() < 1e-15
+
+
+@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True}])
+def test_batched_hessian_matches_autograd(arch):
     torch.manual_seed(1)
-    m = EnergyMLP(input_scale=100.0, energy_scale=1.0)
+    m = EnergyMLP(input_scale=100.0, energy_scale=1.0, **arch)
     kap = np.random.default_rng(0).normal(size=(5, 3)) * 50
     phi, mom, H = evaluate(m, kap)
     for i in range(5):
@@ -156,26 +173,83 @@ def test_trained_model_is_stable_beyond_range(moment_fits):
 
     model = moment_fits[0][0]
     st = stability(model, 150.0)
-    for rng in st.values():
+    for rng in st.values():     # the plate's data are convex: so must the fit be
         assert rng["energy_finite"] and rng["energy_positive"]
+        assert rng["non_psd_fraction"] <= 0.01
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("which", ["a", "b"])
-def test_moment_variant_recovers_biaxial_energy_full_training(tmp_path, which):
-    """Paper protocol (750 samples, 1000 + 500 epochs, batch 16) with the dimensionless
-    third-order term (weight 1e-3): biaxial states within 1 %.  Measured here: 0.84 %; with the
-    reference's units (weight 100, the default) 1.26 %, which is why this test sets them."""
-    D = dict(zip("ab", _D_pair()))[which]
-    path = tmp_path / "syn.h5"
-    make_dataset(path, D, angles=25, max_curvature=150.0, steps=15)
-    settings = TrainSettings(log_every=10**9, third_units="dimensionless", weight_third=1e-3)
-    model, _, _ = train(load_bending(path), settings, log=lambda m: None)
+def _plate_data(tmp_path, plate, name):
+    path = tmp_path / f"{name}.h5"
+    D = isotropic_D(*plate)
+    make_dataset(path, D)     # the paper's protocol: 25 directions, +-150 1/m, 750 samples
+    return load_bending(path), D
+
+
+def test_default_is_scale_invariant(tmp_path):
+    """The default preset works in units taken from the data: the film's and the board's
+    datasets (energies 3.4e8 apart) train to the same dimensionless energy, so either's
+    network is the other's times the ratio of their stiffnesses."""
+    film, Df = _plate_data(tmp_path, FILM, "film")
+    board, Db = _plate_data(tmp_path, BOARD, "board")
+    s = preset("default", **TINY)
+    mf, _, _ = train(film, s, log=lambda m: None)
+    mb, _, _ = train(board, s, log=lambda m: None)
+    kap = _biaxial_points()
+    pf, gf, Hf = evaluate(mf, kap)
+    pb, gb, Hb = evaluate(mb, kap)
+    ratio = Db[0, 0] / Df[0, 0]
+    assert np.allclose(pb, ratio * pf, rtol=1e-9, atol=0)
+    assert np.allclose(Hb, ratio * Hf, rtol=1e-8, atol=1e-9 * np.abs(Hb).max())
+
+
+@pytest.mark.parametrize("plate", [FILM, BOARD], ids=["film", "board"])
+def test_default_recovers_plate_theory_biaxially(tmp_path, plate):
+    """`fenics-hom train` with no flags, on a closed-form plate's uniaxial data: plate
+    theory's energy at double curvature within 1 % and D12/D11 within 0.01 (the issue's
+    criterion), at both ends of the stiffness range; its Hessian PSD (the data are convex)."""
+    from fenics_hom.nn.report import stability
+
+    data, D = _plate_data(tmp_path, plate, "plate")
+    model, _, summary = train(data, preset("default", log_every=10**9), log=lambda m: None)
     kap = _biaxial_points()
     phi, _, H = evaluate(model, kap)
     truth = 0.5 * np.einsum("ni,ij,nj->n", kap, D, kap)
     assert np.max(np.abs(phi - truth) / truth) < 0.01
-    assert _d12(model) == pytest.approx(D[0, 1], rel=0.02)
+    assert abs(_d12(model) / D[0, 0] - D[0, 1] / D[0, 0]) < 0.01
+    assert abs(H[:, 0, 1].mean() / D[0, 0] - D[0, 1] / D[0, 0]) < 0.01
+    st = stability(model, 150.0)
+    assert st["training_range"]["non_psd_fraction"] <= 0.01
+    assert st["beyond"]["non_psd_fraction"] <= 0.01
+
+
+def test_paper_preset_is_the_authors_protocol():
+    s = preset("paper")
+    assert (s.epochs, s.epochs_fine, s.lr, s.lr_fine, s.batch_size) == (1000, 500, 1e-3, 1e-4, 16)
+    assert (s.weight_moment, s.weight_third, s.third_units, s.third_terms) == (
+        1.0, 100.0, "reference", "all")
+    assert s.polish_iterations == 0 and s.output == "softplus" and not s.rest
+    assert s.validation == 0.05 and (s.width, s.depth) == (32, 4)
+
+
+def test_error_statistics_both_ways():
+    """Ours (max of absolute per-sample errors) and the authors' printout (max of signed
+    1 - Phi/psi and signed moment components over |m|), by hand on a model of known error."""
+    from fenics_hom.nn.data import BendingData
+    from fenics_hom.nn.train import errors
+
+    class Scaled(torch.nn.Module):      # Phi = 1.01 psi for psi = 1/2 |k|^2
+        def forward(self, k):
+            return 1.01 * 0.5 * (k**2).sum(-1)
+
+    kap = np.array([[1.0, 2.0, 0.5], [0.3, 0.2, 0.1], [2.0, 1.0, 1.0]])
+    psi = 0.5 * (kap**2).sum(1)
+    d = BendingData(kap, kap.copy(), psi, np.zeros(3), np.ones(3), np.arange(3), psi, "m",
+                    "", "")
+    e = errors(Scaled(), d, np.arange(3))
+    assert e["energy_max"] == pytest.approx(0.01) and e["moment_max"] == pytest.approx(0.01)
+    assert e["signed_energy_max"] == pytest.approx(-0.01)
+    # (m - dPhi/dk)_i / |m| = -0.01 k_i / |k|: the largest is at the smallest k_i / |k|
+    assert e["signed_moment_max"] == pytest.approx(-0.01 * 0.5 / math.sqrt(5.25))
 
 
 def test_train_energy_report_commands(tmp_path):

@@ -1,57 +1,83 @@
-"""fenics-hom train DATA.h5 --out MODEL_DIR [--variant ...]: fit a neural bending energy."""
+"""fenics-hom train DATA.h5 --out MODEL_DIR [--preset default|paper] [--variant ...]: fit a
+neural energy density.  Every flag left out keeps the preset's value (fenics_hom/nn/train.py)."""
 from __future__ import annotations
+
+# flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
+_OVERRIDES = {
+    "epochs": (int, "Adam epochs at --lr"),
+    "epochs-fine": (int, "Adam epochs at --lr-fine"),
+    "lr": (float, "Adam learning rate"),
+    "lr-fine": (float, "Adam learning rate of the fine stage"),
+    "batch-size": (int, "Adam mini-batch size"),
+    "polish-iterations": (int, "full-batch L-BFGS iterations after Adam (0: none)"),
+    "polish-points": (int, "fixed regularization points of the L-BFGS polish"),
+    "width": (int, "neurons per hidden layer"),
+    "depth": (int, "hidden layers"),
+    "weight-moment": (float, "weight of the moment loss"),
+    "weight-third": (float, "weight of the third-order (as-quadratic-as-possible) loss"),
+    "weight-convex": (float, "weight of the convexity loss (negative Hessian eigenvalues)"),
+    "third-points": (int, "random regularization points per Adam step"),
+    "validation": (float, "validation fraction (0 < f < 1)"),
+    "seed": (int, "random seed (split, initialization, regularization points)"),
+    "log-every": (int, "log and record every N epochs / iterations"),
+}
 
 
 def add_args(p):
-    from ..nn.train import VARIANTS
+    from ..nn.train import PRESETS, VARIANTS
 
     p.add_argument("data", help="bending sweep (HDF5); a stretch sweep trains the membrane "
                    "energy on (E11, E22, 2 E12) with the membrane stress as gradient target")
     p.add_argument("--out", required=True, help="model directory to write")
+    p.add_argument("--preset", choices=sorted(PRESETS), default="default",
+                   help="'default': dimensionless from the data, Adam + L-BFGS polish; "
+                   "'paper': the authors' protocol (Adam 1000 + 500 epochs, batch 16, raw units)")
     p.add_argument("--variant", choices=VARIANTS, default="moment")
     p.add_argument("--moment-key", choices=("auto", "moment", "moment_conjugate"),
                    default="auto", help="moment targets: the paper's int S z ('moment') or the "
                    "exact conjugate (default when present)")
-    p.add_argument("--epochs", type=int, help="epochs at --lr (1000)")
-    p.add_argument("--epochs-fine", type=int, help="epochs at --lr-fine (500)")
-    p.add_argument("--lr", type=float)
-    p.add_argument("--lr-fine", type=float)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--width", type=int)
-    p.add_argument("--depth", type=int)
-    p.add_argument("--weight-moment", type=float)
-    p.add_argument("--weight-third", type=float)
-    p.add_argument("--third-points", type=int)
+    for flag, (typ, text) in _OVERRIDES.items():
+        p.add_argument(f"--{flag}", type=typ, help=text)
     p.add_argument("--third-units", choices=("reference", "dimensionless"))
-    p.add_argument("--validation", type=float)
-    p.add_argument("--seed", type=int)
-    p.add_argument("--log-every", type=int)
     p.add_argument("--threads", type=int, default=1, help="torch threads (small nets: 1 is fastest)")
+
+
+def _check(s, data_path):
+    from ..config import ConfigError
+
+    positive = ("batch_size", "width", "depth", "third_points", "polish_points", "log_every")
+    for name in positive:
+        if getattr(s, name) < 1:
+            raise ConfigError(f"{data_path}: --{name.replace('_', '-')} = {getattr(s, name)}: "
+                              "must be >= 1")
+    for name in ("epochs", "epochs_fine", "polish_iterations"):
+        if getattr(s, name) < 0:
+            raise ConfigError(f"{data_path}: --{name.replace('_', '-')} must be >= 0")
+    if s.epochs + s.epochs_fine + s.polish_iterations == 0:
+        raise ConfigError(f"{data_path}: no training (epochs and polish iterations all 0)")
+    if not 0 < s.validation < 1:
+        raise ConfigError(f"{data_path}: --validation = {s.validation}: must be in (0, 1)")
+    for name in ("weight_moment", "weight_third", "weight_convex", "lr", "lr_fine"):
+        if not getattr(s, name) >= 0:
+            raise ConfigError(f"{data_path}: --{name.replace('_', '-')} must be >= 0")
 
 
 def run(args) -> int:
     import torch
 
+    from ..config import ConfigError
     from ..nn.data import load_any
-    from ..nn.train import TrainSettings, save, train, with_overrides
+    from ..nn.train import preset, save, train
 
     torch.set_num_threads(args.threads)
-    s = with_overrides(TrainSettings(), variant=args.variant, epochs=args.epochs,
-                       epochs_fine=args.epochs_fine, lr=args.lr, lr_fine=args.lr_fine,
-                       batch_size=args.batch_size, width=args.width, depth=args.depth,
-                       weight_moment=args.weight_moment, weight_third=args.weight_third,
-                       third_points=args.third_points, third_units=args.third_units,
-                       validation=args.validation,
-                       seed=args.seed, log_every=args.log_every)
-    data, kind = load_any(args.data, args.moment_key)
-    if kind == "membrane":
-        # stretch data: the dimensionless third-order term at 1e-3 by default.  Measured on the
-        # structured cell: without it the fit wiggles between the 1 % strain steps (A22 = 3 A11
-        # at 2 % stretch, A66 far from (A11 - A12)/2, a macro Newton needing 25+ iterations a
-        # step); with it A11 = A22, A66 = (A11 - A12)/2 at rest, validation 0.45 % / 0.77 %.
-        s = with_overrides(s, weight_third=args.weight_third if args.weight_third is not None
-                           else 1e-3, third_units=args.third_units or "dimensionless",
-                           variant="moment" if args.variant == "moment" else args.variant)
+    overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
+                 for flag in _OVERRIDES}
+    s = preset(args.preset, variant=args.variant, third_units=args.third_units, **overrides)
+    _check(s, args.data)
+    try:
+        data, kind = load_any(args.data, args.moment_key)
+    except (OSError, ValueError, KeyError) as exc:
+        raise ConfigError(f"{args.data}: {exc}") from None
     model, hist, summary = train(data, s)
     save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]

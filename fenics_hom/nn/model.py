@@ -1,8 +1,19 @@
 """Neural energy density Phi(kappa) (or Phi(E) for membranes): an MLP in float64.
 
-Inputs are Voigt vectors (k11, k22, 2 k12) scaled by one number (so directions are not
-distorted); the output is softplus(.) times an energy scale, so Phi > 0.  Moments and Hessians
-come from autograd: m = dPhi/dkappa is work-conjugate to the Voigt curvature.
+    z = kappa / input_scale                     (Voigt (k11, k22, 2 k12); one number for all
+                                                 three, so directions are not distorted)
+    g(z) = out(net(z))                          net: depth x Linear(width) + SiLU, Linear(1)
+    Phi(kappa) = energy_scale * g(z)                                   rest = False
+    Phi(kappa) = energy_scale * (g(z) - g(0) - grad g(0) . z)          rest = True
+               (+ energy_scale * 1/2 z . A z with quadratic = True, A symmetric, learned)
+
+`out` is softplus (the paper's Sec. 3.3: Phi > 0) or the identity.  With `rest` the energy and
+the moments vanish at kappa = 0 by construction (the normalization of Linden et al. 2023,
+"Neural networks meet hyperelasticity", Sec. 3): the small-curvature response is then set by
+the network's Hessian at 0, a smooth quantity, instead of by cancellation in softplus near 0.
+The quadratic term carries a material's linear response exactly, so the network only learns
+the nonlinear remainder (and the third-order loss can drive that to zero for a plate).
+Moments and Hessians come from autograd: m = dPhi/dkappa is work-conjugate to the curvature.
 """
 from __future__ import annotations
 
@@ -12,8 +23,11 @@ from torch import nn
 
 class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
-                 energy_scale: float = 1.0):
+                 energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,
+                 quadratic: bool = False):
         super().__init__()
+        if output not in ("softplus", "linear"):
+            raise ValueError(f"output {output!r}: 'softplus' or 'linear'")
         layers, n_in = [], 3
         for _ in range(depth):
             layers += [nn.Linear(n_in, width), nn.SiLU()]
@@ -23,12 +37,40 @@ class EnergyMLP(nn.Module):
         self.register_buffer("input_scale", torch.tensor(float(input_scale), dtype=torch.float64))
         self.register_buffer("energy_scale", torch.tensor(float(energy_scale),
                                                           dtype=torch.float64))
-        self.width, self.depth = width, depth
+        self.width, self.depth, self.output, self.rest = width, depth, output, rest
+        self.quadratic = quadratic
+        if quadratic:   # upper triangle of A: (A11, A12, A13, A22, A23, A33)
+            self.quad = nn.Parameter(torch.zeros(6, dtype=torch.float64))
+
+    def quad_matrix(self) -> torch.Tensor:
+        a = self.quad
+        return torch.stack([torch.stack([a[0], a[1], a[2]]), torch.stack([a[1], a[3], a[4]]),
+                            torch.stack([a[2], a[4], a[5]])])
+
+    def g(self, z: torch.Tensor) -> torch.Tensor:
+        y = self.net(z).squeeze(-1)
+        return nn.functional.softplus(y) if self.output == "softplus" else y
+
+    def rest_terms(self):
+        """(g(0), grad g(0)) as differentiable tensors (zeros without `rest`)."""
+        from .taylor import directional
+
+        z = torch.zeros(3, 3, dtype=torch.float64)
+        if not self.rest:
+            return torch.zeros((), dtype=torch.float64), torch.zeros(3, dtype=torch.float64)
+        f = directional(self, z, torch.eye(3, dtype=torch.float64), order=1)
+        return f[0][0], f[1]
 
     def forward(self, kappa: torch.Tensor) -> torch.Tensor:
         """Phi at curvatures (n, 3) in SI units -> (n,) in J/m^2."""
-        y = self.net(kappa / self.input_scale)
-        return self.energy_scale * nn.functional.softplus(y).squeeze(-1)
+        z = kappa / self.input_scale
+        f = self.g(z)
+        if self.rest:
+            g0, c = self.rest_terms()
+            f = f - g0 - z @ c
+        if self.quadratic:
+            f = f + 0.5 * ((z @ self.quad_matrix()) * z).sum(-1)
+        return self.energy_scale * f
 
 
 def energy_and_moment(model: EnergyMLP, kappa: torch.Tensor, create_graph: bool = False):

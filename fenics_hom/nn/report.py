@@ -1,4 +1,6 @@
-"""Validation of a trained bending energy: Table-1 errors, Fig. 2/3-style plots, stability."""
+"""Validation of a trained bending energy: Table-1 errors (ours and the authors' printout
+statistic), Fig. 2/3-style plots, stability (energy, Hessian PSD) with a map of where the
+Hessian is indefinite."""
 from __future__ import annotations
 
 import json
@@ -24,6 +26,41 @@ def principal_grid(half_range: float, n: int = 41, n_angles: int = 12):
     return np.concatenate(out)
 
 
+# Paper Table 1 (max relative L2 errors on validation), by our cell types
+PAPER_TABLE1 = {"shell": ("Bi-material Shell", 0.00024, 0.0016),
+                "layered": ("Multi-layer Sheet", 0.00119, 0.0037),
+                "structured": ("Thick Structured Sheet", 0.00004, 0.0001),
+                "rods": ("Rod Network", 0.00164, 0.0053),
+                "scaled": ("Scaled Sheet", 0.00234, 0.0277)}
+
+
+def cell_type(path) -> str | None:
+    """The cell type recorded in a sweep file (None for synthetic or foreign data)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        cfg = f.attrs.get("config")
+    if cfg is None:
+        return None
+    return json.loads(cfg).get("cell", {}).get("type")
+
+
+def ray_convexity(data: BendingData) -> dict:
+    """Is the data convex along its rays?  d^2 psi / dk^2 by differences of the exact slope
+    m . u along each ray, relative to its largest value."""
+    c, s = np.cos(data.angle), np.sin(data.angle)
+    slope = (data.moment * np.stack([c * c, s * s, 2 * c * s], 1)).sum(1)
+    d2 = []
+    for r in np.unique(data.ray):
+        i = np.flatnonzero(data.ray == r)
+        o = i[np.argsort(data.k[i])]
+        if len(o) > 2:
+            d2.append(np.gradient(slope[o], data.k[o]))
+    d2 = np.concatenate(d2)
+    rel = float(d2.min() / np.abs(d2).max())
+    return {"min_second_derivative_relative": rel, "convex_along_rays": bool(rel > -1e-3)}
+
+
 def stability(model, max_curvature: float, beyond: float = 0.2) -> dict:
     """Energy finite and positive, Hessian PSD: over the training range and 20 % beyond."""
     res = {}
@@ -35,7 +72,9 @@ def stability(model, max_curvature: float, beyond: float = 0.2) -> dict:
         scale = np.abs(eig).max()
         res[name] = {"half_range": R, "points": int(len(kap)),
                      "energy_finite": bool(np.all(np.isfinite(phi))),
-                     "energy_min": float(phi.min()), "energy_positive": bool(phi.min() > 0),
+                     # Phi(0) = 0 for rest-normalized models: positive away from the origin
+                     "energy_min": float(phi.min()),
+                     "energy_positive": bool(phi[np.abs(kap).max(1) > 0].min() > 0),
                      "hessian_min_eig_relative": float(eig.min() / scale),
                      "non_psd_fraction": float(np.mean(eig.min(axis=1) < -1e-8 * scale))}
     return res
@@ -111,36 +150,91 @@ def plot_polar(path, model, data: BendingData, magnitudes=None):
     plt.close(fig)
 
 
+def plot_indefinite(path, model, max_curvature: float, n: int = 61):
+    """Smallest Hessian eigenvalue (relative to the largest) over principal curvatures
+    (x1, x2) in +-1.2 max|k| at four directions; uniaxial data lie on the axes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    R = 1.2 * max_curvature
+    x = np.linspace(-R, R, n)
+    x1, x2 = np.meshgrid(x, x, indexing="ij")
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4), sharey=True)
+    for ax, t in zip(axes, np.linspace(0, math.pi / 2, 4, endpoint=False)):
+        c, s = math.cos(t), math.sin(t)
+        kap = np.stack([x1 * c * c + x2 * s * s, x1 * s * s + x2 * c * c,
+                        2 * (x1 - x2) * c * s], axis=-1).reshape(-1, 3)
+        _, _, H = evaluate(model, kap)
+        eig = np.linalg.eigvalsh(H)
+        lam = (eig[:, 0] / np.abs(eig).max()).reshape(x1.shape)
+        im = ax.pcolormesh(x1, x2, lam, cmap="RdBu", vmin=-0.1, vmax=0.1, shading="auto")
+        ax.contour(x1, x2, lam, levels=[0.0], colors="k", linewidths=0.8)
+        ax.axhline(0, color="0.3", lw=0.5)
+        ax.axvline(0, color="0.3", lw=0.5)
+        for v in (-max_curvature, max_curvature):
+            ax.axhline(v, color="0.6", lw=0.5, ls=":")
+            ax.axvline(v, color="0.6", lw=0.5, ls=":")
+        ax.set(title=f"direction {t:.2f} rad", xlabel="x1 (1/m)")
+    axes[0].set_ylabel("x2 (1/m)")
+    fig.colorbar(im, ax=axes, label="min eigenvalue / max |eigenvalue| (red: indefinite)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     same = meta["data"]["sha256"] == data.sha256
     val = np.array(meta["validation_indices"]) if same else np.arange(len(data))
-    rep = {"model_variant": meta["variant"], "data": data.path, "moment_key": data.moment_key,
+    ctype = cell_type(data.path)
+    paper = PAPER_TABLE1.get(ctype)
+    kmax = meta["training_range"]["max_principal_curvature"]
+    rep = {"model_variant": meta["variant"], "preset": meta.get("preset", "paper-era"),
+           "data": data.path, "moment_key": data.moment_key, "cell_type": ctype,
            "validation_split": "the model's own" if same else "all samples (other dataset)",
            "validation": table_errors(model, data, val),
            "all_samples": table_errors(model, data, np.arange(len(data))),
-           "stability": stability(model, meta["training_range"]["max_principal_curvature"])}
+           "paper_table1": ({"material": paper[0], "energy_max": paper[1],
+                             "moment_max": paper[2]} if paper else None),
+           "data_convexity": ray_convexity(data),
+           "stability": stability(model, kmax)}
     plot_curves(out / "curves.png", model, data)
     plot_polar(out / "polar.png", model, data)
+    plot_indefinite(out / "indefinite.png", model, kmax)
     (out / "report.json").write_text(json.dumps(rep, indent=1))
     v, a, st = rep["validation"], rep["all_samples"], rep["stability"]
-    md = [f"# Model report ({meta['variant']} variant)", "",
+    md = [f"# Model report ({rep['preset']} preset, {meta['variant']} variant)", "",
           f"Data: `{data.path}` ({len(data)} samples, moments: `{data.moment_key}`), "
           f"validation: {rep['validation_split']}.", "",
-          "| set | samples | max rel. energy error | max rel. moment error | mean energy | "
+          "Table 1, ours: max over the samples of |Phi - psi| / psi and |dPhi/dk - m| / |m|.",
+          "", "| set | samples | max rel. energy error | max rel. moment error | mean energy | "
           "mean moment |", "|---|---|---|---|---|---|"]
     for name, e in (("validation", v), ("all", a)):
-        md.append(f"| {name} | {e['n']} | {100 * e['energy_max']:.3f} % | "
-                  f"{100 * e['moment_max']:.3f} % | {100 * e['energy_mean']:.4f} % | "
+        md.append(f"| {name} | {e['n']} | {100 * e['energy_max']:.4f} % | "
+                  f"{100 * e['moment_max']:.4f} % | {100 * e['energy_mean']:.4f} % | "
                   f"{100 * e['moment_mean']:.4f} % |")
-    md += ["", "Stability (principal curvatures on a 41 x 41 grid, 12 directions):", "",
+    if paper:
+        md.append(f"| paper Table 1 ({paper[0]}, validation) | | {100 * paper[1]:.3f} % | "
+                  f"{100 * paper[2]:.2f} % | | |")
+    md += ["", "The authors' training script prints a different statistic: the max over all "
+           "samples of the *signed* 1 - Phi/psi and of the signed moment components "
+           "(m_i - dPhi/dk_i) / |m|:", "",
+           "| set | max signed 1 - Phi/psi | max signed moment component |", "|---|---|---|",
+           f"| all | {100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % |",
+           "", f"Data convex along its rays: {rep['data_convexity']['convex_along_rays']} "
+           f"(smallest d2psi/dk2 relative to the largest: "
+           f"{rep['data_convexity']['min_second_derivative_relative']:.2e}).", "",
+           "Stability (principal curvatures on a 41 x 41 grid, 12 directions):", "",
            "| range | energy finite | min energy | non-PSD Hessian fraction | min eig / max |",
            "|---|---|---|---|---|"]
     for name, s in st.items():
         md.append(f"| {name} (|x| <= {s['half_range']:g} 1/m) | {s['energy_finite']} | "
                   f"{s['energy_min']:.3e} | {s['non_psd_fraction']:.3f} | "
                   f"{s['hessian_min_eig_relative']:.2e} |")
-    md += ["", "![curves](curves.png)", "", "![polar](polar.png)", ""]
+    md += ["", "![curves](curves.png)", "", "![polar](polar.png)", "",
+           "Where the Hessian is indefinite (uniaxial data lie on the axes; dotted: the "
+           "training range):", "", "![indefinite](indefinite.png)", ""]
     (out / "report.md").write_text("\n".join(md))
     return rep

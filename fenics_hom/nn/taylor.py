@@ -39,15 +39,36 @@ def _activate(kind, z):
 
 
 def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
-    """[f, D f[v], D^2 f[v, v], D^3 f[v, v, v]] (each (n,)) of f(z) = softplus(net(z)) in the
-    network's scaled input z = kappa / input_scale."""
+    """[g, D g[v], D^2 g[v, v], D^3 g[v, v, v]] (each (n,)) of the network's g(z) =
+    out(net(z)) in its scaled input z = kappa / input_scale (no rest-state terms)."""
     z = [z0, v] + [torch.zeros_like(v)] * (order - 1)
     for layer in model.net:
         if isinstance(layer, torch.nn.Linear):
             z = [layer(z[0])] + [zi @ layer.weight.T for zi in z[1:]]
         else:
             z = _activate("silu", z)
+    if getattr(model, "output", "softplus") == "linear":
+        return [x.squeeze(-1) for x in z]
     return [x.squeeze(-1) for x in _activate("softplus", z)]
+
+
+def energy_directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
+    """The same for h(z) = Phi / energy_scale: with the rest-state terms of a `rest` model
+    subtracted (orders 0 and 1) and the quadratic term added (orders 0 to 2)."""
+    f = directional(model, z0, v, order)
+    if model.rest:
+        g0, c = model.rest_terms()
+        f[0] = f[0] - g0 - z0 @ c
+        f[1] = f[1] - v @ c
+    if getattr(model, "quadratic", False):
+        A = model.quad_matrix()
+        Az, Av = z0 @ A, v @ A
+        f[0] = f[0] + 0.5 * (Az * z0).sum(-1)
+        if len(f) > 1:
+            f[1] = f[1] + (Az * v).sum(-1)
+        if len(f) > 2:
+            f[2] = f[2] + (Av * v).sum(-1)
+    return f
 
 
 def moments(model, kappa: torch.Tensor):
@@ -55,7 +76,7 @@ def moments(model, kappa: torch.Tensor):
     n = len(kappa)
     z0 = (kappa / model.input_scale).repeat(3, 1)
     v = torch.eye(3, dtype=kappa.dtype).repeat_interleave(n, dim=0)
-    f, f1 = directional(model, z0, v, order=1)
+    f, f1 = energy_directional(model, z0, v, order=1)
     phi = model.energy_scale * f[:n]
     grad = (model.energy_scale / model.input_scale) * f1.reshape(3, n).T
     return phi, grad
@@ -67,7 +88,7 @@ def principal_third_derivatives(model, x: torch.Tensor, a: torch.Tensor, b: torc
     n = len(x)
     z0 = (x[:, :1] * a + x[:, 1:] * b).repeat(4, 1)
     v = torch.cat([a, b, a + b, a - b])
-    return polarize(directional(model, z0, v, order=3)[3].reshape(4, n))
+    return polarize(energy_directional(model, z0, v, order=3)[3].reshape(4, n))
 
 
 def polarize(d3):

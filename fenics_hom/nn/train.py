@@ -4,12 +4,24 @@ Loss = mean(((Phi - psi)/psi)^2)                             energy (all variant
      + w_m mean(|dPhi/dkappa - m|^2 / |m|^2)                 moments (moment, no-third-order)
      + w_m mean(((dPhi/dkappa . u - s)/s)^2)                 N-HYLC: s = FD slope along the ray
      + w_3 mean(sum of the four third derivatives^2)          as-quadratic-as-possible
+     + w_c mean(min(0, lambda_min(Hessian))^2)                convexity (off in the paper)
 
 The third-order term differentiates Phi(kappa(x1, x2, t)), kappa = x1 d d^T + x2 d' d'^T, with
-respect to the principal curvatures (x1, x2) at fixed direction t (of 100 Phi in 1/m by
-default, as the reference; or dimensionless, see TrainSettings.third_units), at fresh random
-points each step: double-curvature points with x1, x2 uniform in
-+-range_factor * max|k| (moment, energy-only) or single-curvature points x2 = 0 (nhylc).
+respect to the principal curvatures (x1, x2) at fixed direction t, at random points: double-
+curvature points with x1, x2 uniform in +-range_factor * max|k| (moment, energy-only) or
+single-curvature points x2 = 0 (nhylc).
+
+Two presets (`PRESETS`):
+
+- "default": dimensionless from the data itself.  z = kappa / max|k|, Phi = max(psi) h(z) with
+  h's energy and moments zero at rest (model.py), the third-order and convexity terms on h(z),
+  so a dataset multiplied by any stiffness or curvature unit trains to the same h.  Adam
+  (fresh third-order points every step), then a full-batch L-BFGS polish in float64 on fixed
+  points (Nocedal & Wright, Numerical Optimization, Ch. 7): Adam's noise floor, not capacity,
+  is what limits the fit (benchmarks/nn_fidelity.py).
+- "paper": the authors' protocol: raw curvatures in 1/m, targets times 100, softplus output,
+  third derivatives of 100 Phi in 1/m with weight 100, Adam 1e-3 x 1000 + 1e-4 x 500 epochs,
+  batch 16, no polish.
 """
 from __future__ import annotations
 
@@ -17,7 +29,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -25,45 +37,73 @@ import torch
 
 from .data import BendingData, split
 from .model import EnergyMLP, evaluate
-from .taylor import directional, polarize
+from .taylor import energy_directional, polarize
 
 VARIANTS = ("moment", "energy-only", "no-third-order", "nhylc")
 
 
 @dataclass(frozen=True)
 class TrainSettings:
+    preset: str = "default"
     variant: str = "moment"
-    epochs: int = 1000              # at lr
-    epochs_fine: int = 500          # at lr_fine
+    epochs: int = 300               # Adam at lr
+    epochs_fine: int = 0            # Adam at lr_fine
     lr: float = 1e-3
     lr_fine: float = 1e-4
-    batch_size: int = 16
+    batch_size: int = 32
+    polish_iterations: int = 3000   # full-batch L-BFGS after Adam (0: none)
+    polish_points: int = 128        # fixed third-order / convexity points during the polish
     validation: float = 0.05
     weight_moment: float = 1.0
-    weight_third: float = 100.0
+    weight_third: float = 1e-7
+    weight_convex: float = 0.0
     # Units of the third derivatives: "reference" = of 100 Phi (J/m^2) in kappa (1/m), as the
     # authors' code (weight 100); "dimensionless" = of Phi / max psi in kappa / max|k|, the same
-    # for every unit system (then ~1e-3 is a good weight for near-linear materials: measured on
-    # a 4 mm, 1 MPa plate, 3e-4 left D12 16 % off, 1e-3 gave 2 %, 0.1 stalled training).
-    third_units: str = "reference"
+    # for every unit system.
+    third_units: str = "dimensionless"
     third_points: int = 64
+    # which third derivatives in the principal curvatures (x1, x2) are penalized: "all" four
+    # (paper Eq. 14) or "transverse": with x1 the larger |principal curvature|, only f_122 and
+    # f_222, the two that uniaxial data (x2 = 0) leave free, so the term does not fight a
+    # material's genuine nonlinearity along its bending rays (f_111, f_112 are data there)
+    third_terms: str = "transverse"
     third_range_factor: float = 200.0 / 150.0
     width: int = 32
     depth: int = 4
+    output: str = "linear"          # "softplus" (paper) or "linear"
+    rest: bool = True               # energy and moments zero at kappa = 0 by construction
+    quadratic: bool = True          # + 1/2 z.A z, A initialized from the smallest curvatures
+    # network units: Phi = energy_scale * h(kappa / input_scale)
+    energy_scale: str = "max"       # "max" or "min" of the data's psi, or a number (J/m^2)
+    input_scale: str = "max"        # "max" (max|k|) or a number (1/m)
     seed: int = 0
     log_every: int = 50
-    # Scales of the network's units.  Energies by the smallest sample (every target >= 1) and
-    # curvatures by 1 % of the largest (inputs within +-100, like the reference's raw 1/m):
-    # measured on the structured sheet, max-scaled energies and unit-range inputs left the
-    # network stuck at a constant for 200 epochs, these settings reach 2 % in 200.
-    energy_scale: str = "min"       # "min" or "max" of the data, or a number (J/m^2)
-    input_scale: float = 0.01       # kappa is divided by input_scale * max|k|
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
             raise ValueError(f"variant {self.variant!r}: must be one of {VARIANTS}")
         if self.third_units not in ("reference", "dimensionless"):
             raise ValueError(f"third_units {self.third_units!r}: 'reference' or 'dimensionless'")
+        if self.third_terms not in ("all", "transverse"):
+            raise ValueError(f"third_terms {self.third_terms!r}: 'all' or 'transverse'")
+        if self.output not in ("softplus", "linear"):
+            raise ValueError(f"output {self.output!r}: 'softplus' or 'linear'")
+
+
+PRESETS = {
+    "default": TrainSettings(),
+    "paper": TrainSettings(preset="paper", epochs=1000, epochs_fine=500, batch_size=16,
+                           polish_iterations=0, weight_third=100.0, third_units="reference",
+                           third_terms="all",
+                           output="softplus", rest=False, quadratic=False, energy_scale="0.01",
+                           input_scale="1"),
+}
+
+
+def preset(name: str, **overrides) -> TrainSettings:
+    if name not in PRESETS:
+        raise ValueError(f"preset {name!r}: one of {sorted(PRESETS)}")
+    return with_overrides(PRESETS[name], **overrides)
 
 
 def _directions(t: torch.Tensor):
@@ -74,110 +114,251 @@ def _directions(t: torch.Tensor):
 
 
 def third_order_points(n, half_range, input_scale, single, gen):
-    """Fresh random principal curvatures (scaled) and directions for the third-order term."""
+    """Random principal curvatures (scaled, |x1| >= |x2|) and directions for the third-order
+    term (the order of x1, x2 is a relabeling: t + pi/2 swaps them)."""
     x = (2 * torch.rand(n, 2, generator=gen, dtype=torch.float64) - 1) * (half_range / input_scale)
+    swap = x[:, 0].abs() < x[:, 1].abs()
+    x[swap] = x[swap].flip(1)
     if single:
         x[:, 1] = 0.0
     t = torch.rand(n, generator=gen, dtype=torch.float64) * math.pi
     return (x, *_directions(t))
 
 
-def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0):
-    """(energy, moment or gradient, third-order) loss terms in one Taylor-mode pass over the
-    batch (order 1 along the coordinate axes) and the third-order points (order 3)."""
+_PAIRS = ((0, 1), (0, 2), (1, 2))
+
+
+def _hessian_directions():
+    e = torch.eye(3, dtype=torch.float64)
+    return torch.cat([e, torch.stack([e[i] + e[j] for i, j in _PAIRS])])
+
+
+def _hessians(d2):
+    """3x3 Hessians from second derivatives along e1, e2, e3, e1+e2, e1+e3, e2+e3 (rows)."""
+    n = d2.shape[1]
+    H = torch.zeros(n, 3, 3, dtype=d2.dtype)
+    for i in range(3):
+        H[:, i, i] = d2[i]
+    for k, (i, j) in enumerate(_PAIRS):
+        H[:, i, j] = H[:, j, i] = 0.5 * (d2[3 + k] - d2[i] - d2[j])
+    return H
+
+
+def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, convex=False,
+           third_terms="all"):
+    """(energy, moment or gradient, third-order, convexity) loss terms by Taylor-mode passes:
+    order 1 along the coordinate axes at the samples; at the regularization points order 3
+    along a, b, a + b, a - b and, for the convexity term, order 2 along six directions (the
+    full Hessian by polarization)."""
     n = len(kap)
-    z0 = [(kap / model.input_scale).repeat(3, 1)]
-    v = [torch.eye(3, dtype=kap.dtype).repeat_interleave(n, dim=0)]
-    if third is not None:
-        x, a, b = third
-        z0.append((x[:, :1] * a + x[:, 1:] * b).repeat(4, 1))
-        v.append(torch.cat([a, b, a + b, a - b]))
-    f = directional(model, torch.cat(z0), torch.cat(v), order=3 if third is not None else 1)
+    z = (kap / model.input_scale).repeat(3, 1)
+    v = torch.eye(3, dtype=kap.dtype).repeat_interleave(n, dim=0)
+    f = energy_directional(model, z, v, order=1)
     phi = model.energy_scale * f[0][:n]
-    grad = (model.energy_scale / model.input_scale) * f[1][:3 * n].reshape(3, n).T
+    grad = (model.energy_scale / model.input_scale) * f[1].reshape(3, n).T
+    zero = torch.zeros((), dtype=torch.float64)
     e = (((phi - psi) / psi) ** 2).mean()
     if variant in ("moment", "no-third-order"):
         mm = (((grad - m) ** 2).sum(1) / (m**2).sum(1)).mean()
     elif variant == "nhylc":
         mm = ((((grad * u).sum(1) - slope) / slope.abs().clamp_min(1e-300)) ** 2).mean()
     else:
-        mm = torch.zeros((), dtype=torch.float64)
+        mm = zero
     if third is None:
-        return e, mm, torch.zeros((), dtype=torch.float64)
-    d3 = polarize(third_scale * f[3][3 * n:].reshape(4, -1))
-    return e, mm, sum(d**2 for d in d3).mean()
+        return e, mm, zero, zero
+    x, a, b = third
+    zt = x[:, :1] * a + x[:, 1:] * b
+    f3 = energy_directional(model, zt.repeat(4, 1), torch.cat([a, b, a + b, a - b]), order=3)
+    d3 = polarize(third_scale * f3[3].reshape(4, -1))
+    l3 = sum(d**2 for d in (d3 if third_terms == "all" else d3[2:])).mean()
+    lc = zero
+    if convex:
+        dirs = _hessian_directions().repeat_interleave(len(zt), dim=0)
+        f2 = energy_directional(model, zt.repeat(6, 1), dirs, order=2)
+        lam = torch.linalg.eigvalsh(_hessians(f2[2].reshape(6, -1)))[:, 0]
+        lc = (torch.clamp(lam, max=0.0) ** 2).mean()
+    return e, mm, l3, lc
 
 
 def errors(model, data: BendingData, idx) -> dict:
-    """Relative L2 errors per sample (energy |dPhi|/psi, moment |dm|/|m|): max and mean."""
+    """Per-sample relative errors (energy |dPhi|/psi, moment |dm|/|m|): max and mean; and the
+    statistic the authors' training script prints (NOTES: signed, over the given samples):
+    max of 1 - Phi/psi and of (m_i - dPhi/dk_i)/|m| over samples and components."""
     phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
-    e = np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx])
-    m = np.linalg.norm(grad - data.moment[idx], axis=1) / np.linalg.norm(data.moment[idx], axis=1)
+    psi, mom = data.energy[idx], data.moment[idx]
+    e = np.abs(phi - psi) / np.abs(psi)
+    norm = np.linalg.norm(mom, axis=1)
+    m = np.linalg.norm(grad - mom, axis=1) / norm
     return {"energy_max": float(e.max()), "energy_mean": float(e.mean()),
-            "moment_max": float(m.max()), "moment_mean": float(m.mean()), "n": int(len(idx))}
+            "moment_max": float(m.max()), "moment_mean": float(m.mean()), "n": int(len(idx)),
+            "signed_energy_max": float(np.max(1 - phi / psi)),
+            "signed_moment_max": float(np.max((mom - grad) / norm[:, None]))}
+
+
+def _scale(spec, data_values: dict) -> float:
+    if spec in data_values:
+        return float(data_values[spec])
+    try:
+        val = float(spec)
+    except ValueError:
+        raise ValueError(f"scale {spec!r}: one of {sorted(data_values)} or a number") from None
+    if not val > 0:
+        raise ValueError(f"scale {spec!r}: must be > 0")
+    return val
+
+
+def build_model(data: BendingData, s: TrainSettings) -> EnergyMLP:
+    psi = np.abs(data.energy)
+    es = _scale(s.energy_scale, {"min": psi.min(), "max": psi.max()})
+    ks = _scale(s.input_scale, {"max": data.max_curvature})
+    model = EnergyMLP(s.width, s.depth, input_scale=ks, energy_scale=es, output=s.output,
+                      rest=s.rest, quadratic=s.quadratic)
+    if s.quadratic:
+        with torch.no_grad():
+            model.quad.copy_(torch.as_tensor(initial_stiffness(
+                data, ks, es, use_moments=s.variant in ("moment", "no-third-order"))))
+    return model
+
+
+def initial_stiffness(data: BendingData, input_scale: float, energy_scale: float,
+                      use_moments: bool = True):
+    """Upper triangle (A11, A12, A13, A22, A23, A33) of A in network units, by least squares on
+    the smallest curvatures (the rest stiffness, where a nonlinear material is closest to
+    linear): from m = A z, or, for the variants that do not see moments, from psi = z.A z / 2
+    (which leaves A12 + 2 A33 to the minimum-norm solution: uniaxial energies see only that)."""
+    small = np.abs(data.k) <= np.abs(data.k).min() * (1 + 1e-9)
+    if small.sum() < 6:
+        small = np.abs(data.k) <= np.quantile(np.abs(data.k), 0.2)
+    z = data.curvature[small] / input_scale
+    rows, rhs = [], []
+    for zi, mi, pi in zip(z, data.moment[small] * input_scale / energy_scale,
+                          data.energy[small] / energy_scale):
+        if use_moments:
+            rows += [[zi[0], zi[1], zi[2], 0, 0, 0], [0, zi[0], 0, zi[1], zi[2], 0],
+                     [0, 0, zi[0], 0, zi[1], zi[2]]]
+            rhs += list(mi)
+        else:
+            rows.append([zi[0]**2 / 2, zi[0] * zi[1], zi[0] * zi[2], zi[1]**2 / 2,
+                         zi[1] * zi[2], zi[2]**2 / 2])
+            rhs.append(pi)
+    sol, *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
+    return sol
+
+
+class _Objective:
+    """The training loss on a batch, with the weights and unit conversions of one setting."""
+
+    def __init__(self, model, data: BendingData, s: TrainSettings):
+        self.model, self.s = model, s
+        self.kap = torch.as_tensor(data.curvature)
+        self.m = torch.as_tensor(data.moment)
+        self.psi = torch.as_tensor(data.energy)
+        c, sn = np.cos(data.angle), np.sin(data.angle)
+        self.u = torch.as_tensor(np.stack([c * c, sn * sn, 2 * c * sn], axis=1))
+        self.slope = torch.as_tensor(data.fd_slope)
+        self.w3 = 0.0 if s.variant == "no-third-order" else s.weight_third
+        self.wm = 0.0 if s.variant == "energy-only" else s.weight_moment
+        self.wc = s.weight_convex
+        # N-HYLC penalizes all third derivatives, at single-curvature points
+        self.third_terms = "all" if s.variant == "nhylc" else s.third_terms
+        # chain rule from the network's units (Phi / energy_scale, kappa / input_scale)
+        es, ks = float(model.energy_scale), float(model.input_scale)
+        if s.third_units == "reference":
+            self.third_scale = 100.0 * es / ks**3
+        else:
+            self.third_scale = es / float(np.abs(data.energy).max()) * (data.max_curvature / ks)**3
+        self.half_range = s.third_range_factor * data.max_curvature
+
+    def points(self, n, gen):
+        if self.w3 <= 0 and self.wc <= 0:
+            return None
+        return third_order_points(n, self.half_range, self.model.input_scale,
+                                  self.s.variant == "nhylc", gen)
+
+    def __call__(self, idx, third):
+        e, mm, l3, lc = losses(self.model, self.s.variant, self.kap[idx], self.m[idx],
+                               self.psi[idx], self.u[idx], self.slope[idx], third,
+                               self.third_scale, convex=self.wc > 0,
+                               third_terms=self.third_terms)
+        return e + self.wm * mm + self.w3 * l3 + self.wc * lc, (e, mm, l3, lc)
 
 
 def train(data: BendingData, settings: TrainSettings, log=None):
     """Fit a model; returns (model, history list of dicts, summary dict)."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
-    torch.manual_seed(settings.seed)
-    gen = torch.Generator().manual_seed(settings.seed + 1)
-    rng = np.random.default_rng(settings.seed + 2)
-    tr, va = split(len(data), settings.validation, settings.seed)
-    es = {"min": np.abs(data.energy).min(), "max": np.abs(data.energy).max()}.get(
-        settings.energy_scale, settings.energy_scale)
-    model = EnergyMLP(settings.width, settings.depth,
-                      input_scale=settings.input_scale * data.max_curvature,
-                      energy_scale=float(es))
-    kap_all = torch.as_tensor(data.curvature)
-    m_all = torch.as_tensor(data.moment)
-    psi_all = torch.as_tensor(data.energy)
-    c, s = np.cos(data.angle), np.sin(data.angle)
-    u_all = torch.as_tensor(np.stack([c * c, s * s, 2 * c * s], axis=1))
-    slope_all = torch.as_tensor(data.fd_slope)
-    w3 = 0.0 if settings.variant == "no-third-order" else settings.weight_third
-    # chain rule from the network's units (Phi / energy_scale, kappa / input_scale)
-    es, ks = float(model.energy_scale), float(model.input_scale)
-    if settings.third_units == "reference":
-        third_scale = 100.0 * es / ks**3
-    else:
-        third_scale = es / float(np.abs(data.energy).max()) * (data.max_curvature / ks) ** 3
-    wm = 0.0 if settings.variant == "energy-only" else settings.weight_moment
-    half_range = settings.third_range_factor * data.max_curvature
-    opt = torch.optim.Adam(model.parameters(), lr=settings.lr, foreach=True)
+    s = settings
+    torch.manual_seed(s.seed)
+    gen = torch.Generator().manual_seed(s.seed + 1)
+    rng = np.random.default_rng(s.seed + 2)
+    tr, va = split(len(data), s.validation, s.seed)
+    model = build_model(data, s)
+    objective = _Objective(model, data, s)
     history, t0 = [], time.perf_counter()
-    total = settings.epochs + settings.epochs_fine
+
+    def record(stage, step, sums):
+        val = errors(model, data, va)
+        rec = {"stage": stage, "epoch": step, "energy_loss": sums[0], "moment_loss": sums[1],
+               "third_loss": sums[2], "convex_loss": sums[3],
+               "val_energy_max": val["energy_max"], "val_moment_max": val["moment_max"],
+               "time_s": time.perf_counter() - t0}
+        history.append(rec)
+        log(f"{stage} {step:5d}: loss e {sums[0]:.3e} m {sums[1]:.3e} d3 {sums[2]:.3e} "
+            f"cvx {sums[3]:.3e} | val max rel err e {val['energy_max']:.2e} "
+            f"m {val['moment_max']:.2e} | {rec['time_s']:.0f} s")
+
+    opt = torch.optim.Adam(model.parameters(), lr=s.lr, foreach=True)
+    total = s.epochs + s.epochs_fine
     for epoch in range(total):
-        if epoch == settings.epochs:
+        if epoch == s.epochs:
             for grp in opt.param_groups:
-                grp["lr"] = settings.lr_fine
+                grp["lr"] = s.lr_fine
         perm = rng.permutation(tr)
-        sums = np.zeros(3)
-        for i in range(0, len(perm), settings.batch_size):
-            b = torch.as_tensor(perm[i:i + settings.batch_size])
-            third = third_order_points(settings.third_points, half_range, model.input_scale,
-                                       settings.variant == "nhylc", gen) if w3 > 0 else None
-            e, mm, l3 = losses(model, settings.variant, kap_all[b], m_all[b], psi_all[b],
-                               u_all[b], slope_all[b], third, third_scale)
-            loss = e + wm * mm + w3 * l3
+        sums = np.zeros(4)
+        for i in range(0, len(perm), s.batch_size):
+            b = torch.as_tensor(perm[i:i + s.batch_size])
+            loss, parts = objective(b, objective.points(s.third_points, gen))
             opt.zero_grad()
             loss.backward()
             opt.step()
-            sums += [e.item(), mm.item(), l3.item()]
-        nb = math.ceil(len(perm) / settings.batch_size)
-        if epoch % settings.log_every == 0 or epoch == total - 1:
-            val = errors(model, data, va)
-            rec = {"epoch": epoch, "energy_loss": sums[0] / nb, "moment_loss": sums[1] / nb,
-                   "third_loss": sums[2] / nb, "val_energy_max": val["energy_max"],
-                   "val_moment_max": val["moment_max"], "time_s": time.perf_counter() - t0}
-            history.append(rec)
-            log(f"epoch {epoch:5d}/{total}: loss e {rec['energy_loss']:.3e} m "
-                f"{rec['moment_loss']:.3e} d3 {rec['third_loss']:.3e} | val max rel err e "
-                f"{val['energy_max']:.2e} m {val['moment_max']:.2e} | {rec['time_s']:.0f} s")
+            sums += [p.item() for p in parts]
+        if epoch % s.log_every == 0 or epoch == total - 1:
+            record("adam", epoch, sums / math.ceil(len(perm) / s.batch_size))
+    if s.polish_iterations > 0:
+        its, parts = polish(model, objective, tr, s, gen,
+                            lambda it, parts: record("lbfgs", it, parts)
+                            if it % s.log_every == 0 else None)
+        record("lbfgs", its, parts)
     summary = {"train": errors(model, data, tr), "validation": errors(model, data, va),
+               "all_samples": errors(model, data, np.arange(len(data))),
                "train_time_s": time.perf_counter() - t0,
                "train_indices": tr.tolist(), "validation_indices": va.tolist()}
     return model, history, summary
+
+
+def polish(model, objective, tr, s: TrainSettings, gen, callback=None):
+    """Full-batch L-BFGS (strong Wolfe line search) on the training samples and a fixed set of
+    regularization points, until the loss stops decreasing or polish_iterations are spent."""
+    idx = torch.as_tensor(tr)
+    third = objective.points(s.polish_points, gen)
+    opt = torch.optim.LBFGS(model.parameters(), lr=1.0, max_iter=s.polish_iterations,
+                            history_size=50, tolerance_grad=1e-14, tolerance_change=1e-16,
+                            line_search_fn="strong_wolfe")
+    state = {"it": 0, "parts": [0.0] * 4}
+
+    def closure():
+        opt.zero_grad()
+        loss, parts = objective(idx, third)
+        if not torch.isfinite(loss):
+            raise FloatingPointError("training loss is not finite in the L-BFGS polish")
+        loss.backward()
+        state["parts"] = [p.item() for p in parts]
+        if callback is not None:
+            callback(state["it"], state["parts"])
+        state["it"] += 1
+        return loss
+
+    opt.step(closure)
+    return state["it"], state["parts"]
 
 
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
@@ -189,43 +370,50 @@ def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData
     torch.save(model.state_dict(), d / "model.pt")
     inputs = ("curvature (k11, k22, 2 k12), 1/m" if kind == "bending"
               else "Green strain (E11, E22, 2 E12)")
-    meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2", "architecture": {"width": model.width,
-            "depth": model.depth, "activation": "SiLU", "output": "softplus", "dtype": "float64"},
+    meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2",
+            "architecture": {"width": model.width, "depth": model.depth, "activation": "SiLU",
+                             "output": model.output, "rest": model.rest,
+                             "quadratic": model.quadratic, "dtype": "float64"},
             "input_scale": float(model.input_scale), "energy_scale": float(model.energy_scale),
-            "variant": settings.variant, "settings": asdict(settings),
+            "preset": settings.preset, "variant": settings.variant, "settings": asdict(settings),
             "data": {"path": data.path, "sha256": data.sha256, "moment_key": data.moment_key,
                      "samples": len(data)},
             "training_range": {"max_principal_curvature": data.max_curvature},
-            "errors": {"train": summary["train"], "validation": summary["validation"]},
+            "errors": {"train": summary["train"], "validation": summary["validation"],
+                       "all_samples": summary["all_samples"]},
             "train_time_s": summary["train_time_s"],
             "validation_indices": summary["validation_indices"],
             "torch": torch.__version__}
     (d / "model.json").write_text(json.dumps(meta, indent=1))
+    keys = list(dict.fromkeys(k for h in history for k in h))
     with open(d / "losses.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(history[0]))
+        w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(history)
-    _plot_losses(d / "loss.png", history, settings.variant)
+    _plot_losses(d / "loss.png", history, f"{settings.preset} preset, {settings.variant}")
 
 
-def _plot_losses(path, history, variant):
+def _plot_losses(path, history, title):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ep = [h["epoch"] for h in history]
+    t = [h["time_s"] for h in history]
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for key, lab in (("energy_loss", "energy"), ("moment_loss", "moment / gradient"),
-                     ("third_loss", "third order")):
-        vals = [max(h[key], 1e-300) for h in history]
+                     ("third_loss", "third order"), ("convex_loss", "convexity")):
+        vals = [max(h.get(key, 0.0), 1e-300) for h in history]
         if any(v > 1e-299 for v in vals):
-            ax[0].semilogy(ep, vals, label=lab)
-    ax[0].set(xlabel="epoch", ylabel="training loss terms", title=f"variant: {variant}")
+            ax[0].semilogy(t, vals, label=lab)
+    ax[0].set(xlabel="training time (s)", ylabel="training loss terms", title=title)
     ax[0].legend()
-    ax[1].semilogy(ep, [h["val_energy_max"] for h in history], label="energy")
-    ax[1].semilogy(ep, [h["val_moment_max"] for h in history], label="moment")
-    ax[1].set(xlabel="epoch", ylabel="max relative error (validation)")
+    ax[1].semilogy(t, [h["val_energy_max"] for h in history], label="energy")
+    ax[1].semilogy(t, [h["val_moment_max"] for h in history], label="moment")
+    switch = [h["time_s"] for h in history if h.get("stage") == "lbfgs"][:1]
+    for x in switch:
+        ax[1].axvline(x, color="0.6", ls=":", label="L-BFGS polish from here")
+    ax[1].set(xlabel="training time (s)", ylabel="max relative error (validation)")
     ax[1].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -238,11 +426,14 @@ def load_model(model_dir):
         raise FileNotFoundError(f"{d}: no model.json (not a fenics-hom model directory)")
     meta = json.loads((d / "model.json").read_text())
     arch = meta["architecture"]
-    model = EnergyMLP(arch["width"], arch["depth"], meta["input_scale"], meta["energy_scale"])
+    model = EnergyMLP(arch["width"], arch["depth"], meta["input_scale"], meta["energy_scale"],
+                      output=arch.get("output", "softplus"), rest=arch.get("rest", False),
+                      quadratic=arch.get("quadratic", False))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
     return model, meta
 
 
 def with_overrides(settings: TrainSettings, **kw) -> TrainSettings:
-    return replace(settings, **{k: v for k, v in kw.items() if v is not None})
+    known = {f.name for f in fields(TrainSettings)}
+    return replace(settings, **{k: v for k, v in kw.items() if v is not None and k in known})

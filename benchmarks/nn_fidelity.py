@@ -1,0 +1,232 @@
+#!/usr/bin/env python3
+"""Why the fit is loose, and what accuracy costs in training time (issue: trainer fidelity).
+
+One factor at a time around the default preset, each run a full training:
+
+- scale:   closed-form isotropic plates from a 0.2 mm soft film to a 3 mm board (energies
+           eight orders of magnitude apart), default vs the paper's preset: biaxial energy error
+           and D12/D11 against plate theory.
+- optimizer: the structured sheet's data, Adam only vs Adam + L-BFGS polish of growing length,
+           and the paper's protocol: validation errors vs training time.
+- regularization: third-order weight and which derivatives it penalizes, on a linear plate,
+           a nonlinear closed form (psi = q/2 (1 + gamma q/q_ref), gamma = 0.3) and the
+           structured sheet: biaxial error (where the truth is known), fit, non-PSD fraction.
+- architecture: width, the quadratic term, rest-state normalization, softplus output.
+- samples: number of bending directions of the nonlinear closed form.
+- materials: every shipped dataset with the default: Table 1 beside the paper's.
+
+    docker/run python3 benchmarks/nn_fidelity.py [--quick] [--jobs 2] [--only SECTION]
+
+writes benchmarks/results/nn_fidelity.{json,md,png}; finished runs are kept in the JSON and
+skipped when the command is rerun (delete the file to start over).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+OUT = Path(__file__).parent / "results"
+DATA = Path(__file__).parent.parent / "data"
+FILM = (1.0e5, 0.4, 0.2e-3)      # E (Pa), nu, h (m)
+PLATE = (1.0e6, 0.4, 4.0e-3)
+BOARD = (1.0e10, 0.3, 3.0e-3)
+
+
+def biaxial_points(kmax=150.0):
+    """Double-curvature states (principal curvatures up to kmax, six directions)."""
+    pts = []
+    for t in np.linspace(0, math.pi, 6, endpoint=False):
+        c, s = math.cos(t), math.sin(t)
+        for x1, x2 in ((1, 1), (0.8, -0.4), (-0.5, 0.9), (0.4, 0.2), (-0.7, -0.7), (1, -1)):
+            x1, x2 = x1 * kmax, x2 * kmax
+            pts.append([x1 * c * c + x2 * s * s, x1 * s * s + x2 * c * c, 2 * (x1 - x2) * c * s])
+    return np.array(pts)
+
+
+def coupling(model, D11):
+    """D12/D11 a model implies: its Hessian's (1, 2) entry at rest over D11 of the truth."""
+    from fenics_hom.nn.model import evaluate
+
+    _, _, H = evaluate(model, np.zeros((1, 3)))
+    return float(H[0, 0, 1] / D11)
+
+
+def dataset(spec, tmp):
+    """(path, closed-form energy or None, D or None) of a run's data spec."""
+    from fenics_hom.nn.synthetic import closed_form, isotropic_D, make_dataset
+
+    if spec["kind"] == "file":
+        return str(DATA / spec["name"]), None, None
+    D = isotropic_D(*spec["plate"])
+    gamma, angles = spec.get("gamma", 0.0), spec.get("angles", 25)
+    path = Path(tmp) / f"syn_{spec['plate']}_{gamma}_{angles}.h5"
+    if not path.exists():
+        make_dataset(path, D, gamma, angles=angles)
+    return str(path), closed_form(D, gamma), D
+
+
+def one(job):
+    import torch
+
+    from fenics_hom.nn.data import load_bending
+    from fenics_hom.nn.model import evaluate
+    from fenics_hom.nn.report import stability
+    from fenics_hom.nn.train import preset, train
+
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory() as tmp:
+        path, truth, D = dataset(job["data"], tmp)
+        data = load_bending(path)
+        s = preset(job.get("preset", "default"), log_every=10**9, **job.get("settings", {}))
+        t0 = time.perf_counter()
+        model, _, summary = train(data, s, log=lambda m: None)
+        wall = time.perf_counter() - t0
+    v, a = summary["validation"], summary["all_samples"]
+    st = stability(model, data.max_curvature)
+    res = {"train_s": wall, "val_energy_max": v["energy_max"], "val_moment_max": v["moment_max"],
+           "val_energy_mean": v["energy_mean"], "val_moment_mean": v["moment_mean"],
+           "signed_energy_max_all": a["signed_energy_max"],
+           "signed_moment_max_all": a["signed_moment_max"],
+           "non_psd_training_range": st["training_range"]["non_psd_fraction"],
+           "non_psd_beyond": st["beyond"]["non_psd_fraction"]}
+    if truth is not None:
+        kap = biaxial_points(data.max_curvature)
+        phi, _, _ = evaluate(model, kap, hessian=False)
+        ref = truth(kap)[0]
+        res["biaxial_energy_max"] = float(np.max(np.abs(phi - ref) / ref))
+        res["d12_over_d11_error"] = coupling(model, D[0, 0]) - D[0, 1] / D[0, 0]
+    return {**job, "result": res}
+
+
+def plan(quick: bool):
+    lin = {"kind": "synthetic", "plate": PLATE}
+    nonlin = {"kind": "synthetic", "plate": PLATE, "gamma": 0.3}
+    struct = {"kind": "file", "name": "structured_bending.h5"}
+    jobs = []
+
+    def add(section, label, data, preset="default", **settings):
+        jobs.append({"section": section, "label": label, "data": data, "preset": preset,
+                     "settings": settings})
+
+    for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("plate 4 mm, 1 MPa", PLATE),
+                    ("board 3 mm, 10 GPa", BOARD)):
+        for pre in ("default", "paper"):
+            add("scale", f"{name}, {pre}", {"kind": "synthetic", "plate": p}, pre)
+    for it in (0, 300, 1000, 3000):
+        add("optimizer", f"Adam 300 + L-BFGS {it}", struct, polish_iterations=it)
+    add("optimizer", "Adam 1000 + L-BFGS 3000", struct, epochs=1000)
+    add("optimizer", "paper protocol", struct, "paper")
+    for data_name, d in (("linear plate", lin), ("nonlinear plate", nonlin),
+                         ("structured", struct)):
+        for w in (0.0, 1e-7, 1e-5, 1e-4):
+            add("regularization", f"{data_name}, w3 = {w:g}, transverse", d, weight_third=w)
+        add("regularization", f"{data_name}, w3 = 1e-4, all four", d, weight_third=1e-4,
+            third_terms="all")
+    for data_name, d in (("linear plate", lin), ("structured", struct)):
+        add("architecture", f"{data_name}, width 16", d, width=16)
+        add("architecture", f"{data_name}, width 64", d, width=64)
+        add("architecture", f"{data_name}, no quadratic term", d, quadratic=False)
+        add("architecture", f"{data_name}, softplus, no rest terms, no quadratic", d,
+            output="softplus", rest=False, quadratic=False)
+        add("architecture", f"{data_name}, convexity weight 1e-2", d, weight_convex=1e-2)
+    for n in (7, 13, 25, 49):
+        add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n})
+    for name in ("plate", "structured", "sandwich", "bimaterial"):
+        add("materials", name, {"kind": "file", "name": f"{name}_bending.h5"})
+    if quick:
+        for j in jobs:
+            j["settings"].update(epochs=20, polish_iterations=50, epochs_fine=0)
+    return jobs
+
+
+def key(job):
+    return json.dumps([job["section"], job["label"], job["preset"], job["settings"]],
+                      sort_keys=True)
+
+
+def write(results, machine, quick):
+    (OUT / "nn_fidelity.json").write_text(json.dumps(
+        {"machine": machine, "quick": quick, "runs": results}, indent=1))
+    md = ["# Trainer fidelity: what accuracy costs in training time", "",
+          f"Machine: {machine}.  One training per row (one core); errors are max relative "
+          "errors on the 5 % validation split unless named otherwise.  "
+          "Regenerate: `docker/run python3 benchmarks/nn_fidelity.py`.", ""]
+    sections = list(dict.fromkeys(r["section"] for r in results))
+    for sec in sections:
+        rows = [r for r in results if r["section"] == sec]
+        md += [f"## {sec}", "", "| run | train (s) | val energy | val moment | biaxial energy | "
+               "D12/D11 error | non-PSD (range / +20 %) |", "|---|---|---|---|---|---|---|"]
+        for r in rows:
+            x = r["result"]
+            bi = f"{100 * x['biaxial_energy_max']:.3g} %" if "biaxial_energy_max" in x else ""
+            dc = f"{x['d12_over_d11_error']:+.1e}" if "d12_over_d11_error" in x else ""
+            md.append(f"| {r['label']} | {x['train_s']:.0f} | {100 * x['val_energy_max']:.3g} % "
+                      f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
+                      f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
+        md.append("")
+    (OUT / "nn_fidelity.md").write_text("\n".join(md))
+    plot(results)
+
+
+def plot(results):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sections = list(dict.fromkeys(r["section"] for r in results))
+    fig, axes = plt.subplots(1, len(sections), figsize=(4.2 * len(sections), 4), squeeze=False)
+    for ax, sec in zip(axes[0], sections):
+        for i, r in enumerate(r for r in results if r["section"] == sec):
+            x = r["result"]
+            err = x.get("biaxial_energy_max", x["val_energy_max"])
+            ax.loglog(x["train_s"], max(err, 1e-12), "o", color=f"C{i % 10}", label=r["label"])
+        ax.set(title=sec, xlabel="training time (s)",
+               ylabel="biaxial energy error (closed forms) or val. energy error")
+        ax.legend(fontsize=5)
+    fig.tight_layout()
+    fig.savefig(OUT / "nn_fidelity.png", dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None):
+    from fenics_hom.io import machine
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="tiny trainings (smoke run)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--only", help="run one section")
+    args = p.parse_args(argv)
+    OUT.mkdir(exist_ok=True)
+    path = OUT / "nn_fidelity.json"
+    old = json.loads(path.read_text()) if path.exists() else {}
+    done = {key(r): r for r in old.get("runs", []) if old.get("quick") == args.quick}
+    jobs = [j for j in plan(args.quick) if args.only in (None, j["section"])]
+    todo = [j for j in jobs if key(j) not in done]
+    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already done", file=sys.stderr)
+    results = list(done.values())
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for i, r in enumerate(pool.map(one, todo)):
+            results.append(r)
+            x = r["result"]
+            print(f"[{i + 1}/{len(todo)}] {r['section']}: {r['label']}: {x['train_s']:.0f} s, "
+                  f"val e {x['val_energy_max']:.2e} m {x['val_moment_max']:.2e}"
+                  + (f", biaxial {x['biaxial_energy_max']:.2e}" if "biaxial_energy_max" in x
+                     else ""), file=sys.stderr, flush=True)
+            order = {key(j): n for n, j in enumerate(plan(args.quick))}
+            results.sort(key=lambda r: order.get(key(r), 10**9))
+            write(results, machine(), args.quick)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,125 @@
+#!/usr/bin/env python3
+"""Every committed network, retrained from the committed sweeps with `fenics-hom train`, its
+report, and the Table 1 comparison with the paper (docs/table1.md, docs/table1.json).
+
+    docker/run python3 scripts/models.py [--jobs 2] [--only NAME ...] [--force]
+
+A model whose model.json already records the same data (sha256) and the same command is kept
+(so a killed run resumes); --force retrains.  Reports go to docs/<name>-report/ for the
+materials and to models/<name>/report/ for the plate ablation models.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# name -> (dataset, extra train flags, report directory)
+MODELS = {
+    "structured-moment": ("data/structured_bending.h5", [], "docs/structured-report"),
+    "sandwich-moment": ("data/sandwich_bending.h5", [], "docs/sandwich-report"),
+    "bimaterial-moment": ("data/bimaterial_bending.h5", [], "docs/bimaterial-report"),
+    "structured-membrane": ("data/structured_stretch.h5", [], None),
+    "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
+    "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],
+                           "models/plate-moment-paper/report"),
+    "plate-energy-only": ("data/plate_bending.h5", ["--variant", "energy-only"],
+                          "models/plate-energy-only/report"),
+    "plate-nhylc": ("data/plate_bending.h5", ["--variant", "nhylc"],
+                    "models/plate-nhylc/report"),
+    "plate-no-third": ("data/plate_bending.h5", ["--variant", "no-third-order"],
+                       "models/plate-no-third/report"),
+}
+
+
+def run(cmd, log):
+    print("+", " ".join(map(str, cmd)), file=sys.stderr, flush=True)
+    with open(log, "w") as f:
+        subprocess.run([str(c) for c in cmd], check=True, cwd=ROOT, stderr=f)
+
+
+def up_to_date(name, data, flags) -> bool:
+    from fenics_hom.nn.data import file_hash
+
+    meta_path = ROOT / "models" / name / "model.json"
+    if not meta_path.exists():
+        return False
+    meta = json.loads(meta_path.read_text())
+    return (meta.get("data", {}).get("sha256") == file_hash(ROOT / data)
+            and meta.get("command") == flags)
+
+
+def one(name, force):
+    data, flags, report = MODELS[name]
+    exe = [sys.executable, "-m", "fenics_hom"]
+    out = ROOT / "models" / name
+    if force or not up_to_date(name, data, flags):
+        out.mkdir(parents=True, exist_ok=True)
+        run(exe + ["train", data, "--out", out, *flags], out / "train.log")
+        meta = json.loads((out / "model.json").read_text())
+        meta["command"] = flags
+        (out / "model.json").write_text(json.dumps(meta, indent=1))
+    if report:
+        run(exe + ["report", out, data, "--out", report], out / "report.log")
+    return name
+
+
+def table1(names):
+    from fenics_hom.nn.report import PAPER_TABLE1
+
+    rows = []
+    for name in names:
+        data, flags, report = MODELS[name]
+        if not report or not (ROOT / report / "report.json").exists():
+            continue
+        rep = json.loads((ROOT / report / "report.json").read_text())
+        meta = json.loads((ROOT / "models" / name / "model.json").read_text())
+        paper = PAPER_TABLE1.get(rep.get("cell_type"))
+        rows.append({"model": name, "preset": meta.get("preset"), "variant": meta["variant"],
+                     "validation": rep["validation"], "all_samples": rep["all_samples"],
+                     "paper": rep.get("paper_table1"), "train_time_s": meta["train_time_s"],
+                     "non_psd": {k: v["non_psd_fraction"] for k, v in rep["stability"].items()},
+                     "data_convex_along_rays": rep["data_convexity"]["convex_along_rays"],
+                     "paper_material": paper[0] if paper else None})
+    (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
+    md = ["# Table 1: validation errors of the committed networks", "",
+          "Written by `docker/run python3 scripts/models.py` from the models' reports.  Ours: "
+          "max over the validation split of |Phi - psi|/psi and |dPhi/dk - m|/|m|; the "
+          "authors' printout: max over all samples of the signed 1 - Phi/psi and of the signed "
+          "moment components over |m|.", "",
+          "| model | preset, variant | val energy | val moment | paper energy | paper moment | "
+          "signed energy (all) | signed moment (all) | non-PSD (range / +20 %) | train (s) |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        v, a, p = r["validation"], r["all_samples"], r["paper"]
+        pe = f"{100 * p['energy_max']:.3f} %" if p else "-"
+        pm = f"{100 * p['moment_max']:.2f} %" if p else "-"
+        md.append(f"| {r['model']} | {r['preset']}, {r['variant']} | "
+                  f"{100 * v['energy_max']:.4f} % | {100 * v['moment_max']:.4f} % | {pe} | {pm} | "
+                  f"{100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % | "
+                  f"{r['non_psd']['training_range']:.3f} / {r['non_psd']['beyond']:.3f} | "
+                  f"{r['train_time_s']:.0f} |")
+    (ROOT / "docs" / "table1.md").write_text("\n".join(md) + "\n")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--only", nargs="+", choices=sorted(MODELS))
+    p.add_argument("--force", action="store_true")
+    args = p.parse_args(argv)
+    names = args.only or list(MODELS)
+    with ThreadPoolExecutor(args.jobs) as pool:
+        for name in pool.map(lambda n: one(n, args.force), names):
+            print(f"done: {name}", file=sys.stderr, flush=True)
+    table1(list(MODELS))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
