@@ -31,8 +31,9 @@ macro stretch), so the seam's facets carry the same terms as interior ones; ghos
 integral.  Material (lambda_s, mu) are DG0 fields, so ghosts see their partner's material.
 
 Post-processing: m = (1/A) int h^3/12 C:kappa dA (the paper's Eq. 7: element moments from the
-element curvature and the local stiffness, averaged over the patch; stored as moment and
-moment_conjugate, since it is dW_bending/dkappa), n = h C:eps, dW/dk (cells and facets).
+element curvature and the local stiffness, averaged over the patch), n = h C:eps, dW/dk, and
+the conjugate moment (1/A) dPi/dK (cells and facets, membrane terms included: see
+mapped_surface), whose component along the ray is dpsi/dk exactly.
 """
 from __future__ import annotations
 
@@ -42,27 +43,41 @@ from .solid import QUANTITIES, SolidForms
 
 
 def _curvature(u, k, d, H):
-    """(eps, kappa) of the mapped mid-surface, both 2x2."""
+    """(eps, kappa, n) of the mid-surface mapped onto the cylinder of curvature k along d."""
+    return mapped_surface(u, k * ufl.outer(d, d), H)
+
+
+def mapped_surface(u, K, H):
+    """(eps, kappa, n) of the mid-surface under the map of curvature tensor K (3x3, in-plane
+    block; K = k d d^T is the probe's cylinder).  The cylinder's formulas with k d (d . a)
+    replaced by K a: t_a = (I + w3 K) w_,a and
+
+        x_,ab = (I + w3 K) w_,ab + w3_,b K w_,a + Omega_b t_a,
+        Omega_b = (K w_,b) e3^T - e3 (K w_,b)^T,
+
+    one infinitesimal rotation per direction, so the energy is a function of the whole
+    curvature tensor and its derivative dW/dK is the conjugate moment (exactly dpsi/dk along
+    the probe's ray, by the chain rule through K = k d d^T)."""
     I32 = ufl.as_matrix([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+    I3 = ufl.Identity(3)
     Fw = I32 + H                                  # w_,a as columns
-    dw = Fw.T * d                                 # d . w_,a
     w3 = u[2]
-    g = k * w3 * (2 + k * w3)
     Hin = ufl.as_matrix([[H[0, 0], H[0, 1]], [H[1, 0], H[1, 1]]])
-    eps = ufl.sym(Hin) + 0.5 * H.T * H + 0.5 * g * ufl.outer(dw, dw)
-    T = Fw + k * w3 * ufl.outer(d, dw)            # t_a as columns
+    # 1/2 (t_a.t_b - delta_ab) without cancellation
+    eps = ufl.sym(Hin) + 0.5 * H.T * H + 0.5 * Fw.T * (2 * w3 * K + w3**2 * K * K) * Fw
+    T = (I3 + w3 * K) * Fw                        # t_a as columns
     t = [ufl.as_vector([T[i, a] for i in range(3)]) for a in range(2)]
     nrm = ufl.cross(t[0], t[1])
     n = nrm / ufl.sqrt(ufl.dot(nrm, nrm))
     e3 = ufl.as_vector([0.0, 0.0, 1.0])
     G2 = ufl.grad(ufl.grad(u))                    # w_,ab = u_,ab (X is affine)
     gw3 = ufl.grad(w3)
+    Kw = [K * ufl.as_vector([Fw[i, b] for i in range(3)]) for b in range(2)]
 
     def x_ab(a, b):
         wab = ufl.as_vector([G2[i, a, b] for i in range(3)])
-        om_ta = d * t[a][2] - e3 * ufl.dot(d, t[a])
-        return (wab + k * w3 * d * ufl.dot(d, wab) + k * gw3[b] * dw[a] * d
-                + k * dw[b] * om_ta)
+        om_ta = Kw[b] * t[a][2] - e3 * ufl.dot(Kw[b], t[a])
+        return wab + w3 * K * wab + gw3[b] * Kw[a] + om_ta
 
     kappa = ufl.as_matrix([[-ufl.dot(n, x_ab(a, b)) for b in range(2)] for a in range(2)])
     return eps, kappa, n
@@ -99,9 +114,11 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
         field.x.array[cell_dofs] = np.asarray(vals)[cell_mesh.cell_material]
 
     k = ufl.variable(k_c)
-    d = ufl.as_vector([cs[0], cs[1], 0.0])
+    # the curvature tensor as a variable of its own: dW/dK is the conjugate moment
+    K2 = ufl.variable(k * ufl.outer(ufl.as_vector([cs[0], cs[1]]), ufl.as_vector([cs[0], cs[1]])))
+    K = ufl.as_matrix([[K2[0, 0], K2[0, 1], 0.0], [K2[1, 0], K2[1, 1], 0.0], [0.0, 0.0, 0.0]])
     H = ufl.variable(ufl.grad(u))
-    eps, kappa, n = _curvature(u, k, d, H)
+    eps, kappa, n = mapped_surface(u, K, H)
     eps, kappa = ufl.variable(eps), ufl.variable(kappa)
     I2 = ufl.Identity(2)
 
@@ -130,11 +147,16 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     Qs = fem.functionspace(mesh, Qel)
     q = ufl.TestFunction(Qs)
     P = ufl.diff(W, H)
+    Mc, Mcf = ufl.diff(W, K2), ufl.diff(Wf, K2)   # conjugate to (k11, k22, 2 k12): sym part
+
+    def voigt(T):
+        return T[0, 0], T[1, 1], 0.5 * (T[0, 1] + T[1, 0])
+
     vals = [W, M[0, 0], M[1, 1], M[0, 1], N[0, 0], N[1, 1], N[0, 1],
-            P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k),
-            M[0, 0], M[1, 1], M[0, 1]]
+            P[0, 0], P[1, 1], 0.5 * (P[0, 1] + P[1, 0]), ufl.diff(W, k), *voigt(Mc)]
     q_terms = sum(val * q[i] for i, val in enumerate(vals)) * dxc
-    q_terms += (ufl.avg(q[0]) * Wf + ufl.avg(q[10]) * ufl.diff(Wf, k)) * dSb
+    q_terms += (ufl.avg(q[0]) * Wf + ufl.avg(q[10]) * ufl.diff(Wf, k)
+                + sum(ufl.avg(q[11 + i]) * c for i, c in enumerate(voigt(Mcf)))) * dSb
 
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)

@@ -112,11 +112,11 @@ def test_paraboloid_disk_closed_form_trend():
 
 
 def test_paraboloid_disk_homogenized_plate_reproduces_trend():
-    """Networks trained on the tet10 plate cell's uniaxial sweep, on the same disks: B/A on the
-    small disk (membrane-free, -nu) and its drop on the large one.  The double-curvature
-    response is what this measures: with the dimensionless third-order term
-    (models/plate-moment-dimless) B matches the native sheet within 3 %; the default
-    (reference-unit) term is looser (-0.34 vs -0.30 at A = 5 1/m: held to 15 %)."""
+    """The network trained with the default settings on the tet10 plate cell's uniaxial sweep
+    (models/plate-moment), on the native sheet's disks: B within 3 % of the native sheet's at
+    A >= 5 1/m on the small disk (membrane-free, -nu) and the large one (where B -> 0: held to
+    3 % of nu A, the small disk's scale).  The paraboloid's B is the double-curvature
+    response that uniaxial tests alone do not fix (issue criterion: 3 %)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -126,8 +126,7 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     models = Path(__file__).parents[1] / "models"
     native = SheetMaterial(1e-3, 1e6, 0.3)
     mats = {"native": native,
-            "moment": replace(native, bending_model=str(models / "plate-moment")),
-            "dimless": replace(native, bending_model=str(models / "plate-moment-dimless"))}
+            "moment": replace(native, bending_model=str(models / "plate-moment"))}
     ratios = {}
     for label, mat in mats.items():
         for D, A in ((0.01, 5.0), (0.04, 25.0)):
@@ -138,11 +137,10 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
                 z = res.x
             ratios[label, D] = B / A
     assert abs(ratios["native", 0.01] + 0.3) < 0.01 * 0.3, ratios
-    assert abs(ratios["dimless", 0.01] - ratios["native", 0.01]) < 0.03 * 0.3, ratios
-    assert abs(ratios["moment", 0.01] - ratios["native", 0.01]) < 0.15 * 0.3, ratios
-    for label in ("dimless", "moment"):
-        assert abs(ratios[label, 0.04] - ratios["native", 0.04]) < 0.02, ratios
-        assert abs(ratios[label, 0.04]) < 0.2 * abs(ratios[label, 0.01]), ratios
+    assert abs(ratios["moment", 0.01] - ratios["native", 0.01]) < 0.03 * abs(
+        ratios["native", 0.01]), ratios
+    assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.03 * 0.3, ratios
+    assert abs(ratios["moment", 0.04]) < 0.2 * abs(ratios["moment", 0.01]), ratios
 
 
 def test_compression_passes_the_bifurcation_smoothly():

@@ -134,15 +134,30 @@ def test_refinement_converges():
     assert d2 < 5e-3 * abs(vals[2])
 
 
-def test_moment_matches_energy_derivative_and_large_curvature():
+def test_conjugate_moment_is_the_energy_derivative():
+    """moment_conjugate against central differences of psi in the curvature magnitude k and the
+    direction theta (kappa = k d d^T: dkappa/dk = d d^T, dkappa/dtheta = k (d' d^T + d d'^T)),
+    to 1e-4 at small curvature and at the sweep range's end, membrane and facet terms
+    included; the paper's Eq. 7 moment is the same at small curvature only."""
     probe = Probe(inclusion(0.25 * L))
-    for k in (1.0, 150.0):            # small, and the sweep range's end
-        r = probe.bend(k, 0.7)
-        assert r.relative_residual < 1e-6 and np.isfinite(r.moment).all()
-        c, s = math.cos(0.7), math.sin(0.7)
-        m_along = r.moment[0] * c * c + r.moment[1] * s * s + 2 * r.moment[2] * c * s
-        tol = 1e-3 if k == 1.0 else 0.05    # Eq. 7 ignores the membrane work at large k
-        assert abs(m_along - r.dpsi_dk) < tol * abs(r.dpsi_dk), (k, m_along, r.dpsi_dk)
+    th = 0.7
+    for k in (1.0, 150.0):
+        r = probe.bend(k, th)
+        assert r.relative_residual < 1e-6 and np.isfinite(r.moment_conjugate).all()
+        c, s = math.cos(th), math.sin(th)
+        M = np.array(r.moment_conjugate)
+        hk, ht = 1e-3 * k, 1e-3
+        dk = (probe.bend(k + hk, th).energy_density - probe.bend(k - hk, th).energy_density) / (
+            2 * hk)
+        dt = (probe.bend(k, th + ht).energy_density - probe.bend(k, th - ht).energy_density) / (
+            2 * ht)
+        along = M @ [c * c, s * s, 2 * c * s]
+        turn = k * (M @ [-2 * s * c, 2 * s * c, 2 * (c * c - s * s)])
+        assert abs(along - dk) < 1e-4 * abs(dk), (k, along, dk)
+        assert abs(turn - dt) < 1e-4 * abs(M).max() * k, (k, turn, dt)
+        assert abs(along - r.dpsi_dk) < 1e-9 * abs(dk)
+        if k == 1.0:
+            assert np.allclose(r.moment, M, rtol=0, atol=1e-3 * abs(M).max())
 
 
 def test_shell_schema_errors():

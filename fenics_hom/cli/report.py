@@ -15,6 +15,9 @@ def run(args) -> int:
     from ..nn.report import write_report
     from ..nn.train import load_model
 
+    from ..nn.model import one_thread
+
+    one_thread()
     model, meta = load_model(args.model)
     data = load_bending(args.data, meta["data"]["moment_key"])
     out = Path(args.out or Path(args.model) / "report")

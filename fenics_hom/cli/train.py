@@ -67,8 +67,10 @@ def run(args) -> int:
 
     from ..config import ConfigError
     from ..nn.data import load_any
+    from ..nn.model import one_thread
     from ..nn.train import preset, save, train
 
+    one_thread()
     torch.set_num_threads(args.threads)
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}

@@ -46,16 +46,15 @@ class QuadratureNetwork:
     def __init__(self, mesh, q, w, v, dw, model_dir, kind, dx, relative=False):
         import basix
         import basix.ufl
-        import torch
         import ufl
         from dolfinx import fem
 
-        from ..nn.model import evaluate
+        from ..nn.model import evaluate, one_thread
         from ..nn.train import load_model
 
-        # a 4 x 32 network on a few thousand points: torch's thread pool costs more than it
-        # gains (backward passes 7x slower with 2 threads, measured here)
-        torch.set_num_threads(1)
+        # a 4 x 32 network on a few thousand points: torch's and OpenBLAS's thread pools
+        # cost more than they gain (backward passes 7x slower with 2 threads, measured here)
+        one_thread()
         self.network, meta = load_model(model_dir)
         if meta.get("kind", "bending") != kind:
             raise ValueError(f"{model_dir}: a {meta.get('kind')} model where a {kind} energy "

@@ -21,6 +21,25 @@ import torch
 from torch import nn
 
 
+def one_thread() -> None:
+    """One thread for torch and for the BLAS under it.  The network's matrices are tiny (32 x
+    32): measured with Debian's torch 2.6 on OpenBLAS (pthread build) here, two BLAS threads
+    per process made a 4096 x 32 by 32 x 32 product 40x slower (11.7 ms vs 0.28 ms) as soon as
+    a second process ran; torch.set_num_threads does not reach OpenBLAS's own pool."""
+    import ctypes
+
+    torch.set_num_threads(1)
+    for name in ("libopenblas.so.0", "libblas.so.3"):
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            continue
+        setter = getattr(lib, "openblas_set_num_threads", None)
+        if setter is not None:
+            setter(1)
+            return
+
+
 class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
                  energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,

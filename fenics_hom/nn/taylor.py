@@ -44,7 +44,8 @@ def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
     z = [z0, v] + [torch.zeros_like(v)] * (order - 1)
     for layer in model.net:
         if isinstance(layer, torch.nn.Linear):
-            z = [layer(z[0])] + [zi @ layer.weight.T for zi in z[1:]]
+            # F.linear, not zi @ W.T: Debian's torch 2.6 runs the latter ~10x slower
+            z = [layer(z[0])] + [torch.nn.functional.linear(zi, layer.weight) for zi in z[1:]]
         else:
             z = _activate("silu", z)
     if getattr(model, "output", "softplus") == "linear":
