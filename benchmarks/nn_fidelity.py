@@ -4,16 +4,18 @@
 One factor at a time around the default preset, each run a full training:
 
 - scale:   closed-form isotropic plates from a 0.2 mm soft film to a 3 mm board (energies
-           eight orders of magnitude apart), default vs the paper's preset: biaxial energy error
-           and D12/D11 against plate theory.
+           eight orders of magnitude apart): biaxial energy error and D12/D11 against plate
+           theory (the paper's preset on a plate: models/plate-moment-paper).
 - optimizer: the structured sheet's data, Adam only vs Adam + L-BFGS polish of growing length,
            and the paper's protocol: validation errors vs training time.
 - regularization: third-order weight and which derivatives it penalizes, on a linear plate,
            a nonlinear closed form (psi = q/2 (1 + gamma q/q_ref), gamma = 0.3) and the
            structured sheet: biaxial error (where the truth is known), fit, non-PSD fraction.
-- architecture: width, the quadratic term, rest-state normalization, softplus output.
-- samples: number of bending directions of the nonlinear closed form.
-- materials: every shipped dataset with the default: Table 1 beside the paper's.
+- architecture: width, the quadratic term, rest-state normalization and softplus output,
+           the convexity term.
+- samples: number of bending directions of the nonlinear closed form (25: the
+           regularization section's w3 = 1e-7 row).
+Every shipped material with the default: docs/table1.md (scripts/models.py).
 
     docker/run python3 benchmarks/nn_fidelity.py [--quick] [--jobs 2] [--only SECTION]
 
@@ -117,31 +119,28 @@ def plan(quick: bool):
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
                      "settings": settings})
 
-    for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("plate 4 mm, 1 MPa", PLATE),
-                    ("board 3 mm, 10 GPa", BOARD)):
-        for pre in ("default", "paper"):
-            add("scale", f"{name}, {pre}", {"kind": "synthetic", "plate": p}, pre)
-    for it in (0, 300, 1000, 3000):
-        add("optimizer", f"Adam 300 + L-BFGS {it}", struct, polish_iterations=it)
-    add("optimizer", "Adam 1000 + L-BFGS 3000", struct, epochs=1000)
-    add("optimizer", "paper protocol", struct, "paper")
-    for data_name, d in (("linear plate", lin), ("nonlinear plate", nonlin),
-                         ("structured", struct)):
-        for w in (0.0, 1e-7, 1e-5, 1e-4):
-            add("regularization", f"{data_name}, w3 = {w:g}, transverse", d, weight_third=w)
-        add("regularization", f"{data_name}, w3 = 1e-4, all four", d, weight_third=1e-4,
-            third_terms="all")
-    for data_name, d in (("linear plate", lin), ("structured", struct)):
-        add("architecture", f"{data_name}, width 16", d, width=16)
-        add("architecture", f"{data_name}, width 64", d, width=64)
-        add("architecture", f"{data_name}, no quadratic term", d, quadratic=False)
-        add("architecture", f"{data_name}, softplus, no rest terms, no quadratic", d,
-            output="softplus", rest=False, quadratic=False)
-        add("architecture", f"{data_name}, convexity weight 1e-2", d, weight_convex=1e-2)
-    for n in (7, 13, 25, 49):
+    # the paper's preset on a plate: models/plate-moment-paper (docs/table1.md, paraboloid)
+    for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("board 3 mm, 10 GPa", BOARD)):
+        add("scale", f"{name}, default", {"kind": "synthetic", "plate": p})
+    for it in (0, 1000, 3000):
+        add("optimizer", f"Adam 300 + L-BFGS {it}" + (" (default)" if it == 3000 else ""),
+            struct, polish_iterations=it)
+    add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
+    for w, terms in ((0.0, "transverse"), (1e-4, "all")):
+        add("regularization", f"linear plate, w3 = {w:g}, {terms}", lin, weight_third=w,
+            third_terms=terms)
+    for w, terms in ((0.0, "transverse"), (1e-7, "transverse"), (1e-4, "transverse"),
+                     (1e-4, "all")):
+        add("regularization", f"nonlinear plate, w3 = {w:g}, {terms}", nonlin, weight_third=w,
+            third_terms=terms)
+    add("regularization", "structured, w3 = 1e-4, transverse", struct, weight_third=1e-4)
+    add("architecture", "linear plate, no quadratic term", lin, quadratic=False)
+    add("architecture", "structured, width 64", struct, width=64)
+    add("architecture", "structured, softplus output, no rest terms, no quadratic term", struct,
+        output="softplus", rest=False, quadratic=False)
+    add("architecture", "structured, convexity weight 1e-2", struct, weight_convex=1e-2)
+    for n in (13, 49):
         add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n})
-    for name in ("plate", "structured", "sandwich", "bimaterial"):
-        add("materials", name, {"kind": "file", "name": f"{name}_bending.h5"})
     if quick:
         for j in jobs:
             j["settings"].update(epochs=20, polish_iterations=50, epochs_fine=0)
@@ -157,7 +156,7 @@ def write(results, machine, quick):
     (OUT / "nn_fidelity.json").write_text(json.dumps(
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
-          f"Machine: {machine}.  One training per row (one core); errors are max relative "
+          f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  One training per row (one core); errors are max relative "
           "errors on the 5 % validation split unless named otherwise.  "
           "Regenerate: `docker/run python3 benchmarks/nn_fidelity.py`.", ""]
     sections = list(dict.fromkeys(r["section"] for r in results))

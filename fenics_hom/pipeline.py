@@ -38,7 +38,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
     train = ["train", data, "--out", out / "model"]
     if args.quick:
         sweep += ["--angles", "4"]
-        train += ["--epochs", "150", "--epochs-fine", "50"]
+        train += ["--epochs", "50", "--polish-iterations", "300"]
     mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
     sh(*mpi, *exe, *sweep)
     for frac, theta in xdmf_loads:
@@ -54,7 +54,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         sh(*mpi, *exe, "sweep", args.cell, "--mode", "stretch", "--out", stretch,
            *(["--angles", "4"] if args.quick else []))
         sh(*exe, "train", stretch, "--out", out / "membrane",
-           *(["--epochs", "150", "--epochs-fine", "50"] if args.quick else []))
+           *(["--epochs", "50", "--polish-iterations", "300"] if args.quick else []))
         done.append(f"membrane model {out / 'membrane'}")
     for scene in scenes:
         scene, label = scene if isinstance(scene, tuple) else (scene, "moment")

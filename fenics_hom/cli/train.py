@@ -68,7 +68,7 @@ def run(args) -> int:
     from ..config import ConfigError
     from ..nn.data import load_any
     from ..nn.model import one_thread
-    from ..nn.train import preset, save, train
+    from ..nn.train import preset, save, train, with_overrides
 
     one_thread()
     torch.set_num_threads(args.threads)
@@ -80,6 +80,11 @@ def run(args) -> int:
         data, kind = load_any(args.data, args.moment_key)
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"{args.data}: {exc}") from None
+    if kind == "membrane" and args.weight_third is None:
+        # stretch data: a stiffer third-order term on all four derivatives (measured on the
+        # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit
+        # wiggles between the 1 % strain steps, third-order loss 2e3, energy loss 2e-3)
+        s = with_overrides(s, weight_third=1e-3, third_terms="all")
     model, hist, summary = train(data, s)
     save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]
