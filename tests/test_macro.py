@@ -114,9 +114,9 @@ def test_paraboloid_disk_closed_form_trend():
 def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     """The network trained with the default settings on the tet10 plate cell's uniaxial sweep
     (models/plate-moment), on the native sheet's disks: B within 3 % of the native sheet's at
-    A >= 5 1/m on the small disk (membrane-free, -nu) and the large one (where B -> 0: held to
-    3 % of nu A, the small disk's scale).  The paraboloid's B is the double-curvature
-    response that uniaxial tests alone do not fix (issue criterion: 3 %)."""
+    A >= 5 1/m on the small disk (membrane-free, -nu) and the large one (where |B| shrinks).
+    The paraboloid's B is the double-curvature response that uniaxial tests alone do not fix
+    (issue criterion: 3 %)."""
     from dataclasses import replace
     from pathlib import Path
 
@@ -139,7 +139,8 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     assert abs(ratios["native", 0.01] + 0.3) < 0.01 * 0.3, ratios
     assert abs(ratios["moment", 0.01] - ratios["native", 0.01]) < 0.03 * abs(
         ratios["native", 0.01]), ratios
-    assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.03 * 0.3, ratios
+    assert abs(ratios["moment", 0.04] - ratios["native", 0.04]) < 0.03 * abs(
+        ratios["native", 0.04]), ratios
     assert abs(ratios["moment", 0.04]) < 0.2 * abs(ratios["moment", 0.01]), ratios
 
 
