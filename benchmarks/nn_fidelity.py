@@ -122,10 +122,6 @@ def plan(quick: bool):
     # the paper's preset on a plate: models/plate-moment-paper (docs/table1.md, paraboloid)
     for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("board 3 mm, 10 GPa", BOARD)):
         add("scale", f"{name}, default", {"kind": "synthetic", "plate": p})
-    for it in (0, 1000, 3000):
-        add("optimizer", f"Adam 300 + L-BFGS {it}" + (" (default)" if it == 3000 else ""),
-            struct, polish_iterations=it)
-    add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
     for w, terms in ((0.0, "transverse"), (1e-4, "all")):
         add("regularization", f"linear plate, w3 = {w:g}, {terms}", lin, weight_third=w,
             third_terms=terms)
@@ -133,14 +129,18 @@ def plan(quick: bool):
                      (1e-4, "all")):
         add("regularization", f"nonlinear plate, w3 = {w:g}, {terms}", nonlin, weight_third=w,
             third_terms=terms)
-    add("regularization", "structured, w3 = 1e-4, transverse", struct, weight_third=1e-4)
+    for n in (13, 49):
+        add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n})
     add("architecture", "linear plate, no quadratic term", lin, quadratic=False)
+    add("regularization", "structured, w3 = 1e-4, transverse", struct, weight_third=1e-4)
     add("architecture", "structured, width 64", struct, width=64)
     add("architecture", "structured, softplus output, no rest terms, no quadratic term", struct,
         output="softplus", rest=False, quadratic=False)
     add("architecture", "structured, convexity weight 1e-2", struct, weight_convex=1e-2)
-    for n in (13, 49):
-        add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n})
+    for it in (0, 1000, 3000):
+        add("optimizer", f"Adam 300 + L-BFGS {it}" + (" (default)" if it == 3000 else ""),
+            struct, polish_iterations=it)
+    add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
     if quick:
         for j in jobs:
             j["settings"].update(epochs=20, polish_iterations=50, epochs_fine=0)
@@ -156,7 +156,8 @@ def write(results, machine, quick):
     (OUT / "nn_fidelity.json").write_text(json.dumps(
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
-          f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  One training per row (one core); errors are max relative "
+          f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  "
+          "One training per row (one core); errors are max relative "
           "errors on the 5 % validation split unless named otherwise.  "
           "Regenerate: `docker/run python3 benchmarks/nn_fidelity.py`.", ""]
     sections = list(dict.fromkeys(r["section"] for r in results))

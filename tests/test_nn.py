@@ -20,7 +20,7 @@ from fenics_hom.nn.data import load_bending, ray_slopes
 from fenics_hom.nn.model import EnergyMLP, energy_and_moment, evaluate
 from fenics_hom.nn.synthetic import isotropic_D, make_dataset
 from fenics_hom.nn.taylor import moments, principal_third_derivatives
-from fenics_hom.nn.train import TrainSettings, _directions, preset, save, train
+from fenics_hom.nn.train import TrainSettings, _directions, preset, train
 
 torch.set_num_threads(1)
 FAST = dict(epochs=100, polish_iterations=500, log_every=10**9)

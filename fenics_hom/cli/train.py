@@ -39,7 +39,8 @@ def add_args(p):
     for flag, (typ, text) in _OVERRIDES.items():
         p.add_argument(f"--{flag}", type=typ, help=text)
     p.add_argument("--third-units", choices=("reference", "dimensionless"))
-    p.add_argument("--threads", type=int, default=1, help="torch threads (small nets: 1 is fastest)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads (small nets: 1 is fastest)")
 
 
 def _check(s, data_path):
