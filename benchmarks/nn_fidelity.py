@@ -190,8 +190,13 @@ def plot(results):
             x = r["result"]
             err = x.get("biaxial_energy_max", x["val_energy_max"])
             ax.loglog(x["train_s"], max(err, 1e-12), "o", color=f"C{i % 10}", label=r["label"])
+        lo, hi = ax.dataLim.y0, ax.dataLim.y1
+        if hi < 10 * lo:            # less than a decade: log axes would show no labels
+            ax.set_yscale("linear")
+            ax.set_xscale("linear")
+        ax.minorticks_off()
         ax.set(title=sec, xlabel="training time (s)",
-               ylabel="biaxial energy error (closed forms) or val. energy error")
+               ylabel="max energy error (biaxial, or validation)")
         ax.legend(fontsize=5)
     fig.tight_layout()
     fig.savefig(OUT / "nn_fidelity.png", dpi=120)
