@@ -203,4 +203,8 @@ def test_sheet_with_network_membrane_and_bending_buckles_and_converges():
     assert abs(abs(fit["kappa1"]) - expect) < 0.15 * expect, (fit, expect)
     assert fit["kappa1"] * fit["kappa2"] < 0
     h = np.array(rec[-1]["residual_history"]) / rec[-1]["residual_history"][0]
-    assert h[-1] < 1e-8 and h[-1] < 100 * h[-2] ** 2 + 1e-13, h   # quadratic at the end
+    # quadratic at the end, judged on the last iterate above round-off: a rest-normalized
+    # network, Phi = s (g(z) - g(0) - grad g(0) . z), loses ~1e-16 / |z|^2 of relative
+    # precision to cancellation at small strains, a residual floor near 1e-12 here
+    above = h[h > 1e-11]
+    assert h[-1] < 1e-8 and above[-1] < 100 * above[-2] ** 2 + 1e-13, h
