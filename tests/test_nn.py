@@ -202,14 +202,14 @@ def test_default_is_scale_invariant(tmp_path):
     assert np.allclose(Hb, ratio * Hf, rtol=1e-8, atol=1e-9 * np.abs(Hb).max())
 
 
-@pytest.mark.parametrize("plate", [FILM, BOARD], ids=["film", "board"])
-def test_default_recovers_plate_theory_biaxially(tmp_path, plate):
+def test_default_recovers_plate_theory_biaxially(tmp_path):
     """`fenics-hom train` with no flags, on a closed-form plate's uniaxial data: plate
     theory's energy at double curvature within 1 % and D12/D11 within 0.01 (the issue's
-    criterion), at both ends of the stiffness range; its Hessian PSD (the data are convex)."""
+    criterion); its Hessian PSD (the data are convex).  The soft film here; the board, 3.4e8
+    stiffer, trains to the same network up to that factor (test_default_is_scale_invariant)."""
     from fenics_hom.nn.report import stability
 
-    data, D = _plate_data(tmp_path, plate, "plate")
+    data, D = _plate_data(tmp_path, FILM, "plate")
     model, _, summary = train(data, preset("default", log_every=10**9), log=lambda m: None)
     kap = _biaxial_points()
     phi, _, H = evaluate(model, kap)
@@ -258,11 +258,14 @@ def test_train_energy_report_commands(tmp_path):
     assert subprocess.run(exe + ["synthetic", "--out", str(data), "--angles", "6", "--steps",
                                  "4"]).returncode == 0
     r = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "m"), "--epochs", "30",
-                              "--epochs-fine", "5"], capture_output=True, text=True)
+                              "--epochs-fine", "5", "--polish-iterations", "50"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "m" / "model.json").read_text())
     assert meta["variant"] == "moment" and meta["data"]["sha256"]
     assert (tmp_path / "m" / "loss.png").exists()
+    bad = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "x"), "--validation",
+                                "1.5"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--validation" in bad.stderr
     e = subprocess.run(exe + ["energy", str(tmp_path / "m"), "--curvature", "50", "-20", "10",
                               "--json"], capture_output=True, text=True)
     out = json.loads(e.stdout)
