@@ -137,12 +137,13 @@ def moment_fits(plates):
 
 
 def test_moment_variant_identifies_d12(plates, moment_fits):
-    """The orthogonal moments pin D12 (5 %), and tell the two plates apart."""
+    """The orthogonal moments pin D12 (D12/D11 within 0.01, the issue's criterion for plates),
+    and tell the two plates apart (their D12/D11 differ by 0.24); energies within 1 %."""
     _, _, Da, Db = plates
     (ma, sa), (mb, sb) = moment_fits
-    assert _d12(ma) == pytest.approx(Da[0, 1], rel=0.05)
-    assert _d12(mb) == pytest.approx(Db[0, 1], rel=0.05)
-    assert sa["validation"]["energy_max"] < 0.05 and sb["validation"]["energy_max"] < 0.05
+    assert abs(_d12(ma) - Da[0, 1]) < 0.01 * Da[0, 0]
+    assert abs(_d12(mb) - Db[0, 1]) < 0.01 * Db[0, 0]
+    assert sa["validation"]["energy_max"] < 0.01 and sb["validation"]["energy_max"] < 0.01
 
 
 @pytest.mark.parametrize("variant", ["energy-only", "nhylc"])
