@@ -153,7 +153,10 @@ def key(job):
 
 
 def write(results, machine, quick):
-    (OUT / "nn_fidelity.json").write_text(json.dumps(
+    from fenics_hom.io import atomic_write_text
+
+    # atomic: a killed study keeps its last complete file and resumes from it
+    atomic_write_text(OUT / "nn_fidelity.json", json.dumps(
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
           f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  "
@@ -173,7 +176,7 @@ def write(results, machine, quick):
                       f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
                       f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
         md.append("")
-    (OUT / "nn_fidelity.md").write_text("\n".join(md))
+    atomic_write_text(OUT / "nn_fidelity.md", "\n".join(md))
     plot(results)
 
 
