@@ -37,7 +37,7 @@ import torch
 
 from .data import BendingData, split
 from .model import EnergyMLP, evaluate
-from .taylor import energy_directional, polarize
+from .taylor import energy_directional, moments, principal_third_derivatives
 
 VARIANTS = ("moment", "energy-only", "no-third-order", "nhylc")
 
@@ -150,12 +150,7 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, c
     order 1 along the coordinate axes at the samples; at the regularization points order 3
     along a, b, a + b, a - b and, for the convexity term, order 2 along six directions (the
     full Hessian by polarization)."""
-    n = len(kap)
-    z = (kap / model.input_scale).repeat(3, 1)
-    v = torch.eye(3, dtype=kap.dtype).repeat_interleave(n, dim=0)
-    f = energy_directional(model, z, v, order=1)
-    phi = model.energy_scale * f[0][:n]
-    grad = (model.energy_scale / model.input_scale) * f[1].reshape(3, n).T
+    phi, grad = moments(model, kap)
     zero = torch.zeros((), dtype=torch.float64)
     e = (((phi - psi) / psi) ** 2).mean()
     if variant in ("moment", "no-third-order"):
@@ -168,8 +163,7 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, c
         return e, mm, zero, zero
     x, a, b = third
     zt = x[:, :1] * a + x[:, 1:] * b
-    f3 = energy_directional(model, zt.repeat(4, 1), torch.cat([a, b, a + b, a - b]), order=3)
-    d3 = polarize(third_scale * f3[3].reshape(4, -1))
+    d3 = [third_scale * d for d in principal_third_derivatives(model, x, a, b)]
     l3 = sum(d**2 for d in (d3 if third_terms == "all" else d3[2:])).mean()
     lc = zero
     if convex:
