@@ -41,11 +41,25 @@ Schema (keys not listed here are refused)::
                                           # G_ij = sqrt(E_i E_j) / (2 (1 + sqrt(nu_ij nu_ji)))
     angle = 0.0                           # rad, material axis 1 measured from x
 
+    # rods: a planar network of elastic rods (forms/rods.py), size or lattice as plate
+    [[cell.rods]]              # a rod through these points (m), straight between them; points
+    points = [[x0, y0], [x1, y1]]   # shared by rods (modulo the lattice) are rigid joints
+    material = "name"          # optional (default: base)
+    [cell.cross_section]
+    radius = 0.001             # circular (m); or semi_axes = [a, b]: a in the sheet's plane,
+                               # b along its normal (the sheet's thickness is 2 b)
+    shear = "cowper"           # shear stiffness k G A with Cowper's k (default), or
+                               # "unshearable": the Kirchhoff (discrete elastic rods) limit
+    # rod materials: youngs_modulus, poisson_ratio; model omitted or "linear" (the linear rod
+    # law in the material strains of a geometrically exact rod)
+
     [mesh]
     element = "tet10" | "tet4" | "prism18" | "prism6"   # P2/P1 tets, P2/P1 wedges
+              | "rod"              # rod cells: P2 Simo-Reissner rod elements
               | "kirchhoff"        # shell cells: P2 triangles, C0 interior penalty
     penalty = 10.0             # kirchhoff: interior-penalty factor alpha (> 0)
-    size = 0.0005              # largest in-plane edge length, m (gmsh MeshSizeMax; features
+    size = 0.0005              # largest in-plane edge length (rods: segment length), m
+                               # (gmsh MeshSizeMax; features
                                # and gmsh's boundary sizing may refine further: see the
                                # mesh statistics, mean_edge_2d)
     layers = 4                 # element layers through the thickness (even; default from size)
@@ -74,10 +88,12 @@ class ConfigError(ValueError):
     """Invalid cell description; the message names file, field and valid range."""
 
 
-MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic")
-CELL_TYPES = ("plate", "structured", "layered", "shell")
+MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic", "linear")
+CELL_TYPES = ("plate", "structured", "layered", "shell", "rods")
 ELEMENTS = {"tet10": ("tetrahedron", 2), "tet4": ("tetrahedron", 1),
-            "prism18": ("prism", 2), "prism6": ("prism", 1), "kirchhoff": ("triangle", 2)}
+            "prism18": ("prism", 2), "prism6": ("prism", 1), "kirchhoff": ("triangle", 2),
+            "rod": ("interval", 2)}
+SHEAR_MODELS = ("cowper", "unshearable")
 
 
 @dataclass(frozen=True)
@@ -153,6 +169,19 @@ class Ply:
 
 
 @dataclass(frozen=True)
+class Rod:
+    points: tuple[tuple[float, float], ...]
+    material: str
+
+
+@dataclass(frozen=True)
+class CrossSection:
+    """Elliptical (a = b: circular) section of a rod; a in the sheet's plane, b normal."""
+    semi_axes: tuple[float, float]
+    shear: str = "cowper"
+
+
+@dataclass(frozen=True)
 class Cell:
     type: str
     lattice: tuple[tuple[float, float], tuple[float, float]]
@@ -163,6 +192,8 @@ class Cell:
     tiling_parameters: tuple[float, ...] = (0.11,)
     wall_width: float = 1.0e-3
     plies: tuple[Ply, ...] = ()      # layered cells, bottom to top
+    rods: tuple[Rod, ...] = ()       # rod cells
+    section: CrossSection | None = None
 
     @property
     def area(self) -> float:
@@ -290,8 +321,11 @@ def _orthotropic(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
                     shear_moduli=tuple(Gs), angle=angle)
 
 
-def _material(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
-    model = ctx.choice(section, t, "model", MATERIAL_MODELS, "neo-hookean")
+def _material(ctx: _Ctx, name: str, section: str, t: dict, rods: bool = False) -> Material:
+    model = ctx.choice(section, t, "model", MATERIAL_MODELS, "linear" if rods else "neo-hookean")
+    if rods != (model == "linear"):
+        ctx.fail(section, "model", model, 'rod cells take the linear rod law (omit model, or '
+                 '"linear"), and "linear" is for rod cells only')
     if model == "orthotropic":
         return _orthotropic(ctx, name, section, t)
     ctx.keys(section, t, {"model", "youngs_modulus", "poisson_ratio"})
@@ -317,20 +351,22 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     if "cell" not in data:
         raise ConfigError(f"{source}: [cell] section is required")
     c = data["cell"]
+    rods = isinstance(c, dict) and c.get("type") == "rods"
 
     # materials
     materials: dict[str, Material] = {}
     if "material" in data:
-        materials["default"] = _material(ctx, "default", "material", data["material"])
+        materials["default"] = _material(ctx, "default", "material", data["material"], rods)
     for name, t in data.get("materials", {}).items():
-        materials[name] = _material(ctx, name, f"materials.{name}", t)
+        materials[name] = _material(ctx, name, f"materials.{name}", t, rods)
     if not materials:
         raise ConfigError(f"{source}: no [material] or [materials.NAME] section")
 
     ctype = ctx.choice("cell", c, "type", CELL_TYPES)
     common = {"type", "base"}
-    if ctype in ("plate", "layered", "shell"):
+    if ctype in ("plate", "layered", "shell", "rods"):
         allowed = {"size", "lattice", "layers"} if ctype == "layered" else \
+            {"size", "lattice", "rods", "cross_section"} if ctype == "rods" else \
             {"size", "lattice", "thickness", "regions"}
         ctx.keys("cell", c, common | allowed)
         if ("size" in c) == ("lattice" in c):
@@ -346,7 +382,10 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
                 ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
             lattice = (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
         extra = {}
-        if ctype != "layered":
+        if ctype == "rods":
+            extra = _rods(ctx, c, materials, lattice)
+            thickness = 2.0 * extra["section"].semi_axes[1]
+        elif ctype != "layered":
             thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
         else:
             plies = []
@@ -406,10 +445,11 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply",
                          "penalty"})
     element = ctx.choice("mesh", m, "element", tuple(ELEMENTS),
-                         "kirchhoff" if ctype == "shell" else "tet10")
-    if (ctype == "shell") != (element == "kirchhoff"):
-        ctx.fail("mesh", "element", element, 'shell cells need element = "kirchhoff", and '
-                 '"kirchhoff" needs [cell] type = "shell"')
+                         {"shell": "kirchhoff", "rods": "rod"}.get(ctype, "tet10"))
+    for kind, elem in (("shell", "kirchhoff"), ("rods", "rod")):
+        if (ctype == kind) != (element == elem):
+            ctx.fail("mesh", "element", element, f'{kind} cells need element = "{elem}", and '
+                     f'"{elem}" needs [cell] type = "{kind}"')
     if ctype == "shell":
         for name, mat in materials.items():
             if mat.model != "saint-venant-kirchhoff":
@@ -439,6 +479,53 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
                     verbose=bool(s.get("verbose", False)),
                     linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
     return CellConfig(cell, materials, mesh, solver, source)
+
+
+def _rods(ctx: _Ctx, c: dict, materials: dict, lattice) -> dict:
+    """[[cell.rods]] and [cell.cross_section] of a rod cell (geometry checked when meshed)."""
+    table = c.get("rods")
+    if not isinstance(table, list) or not table:
+        raise ConfigError(f"{ctx.source}: [cell] a rod cell needs [[cell.rods]] tables, each "
+                          "with points = [[x0, y0], [x1, y1], ...] (m)")
+    base = c.get("base", "default")
+    rods = []
+    for i, r in enumerate(table):
+        sec = f"cell.rods[{i}]"
+        if not isinstance(r, dict):
+            raise ConfigError(f"{ctx.source}: [{sec}] must be a table with points")
+        ctx.keys(sec, r, {"points", "material"})
+        pts = r.get("points")
+        if not isinstance(pts, list) or len(pts) < 2:
+            ctx.fail(sec, "points", pts, "must list at least 2 [x, y] points (m)")
+        pts = tuple(_pair(ctx, sec, "points", p) for p in pts)
+        if not all(math.isfinite(x) for p in pts for x in p):
+            ctx.fail(sec, "points", list(pts), "must be finite")
+        mat = r.get("material", base)
+        if mat not in materials:
+            ctx.fail(sec, "material", mat, f"must name a material: {sorted(materials)}")
+        rods.append(Rod(pts, mat))
+    cs = c.get("cross_section")
+    if not isinstance(cs, dict):
+        raise ConfigError(f"{ctx.source}: [cell.cross_section] is required for rod cells: "
+                          "radius = r or semi_axes = [a, b] (m)")
+    ctx.keys("cell.cross_section", cs, {"radius", "semi_axes", "shear"})
+    if ("radius" in cs) == ("semi_axes" in cs):
+        raise ConfigError(f"{ctx.source}: [cell.cross_section] give exactly one of radius or "
+                          "semi_axes = [a, b]")
+    if "radius" in cs:
+        r = ctx.number("cell.cross_section", cs, "radius", lo=0.0, required=True)
+        axes = (r, r)
+    else:
+        axes = _pair(ctx, "cell.cross_section", "semi_axes", cs["semi_axes"])
+        if min(axes) <= 0:
+            ctx.fail("cell.cross_section", "semi_axes", list(axes), "both must be > 0 (m)")
+    shear = ctx.choice("cell.cross_section", cs, "shear", SHEAR_MODELS, "cowper")
+    span = min(math.hypot(*lattice[0]), math.hypot(*lattice[1]))
+    if 2 * max(axes) >= span:
+        ctx.fail("cell.cross_section", "semi_axes" if "semi_axes" in cs else "radius",
+                 cs.get("semi_axes", cs.get("radius")),
+                 f"the section's width must be < the shorter lattice vector {span:g} m")
+    return {"rods": tuple(rods), "section": CrossSection(axes, shear)}
 
 
 def load(path: str | Path) -> CellConfig:

@@ -147,8 +147,11 @@ def mapped_positions(X: np.ndarray, u: np.ndarray, k: float, theta: float) -> np
 
 
 class CellWriter:
-    """Writes the mapped (bent) cell to XDMF: mapped displacement x - X (P1), the fluctuation u
-    (P1) and the second Piola-Kirchhoff stress S (cell averages), one time step per sample."""
+    """Writes the mapped (bent) cell to XDMF, one time step per sample: the mapped displacement
+    x - X (P1), the fluctuation u (P1; rods also their rotation's Gibbs vector) and cell
+    averages of the model's output fields (solids and shells: the second Piola-Kirchhoff
+    stress S; rods: section forces and moments, and the section's semi-axes, from which
+    ParaView's Tube filter draws the rods)."""
 
     def __init__(self, probe, path: str | Path):
         import basix.ufl
@@ -156,23 +159,40 @@ class CellWriter:
         from dolfinx import fem, io
 
         self.probe = probe
+        forms = probe.forms
         mesh = probe.cell.mesh
+        cell = mesh.basix_cell()
+        self.Vb = fem.functionspace(mesh, ("Lagrange", 1, (forms.block,)))
         self.V1 = fem.functionspace(mesh, ("Lagrange", 1, (3,)))
-        self.T0 = fem.functionspace(mesh, basix.ufl.element("DG", mesh.basix_cell(), 0,
-                                                            shape=(3, 3)))
+        self.full = fem.Function(self.Vb)
         self.disp = fem.Function(self.V1, name="mapped_displacement")
         self.fluct = fem.Function(self.V1, name="u")
-        self.S = fem.Function(self.T0, name="S")
-        self.mat = fem.Function(fem.functionspace(mesh, ("DG", 0)), name="material")
+        self.extra = [fem.Function(self.V1, name="rotation")] if forms.block == 6 else []
+        Q0 = fem.functionspace(mesh, ("DG", 0))
+        self.mat = fem.Function(Q0, name="material")
         self.mat.x.array[probe.cell.cell_tags.indices] = probe.cell.cell_tags.values - 1
         if probe._output_forms is None:   # compiled once per probe
             from .forms.solid import stress_form
 
-            S_form = fem.form(stress_form(probe.forms, ufl.TestFunction(self.T0)))
-            vol = fem.assemble_vector(fem.form(ufl.TestFunction(fem.functionspace(
-                mesh, ("DG", 0))) * ufl.dx(domain=mesh))).array
-            probe._output_forms = (S_form, vol)
-        self.S_form, self.vol = probe._output_forms
+            fields = list(forms.output_fields) or [("S", None)]
+            compiled = []
+            for name, expr in fields:
+                shape = (3, 3) if expr is None else ufl.shape(expr)
+                T = fem.functionspace(mesh, basix.ufl.element("DG", cell, 0, shape=shape))
+                q = ufl.TestFunction(T)
+                form = stress_form(forms, q) if expr is None else ufl.inner(expr, q) * forms.dx
+                compiled.append((name, T, fem.form(form)))
+            vol = fem.assemble_vector(fem.form(ufl.TestFunction(Q0) * ufl.dx(domain=mesh))).array
+            probe._output_forms = (compiled, vol)
+        compiled, self.vol = probe._output_forms
+        self.fields = [(fem.Function(T, name=name), form) for name, T, form in compiled]
+        self.constant = []
+        section = getattr(forms, "section", None)
+        if section is not None:
+            for name, val in zip(("semi_axis_a", "semi_axis_b"), section.semi_axes):
+                f = fem.Function(Q0, name=name)
+                f.x.array[:] = val
+                self.constant.append(f)
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         self.file = io.XDMFFile(mesh.comm, str(path), "w")
         self.file.write_mesh(mesh)
@@ -181,15 +201,22 @@ class CellWriter:
     def write(self, result, t: float | None = None):
         from dolfinx import fem
 
-        self.fluct.interpolate(self.probe.forms.u)
+        self.full.interpolate(self.probe.forms.u)
+        bs = self.probe.forms.block
+        full = self.full.x.array.reshape(-1, bs)
+        self.fluct.x.array[:] = full[:, :3].ravel()
+        for f in self.extra:
+            f.x.array[:] = full[:, 3:6].ravel()
         X = self.V1.tabulate_dof_coordinates()
-        u = self.fluct.x.array.reshape(-1, 3)
+        u = full[:, :3]
         x = mapped_positions(X, u, result.curvature_magnitude, result.angle)
         self.disp.x.array[:] = (x - X).ravel()
-        S = fem.assemble_vector(self.S_form).array.reshape(-1, 9)
-        self.S.x.array[:] = (S / self.vol[:, None]).ravel()
+        for f, form in self.fields:
+            vals = fem.assemble_vector(form).array.reshape(len(self.vol), -1)
+            f.x.array[:] = (vals / self.vol[:, None]).ravel()
         t = result.curvature_magnitude if t is None else t
-        for f in (self.disp, self.fluct, self.S, self.mat):
+        for f in (self.disp, self.fluct, *self.extra, *(f for f, _ in self.fields), self.mat,
+                  *self.constant):
             self.file.write_function(f, t)
 
     def close(self):

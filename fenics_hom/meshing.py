@@ -87,6 +87,8 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
     comm = MPI.COMM_SELF if comm is None else comm
     if config.cell.type == "shell":
         return build_shell_mesh(config, comm, verbose=verbose)
+    if config.cell.type == "rods":
+        return build_rod_mesh(config, comm)
     cell, msh = config.cell, config.mesh
     lattice = np.array(cell.lattice, float)
     pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
@@ -201,6 +203,40 @@ def build_shell_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cell
                  pts2[tris] - pts2[np.roll(tris, 1, axis=1)], axis=2)))}
     return CellMesh(mesh, ctags, tuple(config.materials), lattice, cell.thickness, cell.area,
                     stats, ftags, mats[source][orig[:n_local]])
+
+
+def build_rod_mesh(config: CellConfig, comm) -> CellMesh:
+    """The rod network as a mesh of intervals in 3D (z = 0); cell tags: material index + 1."""
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+
+    from .meshes.rods import NetworkError, build_network
+
+    cell = config.cell
+    lattice = np.array(cell.lattice, float)
+    tol = 1e-6 * math.sqrt(cell.area)
+    try:
+        net = build_network([r.points for r in cell.rods], lattice, config.mesh.size, tol)
+        master_of(net.points, lattice, tol)     # every rod end on a far side has a partner
+    except (NetworkError, ValueError) as exc:
+        raise ConfigError(f"{config.source}: [[cell.rods]] {exc}") from None
+    names = list(config.materials)
+    seg_mat = np.array([names.index(cell.rods[i].material) for i in net.rod_of], np.int32)
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "interval", 1, shape=(3,)))
+    mesh = dolfinx.mesh.create_mesh(comm, net.segments, net.points, domain)
+    orig = mesh.topology.original_cell_index
+    n_local = mesh.topology.index_map(1).size_local
+    cells = np.arange(n_local, dtype=np.int32)
+    tags = dolfinx.mesh.meshtags(mesh, 1, cells, seg_mat[orig[:n_local]] + 1)
+    lengths = np.linalg.norm(net.points[net.segments[:, 1]] - net.points[net.segments[:, 0]],
+                             axis=1)
+    stats = {"cells": int(len(net.segments)), "cell_shape": "interval",
+             "nodes": int(len(net.points)), "rods": len(cell.rods), "joints": net.joints,
+             "rod_length": net.length, "mean_segment": float(lengths.mean()),
+             "solid_fraction": float(net.length * 2 * cell.section.semi_axes[0] / cell.area)}
+    return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area,
+                    stats, cell_material=seg_mat[orig[:n_local]])
 
 
 def ply_levels(plies, per_ply: int, names: list[str]):

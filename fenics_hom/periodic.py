@@ -5,7 +5,10 @@ For a node i on a far side with master j and lattice offset D = X_i - X_j (in-pl
     u_i = u_j + H D  (in-plane),   u3_i = u3_j,    H = F - I = [[h0, h1], [h1, h2]],
 
 which is the first-displace-then-map periodicity with a symmetric macro F.  In-plane rigid
-translations are removed by pinning one master node on the mid-surface.
+translations are removed by pinning one master node on the mid-surface.  Nodes may carry more
+than the three displacement components (``block``; rods: three more for the rotation, which is
+periodic as it stands since the macro rotation lives in the map): those are copied from the
+master and never pinned.
 
 The normal component needs more than a pin: a uniform normal shift c of the cell moves it to
 the parallel cylinder of radius 1/k + c, whose curvature is lower, and together with a
@@ -35,6 +38,8 @@ class Prolongation:
     shift: np.ndarray       # lattice shift of every node
     pinned: int             # pinned node
     coords: np.ndarray      # node coordinates (n, 3)
+    block: int = 3          # unknowns per node; the first three are the displacement
+    column: np.ndarray | None = None   # (n, block): reduced column of (master, component), -1
 
     def petsc(self, free_macro: bool):
         """PETSc AIJ of the columns that are unknowns (masters, plus h if free)."""
@@ -59,55 +64,54 @@ def pin_node(coords: np.ndarray, master: np.ndarray, lattice: np.ndarray) -> int
 
 
 def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float, *,
-                       wrap: bool = False) -> Prolongation:
-    """wrap: nodes beyond the far sides (a shell cell's ghost layer) map to interior masters."""
+                       wrap: bool = False, block: int = 3) -> Prolongation:
+    """wrap: nodes beyond the far sides (a shell cell's ghost layer) map to interior masters.
+    block: unknowns per node (dof layout node-major, as dolfinx's blocked spaces)."""
     coords = np.asarray(coords, float)
     lattice = np.asarray(lattice, float)
     n = len(coords)
     master, shift = master_of(coords, lattice, tol, wrap=wrap)
     pinned = pin_node(coords, master, lattice)
-    is_master = master == np.arange(n)
-    is_master_free = is_master.copy()
-    is_master_free[pinned] = False
-    col_of_node = -np.ones(n, int)
-    col_of_node[is_master_free] = np.arange(is_master_free.sum())
-    nm = 3 * int(is_master_free.sum())
+    free = np.zeros((n, block), bool)
+    free[master == np.arange(n)] = True
+    free[pinned, :3] = False                  # the pin holds the translations only
+    column = -np.ones((n, block), int)
+    column[free] = np.arange(int(free.sum()))
+    nm = int(free.sum())
 
-    rows, cols, vals = [], [], []
-    mcol = col_of_node[master]
+    mcol = column[master]                     # (n, block) column of every dof's master dof
     has = mcol >= 0
-    for c in range(3):
-        rows.append(3 * np.flatnonzero(has) + c)
-        cols.append(3 * mcol[has] + c)
-        vals.append(np.ones(int(has.sum())))
+    node, comp = np.nonzero(has)
+    rows, cols, vals = [block * node + comp], [mcol[has]], [np.ones(len(node))]
     D = shift @ lattice                       # in-plane offsets to the master
     slave = np.flatnonzero(shift.any(axis=1))
     # u0 += h0 D0 + h1 D1 ; u1 += h1 D0 + h2 D1
     for comp, col, dd in ((0, 0, D[slave, 0]), (0, 1, D[slave, 1]),
                           (1, 1, D[slave, 0]), (1, 2, D[slave, 1])):
-        rows.append(3 * slave + comp)
+        rows.append(block * slave + comp)
         cols.append(np.full(len(slave), nm + col))
         vals.append(dd)
     P = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(3 * n, nm + 3)).tocsr()
+                      shape=(block * n, nm + 3)).tocsr()
     P.sum_duplicates()
-    return Prolongation(P, nm, master, shift, pinned, coords)
+    return Prolongation(P, nm, master, shift, pinned, coords, block, column)
 
 
 class MeanFreeNormal:
     """u3 with zero mean: full = P z - s (r . z), r = P^T w; gradient P^T b - r (s . b)."""
 
-    def __init__(self, weights: np.ndarray, P: sp.csr_matrix):
+    def __init__(self, weights: np.ndarray, P: sp.csr_matrix, block: int = 3):
         w = np.asarray(weights, float)
-        self.w = w / w[2::3].sum()
+        self.block = block
+        self.w = w / w[2::block].sum()
         self.r = np.asarray(P.T @ self.w).ravel()
 
     def prolong(self, u: np.ndarray, z: np.ndarray) -> np.ndarray:
-        u[2::3] -= float(self.r[: len(z)] @ z)
+        u[2::self.block] -= float(self.r[: len(z)] @ z)
         return u
 
     def restrict(self, g: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return g - self.r[: len(g)] * b[2::3].sum()
+        return g - self.r[: len(g)] * b[2::self.block].sum()
 
 
 class MeanFreeSolver:
@@ -134,11 +138,11 @@ class MeanFreeSolver:
         K, Pf = self.probe.A, self.probe.Pf
         s, Ks = K.createVecs()
         s.set(0.0)
-        s.array[2::3] = 1.0
+        s.array[2::self.c.block] = 1.0
         K.mult(s, Ks)
         a = Pf.createVecRight()
         Pf.multTranspose(Ks, a)
-        beta = float(Ks.array[2::3].sum())
+        beta = float(Ks.array[2::self.c.block].sum())
         r = self.c.r[: a.getSize()]
         self.U = np.stack([r, a.array.copy()], axis=1)
         # K' = Kr + U C U^T with C = [[beta, -1], [-1, 0]]

@@ -57,7 +57,7 @@ class Probe:
                  comm=None):
         from dolfinx.fem.petsc import create_matrix, create_vector
 
-        from .forms import shell, solid
+        from .forms import build_cell
         from .meshing import build_cell_mesh
         from .periodic import MeanFreeNormal, MeanFreeSolver, build_prolongation
 
@@ -65,17 +65,11 @@ class Probe:
         self.config = config
         self.verbose = verbose or config.solver.verbose
         self.cell = build_cell_mesh(config, comm)
-        is_shell = config.cell.type == "shell"
-        if is_shell:
-            self.forms = shell.build(self.cell, config.materials, config.mesh.degree,
-                                     config.mesh.quadrature_degree, config.mesh.penalty)
-        else:
-            self.forms = solid.build(self.cell, config.materials, config.mesh.degree,
-                                     config.mesh.quadrature_degree)
+        self.forms = build_cell(self.cell, config)
         V = self.forms.V
         coords = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local]
         self.pro = build_prolongation(coords, self.cell.lattice, 1e-6 * math.sqrt(self.cell.area),
-                                      wrap=is_shell)
+                                      wrap=self.forms.wrap, block=self.forms.block)
         self.free_macro = not fix_macro
         self.Pf = self.pro.petsc(self.free_macro)
         self.nr = self.pro.n_reduced
@@ -88,7 +82,7 @@ class Probe:
         from dolfinx.fem import assemble_vector as _assemble
 
         self.mean_free = MeanFreeNormal(_assemble(self.forms.u3_weights).array,
-                                        self.pro.P)
+                                        self.pro.P, self.forms.block)
         self.lu = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
                            reuse=config.solver.linear == "reuse",
                            frozen=config.solver.linear == "frozen")
@@ -149,11 +143,11 @@ class Probe:
         """Reduced state whose masters follow u = H X (in-plane)."""
         H = np.array([[h[0], h[1]], [h[1], h[2]]])
         x = np.zeros(self.nfree)
-        nodes = np.flatnonzero(self.pro.master == np.arange(len(self.pro.coords)))
-        nodes = nodes[nodes != self.pro.pinned]
+        col = self.pro.column
+        nodes = np.flatnonzero(col[:, 0] >= 0)        # free masters
         uv = self.pro.coords[nodes, :2] @ H.T
-        x[0:3 * len(nodes):3] = uv[:, 0]
-        x[1:3 * len(nodes):3] = uv[:, 1]
+        x[col[nodes, 0]] = uv[:, 0]
+        x[col[nodes, 1]] = uv[:, 1]
         if self.free_macro:
             x[self.nr:] = h
         return x

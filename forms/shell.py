@@ -83,6 +83,13 @@ def mapped_surface(u, K, H):
     return eps, kappa, n
 
 
+def build_cell(cell_mesh, config) -> SolidForms:
+    forms = build(cell_mesh, config.materials, config.mesh.degree,
+                  config.mesh.quadrature_degree, config.mesh.penalty)
+    forms.wrap = True
+    return forms
+
+
 def build(cell_mesh, materials, degree: int, quadrature_degree: int,
           penalty: float = 10.0) -> SolidForms:
     import basix.ufl

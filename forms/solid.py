@@ -51,6 +51,14 @@ class SolidForms:
     densities: tuple = ()  # (tag, W) per material
     stress_terms: tuple = ()   # (measure, 3x3 stress) for output, when not from densities
     u3_weights: object = None  # compiled form int v3 dV: weights of the mean normal shift
+    block: int = 3             # unknowns per node (displacement first)
+    wrap: bool = False         # the mesh has a ghost layer beyond the far sides (shells)
+    output_fields: tuple = ()  # (name, UFL cell quantity) for XDMF, else the stress S
+
+
+def build_cell(cell_mesh, config) -> SolidForms:
+    """The forms of a volumetric cell (the probe's entry point, as every cell model's)."""
+    return build(cell_mesh, config.materials, config.mesh.degree, config.mesh.quadrature_degree)
 
 
 def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:

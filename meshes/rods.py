@@ -1,0 +1,152 @@
+"""A periodic planar rod network -> nodes and two-node segments (pure numpy).
+
+Rods are polylines in the cell's plane.  Points that coincide (within ``tol``) are one node: a
+rigid joint, since the rod elements meeting there share its position and rotation unknowns.
+Points on the cell's far sides join their periodic partners through the prolongation
+(periodic.py), so a rod ending on a side meets the rod that starts at the image point.
+
+Refused, with the offending rods named: points outside the periodic parallelogram, repeated
+points, and any two straight pieces (also across the periodic seam) that touch anywhere but at
+a point both list: crossings, T-junctions at an unlisted point and overlaps would otherwise
+leave rods passing through each other without interacting.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lattice import lattice_coordinates
+
+
+class NetworkError(ValueError):
+    """Invalid rod geometry; the message names the rods and the point."""
+
+
+@dataclass
+class Network:
+    points: np.ndarray     # (n, 3) node coordinates, z = 0
+    segments: np.ndarray   # (m, 2) node indices
+    rod_of: np.ndarray     # (m,) rod index of every segment
+    joints: int            # nodes shared by more than one segment end pair of a rod
+    length: float          # total rod length in the cell (m)
+
+
+def _pieces(rods, lattice, tol):
+    """Straight pieces (rod, p, q) with endpoints in cell coordinates, checked."""
+    out = []
+    atol = tol / np.linalg.norm(lattice, axis=1)
+    for i, pts in enumerate(rods):
+        pts = np.asarray(pts, float)
+        a = lattice_coordinates(pts, lattice)
+        if np.any(a < -atol) or np.any(a > 1 + atol):
+            j = int(np.flatnonzero(((a < -atol) | (a > 1 + atol)).any(axis=1))[0])
+            raise NetworkError(f"rod {i}: point {pts[j].tolist()} lies outside the periodic "
+                               "parallelogram spanned by the lattice (0 <= a1, a2 <= 1)")
+        for j in range(len(pts) - 1):
+            if np.linalg.norm(pts[j + 1] - pts[j]) <= tol:
+                raise NetworkError(f"rod {i}: points {j} and {j + 1} coincide "
+                                   f"({pts[j].tolist()})")
+            out.append((i, pts[j], pts[j + 1]))
+    return out
+
+
+def _touch(p, q, r, s, tol):
+    """Closest-approach parameters (t on pq, u on rs) if the segments come within tol, else
+    None; collinear overlaps return the string 'overlap'."""
+    d1, d2 = q - p, s - r
+    cross = d1[0] * d2[1] - d1[1] * d2[0]
+    L1, L2 = np.linalg.norm(d1), np.linalg.norm(d2)
+    if abs(cross) <= 1e-12 * L1 * L2:      # parallel
+        n = np.array([-d1[1], d1[0]]) / L1
+        if abs((r - p) @ n) > tol:
+            return None
+        t0, t1 = sorted(((r - p) @ d1 / L1**2, (s - p) @ d1 / L1**2))
+        lo, hi = max(t0, 0.0), min(t1, 1.0)
+        if hi - lo > tol / L1:
+            return "overlap"
+        if hi < lo - tol / L1:
+            return None
+        t = 0.5 * (lo + hi)
+        x = p + t * d1
+        return t, float(np.clip((x - r) @ d2 / L2**2, 0, 1))
+    t = ((r[0] - p[0]) * d2[1] - (r[1] - p[1]) * d2[0]) / cross
+    u = ((r[0] - p[0]) * d1[1] - (r[1] - p[1]) * d1[0]) / cross
+    if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
+        return float(t), float(u)
+    # no proper intersection: the closest approach is at an endpoint of one of them
+    best = None
+    for x, (a, b), on_first in ((p, (r, s), False), (q, (r, s), False),
+                                (r, (p, q), True), (s, (p, q), True)):
+        w = float(np.clip((x - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0))
+        dist = float(np.linalg.norm(a + w * (b - a) - x))
+        if dist <= tol and (best is None or dist < best[0]):
+            end = 0.0 if (x is p or x is r) else 1.0
+            best = (dist, (w, end) if on_first else (end, w))
+    return None if best is None else best[1]
+
+
+def check_crossings(pieces, lattice, tol):
+    """Every contact between two pieces (or a piece and a periodic image of another) must be
+    at an endpoint of both."""
+    shifts = [np.array([i, j]) @ lattice for i in (-1, 0, 1) for j in (-1, 0, 1)]
+    for ia, (ra, p, q) in enumerate(pieces):
+        La = np.linalg.norm(q - p)
+        for ib in range(len(pieces)):
+            rb, r0, s0 = pieces[ib]
+            for sh in shifts:
+                if ib == ia and not sh.any():
+                    continue
+                if ib < ia and not sh.any():
+                    continue
+                r, s = r0 + sh, s0 + sh
+                hit = _touch(p, q, r, s, tol)
+                if hit is None:
+                    continue
+                where = "" if not sh.any() else " (periodic image)"
+                if hit == "overlap":
+                    raise NetworkError(f"rods {ra} and {rb}{where} overlap along a straight "
+                                       f"piece near {p.tolist()}; give each rod once")
+                t, u = hit
+                end_a = min(t, 1 - t) * La <= tol
+                end_b = min(u, 1 - u) * np.linalg.norm(s - r) <= tol
+                if not (end_a and end_b):
+                    x = (p + t * (q - p)).tolist()
+                    raise NetworkError(
+                        f"rods {ra} and {rb}{where} touch at {np.round(x, 9).tolist()} without "
+                        "sharing a point there: crossing rods must meet at a listed point of "
+                        "both (add the point to both rods to make it a joint)")
+
+
+def build_network(rods, lattice, size: float, tol: float) -> Network:
+    """Nodes and segments of the network, each straight piece split into ceil(L / size)."""
+    lattice = np.asarray(lattice, float)
+    pieces = _pieces(rods, lattice, tol)
+    check_crossings(pieces, lattice, tol)
+    nodes: list[np.ndarray] = []
+
+    def node(x):
+        for k, y in enumerate(nodes):
+            if np.linalg.norm(x - y) <= tol:
+                return k
+        nodes.append(np.asarray(x, float))
+        return len(nodes) - 1
+
+    segs, rod_of, ends = [], [], {}
+    total = 0.0
+    for i, p, q in pieces:
+        L = float(np.linalg.norm(q - p))
+        total += L
+        n = max(1, math.ceil(L / size - 1e-9))
+        a, b = node(p), node(q)
+        ends[a] = ends.get(a, 0) + 1
+        ends[b] = ends.get(b, 0) + 1
+        chain = [a] + [len(nodes) + j for j in range(n - 1)] + [b]
+        nodes.extend(p + (q - p) * (j + 1) / n for j in range(n - 1))
+        segs += [(chain[j], chain[j + 1]) for j in range(n)]
+        rod_of += [i] * n
+    pts = np.zeros((len(nodes), 3))
+    pts[:, :2] = np.asarray(nodes)
+    return Network(pts, np.asarray(segs, np.int64), np.asarray(rod_of),
+                   sum(1 for v in ends.values() if v > 2), total)
