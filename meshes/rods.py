@@ -150,3 +150,92 @@ def build_network(rods, lattice, size: float, tol: float) -> Network:
     pts[:, :2] = np.asarray(nodes)
     return Network(pts, np.asarray(segs, np.int64), np.asarray(rod_of),
                    sum(1 for v in ends.values() if v > 2), total)
+
+
+def _clip(p, q, lo, hi):
+    """The part of segment pq inside the box [lo, hi] (Liang-Barsky), or None."""
+    d = q - p
+    t0, t1 = 0.0, 1.0
+    for i in (0, 1):
+        for num, den in ((p[i] - lo[i], -d[i]), (hi[i] - p[i], d[i])):
+            if den == 0.0:
+                if num < 0:
+                    return None
+                continue
+            t = num / den
+            if den < 0:
+                t0 = max(t0, t)
+            else:
+                t1 = min(t1, t)
+    if t1 <= t0:
+        return None
+    return p + t0 * d, p + t1 * d
+
+
+def tile_network(rods, lattice, box, size: float, tol: float) -> Network:
+    """The cell's rods repeated over the lattice and cut to the rectangle box = (Lx, Ly), as
+    one non-periodic network (joints across cells shared); bits cut off from the largest
+    connected piece are dropped (they would float free)."""
+    lattice = np.asarray(lattice, float)
+    Lx, Ly = box
+    pieces = _pieces(rods, lattice, tol)
+    corners = np.array([[0, 0], [Lx, 0], [0, Ly], [Lx, Ly]], float)
+    a = lattice_coordinates(corners, lattice)
+    ranges = [range(int(np.floor(a[:, i].min())) - 1, int(np.ceil(a[:, i].max())) + 1)
+              for i in (0, 1)]
+    lo, hi = np.zeros(2), np.array([Lx, Ly], float)
+    tiled = []
+    for i in ranges[0]:
+        for j in ranges[1]:
+            sh = i * lattice[0] + j * lattice[1]
+            for rod, p, q in pieces:
+                cut = _clip(p + sh, q + sh, lo, hi)
+                if cut is not None and np.linalg.norm(cut[1] - cut[0]) > tol:
+                    tiled.append((rod, cut[0], cut[1]))
+    # nodes by rounding to the tolerance grid (coincident ends of neighbouring cells merge)
+    key_of = {}
+    coords: list[np.ndarray] = []
+
+    def node(x):
+        key = tuple(np.round(x / tol).astype(np.int64))
+        for dk in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+            k2 = (key[0] + dk[0], key[1] + dk[1])
+            if k2 in key_of and np.linalg.norm(coords[key_of[k2]] - x) <= tol:
+                return key_of[k2]
+        key_of[key] = len(coords)
+        coords.append(np.asarray(x, float))
+        return key_of[key]
+
+    ends = [(node(p), node(q)) for _, p, q in tiled]
+    # the largest connected piece (union-find over the pieces' ends)
+    parent = list(range(len(coords)))
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for a_, b_ in ends:
+        parent[find(a_)] = find(b_)
+    roots = np.array([find(a_) for a_, _ in ends])
+    lengths = np.array([np.linalg.norm(q - p) for _, p, q in tiled])
+    best = max(set(roots.tolist()), key=lambda r: lengths[roots == r].sum())
+    keep = [k for k in range(len(tiled)) if roots[k] == best]
+    nodes = [coords[i] for i in range(len(coords))]
+    segs, rod_of = [], []
+    for k in keep:
+        rod, p, q = tiled[k]
+        a_, b_ = ends[k]
+        n = max(1, math.ceil(lengths[k] / size - 1e-9))
+        chain = [a_] + [len(nodes) + j for j in range(n - 1)] + [b_]
+        nodes.extend(p + (q - p) * (j + 1) / n for j in range(n - 1))
+        segs += [(chain[j], chain[j + 1]) for j in range(n)]
+        rod_of += [rod] * n
+    used = np.unique(np.asarray(segs).ravel())
+    renum = -np.ones(len(nodes), np.int64)
+    renum[used] = np.arange(len(used))
+    pts = np.zeros((len(used), 3))
+    pts[:, :2] = np.asarray(nodes)[used]
+    return Network(pts, renum[np.asarray(segs, np.int64)], np.asarray(rod_of), 0,
+                   float(lengths[keep].sum()))

@@ -307,3 +307,40 @@ def test_probe_cli_on_a_rod_cell(tmp_path):
                                     "[0.0, 0.005], [0.01, 0.005]"))
     r = subprocess.run(exe[:4] + [str(bad)] + exe[5:], capture_output=True, text=True)
     assert r.returncode == 2 and "bad.toml" in r.stderr and "cell.rods" in r.stderr
+
+
+def test_native_rod_buckles_as_the_elastica():
+    """A native sample of one straight rod (pinned-pinned: ends held, free to rotate, the
+    spin about its own axis held at one end; elliptical, so it buckles out of the plane)
+    compressed by dL past its Euler load: the midspan deflection of the extensible elastica
+    (Love, Treatise, Sec. 263): a = L0 p / K(p) with 2 E(p)/K(p) - 1 = (Lr - dL) / L0, the
+    centreline shortened by the thrust P = (2 K(p) / L0)^2 E I to L0 = Lr (1 - P / E A);
+    to 0.2 % (shear compliance and discretization)."""
+    from scipy.optimize import brentq
+    from scipy.special import ellipe, ellipk
+
+    from fenics_hom.config import parse
+    from fenics_hom.macro.native import NativeRods
+    from fenics_hom.macro.scene import Scene, SheetMaterial
+
+    Lr, Ly, a, b = 0.05, 0.01, 1e-3, 5e-4
+    cell = parse(rods_dict([[[0.0, 0.0], [0.01, 0.0]]], [[0.01, 0.0], [0.0, Ly]],
+                           {"semi_axes": [a, b]}, size=0.0025), "rod.toml")
+    area, inertia = math.pi * a * b, math.pi * a * b**3 / 4
+    for dL in (0.5e-3, 2e-3):
+        sc = Scene("elastica", ("membrane", "bending"), (Lr, Ly), 0.01,
+                   SheetMaterial(2 * b, None, 0.0), pinned=("left", "right"), steps=4,
+                   compression=dL, imperfection=1e-3, max_iterations=60)
+        prob = NativeRods(sc, cell)
+        X = prob.X
+        fixed = ~np.isin(np.arange(len(X) * 6), prob.free).reshape(-1, 6)
+        fixed[np.argmin(X[:, 0]), 3] = True          # spin of the left end
+        prob._set_free(fixed)
+        prob.solve()
+        got = np.abs(prob.mid_surface()[:, 2]).max()
+        p = 0.1
+        for _ in range(30):                          # fixed point: thrust <-> modulus
+            L0 = Lr * (1 - 4 * ellipk(p * p) ** 2 * inertia / (area * Lr**2))
+            p = brentq(lambda p: 2 * ellipe(p * p) / ellipk(p * p) - 1 - (Lr - dL) / L0,
+                       1e-6, 0.99)
+        assert got == pytest.approx(L0 * p / ellipk(p * p), rel=2e-3), (dL, got)

@@ -173,21 +173,116 @@ def native_plate(scene, *, youngs_modulus, poisson_ratio, thickness, layers=2, *
                        youngs_modulus=youngs_modulus, poisson_ratio=poisson_ratio, **kw)
 
 
+class NativeRods(DirichletProblem):
+    """A rod network cell tiled over the scene's rectangle: the probe's rods (forms/rods.py,
+    the same strains and energy, no map), rod ends on the pinned edges held in position and
+    free to rotate.  Unknowns per node: displacement and the Gibbs vector of the rotation."""
+
+    block = 6
+
+    def __init__(self, scene, cell_config, *, mesh_size=None, solver="mumps", verbose=False,
+                 comm=None, frozen=False, quadrature_degree=None):
+        import basix.ufl
+        import dolfinx.mesh
+        import ufl
+        from dolfinx import default_scalar_type, fem
+        from mpi4py import MPI
+
+        from ..forms.rods import rest_frame, rod_energy, rod_strains, section_fields
+        from ..meshes.rods import tile_network
+
+        if solver != "mumps":
+            raise ValueError("native rod samples: solver = 'mumps' only")
+        tic = time.perf_counter()
+        comm = MPI.COMM_WORLD if comm is None else comm
+        self.scene, self.verbose, self.solver = scene, verbose, solver
+        cell, msh = cell_config.cell, cell_config.mesh
+        names = list(cell_config.materials)
+        tol = 1e-6 * math.sqrt(cell.area)
+        net = tile_network([r.points for r in cell.rods], cell.lattice, scene.size,
+                           mesh_size or msh.size, tol)
+        if comm.rank == 0:
+            pts, segs = net.points, net.segments
+            seg_mat = np.array([names.index(cell.rods[i].material) for i in net.rod_of])
+        else:
+            pts, segs, seg_mat = np.zeros((0, 3)), np.zeros((0, 2), np.int64), np.zeros(0, int)
+        domain = ufl.Mesh(basix.ufl.element("Lagrange", "interval", 1, shape=(3,)))
+        self.mesh = mesh = dolfinx.mesh.create_mesh(comm, segs, pts, domain)
+        # material index of the local cells (by their original index, known on rank 0 only)
+        all_mat = comm.bcast(seg_mat if comm.rank == 0 else None, root=0)
+        n_local = mesh.topology.index_map(1).size_local + mesh.topology.index_map(1).num_ghosts
+        cell_material = all_mat[mesh.topology.original_cell_index[:n_local]]
+        self.V = V = fem.functionspace(mesh, ("Lagrange", 2, (6,)))
+        self.u = U = fem.Function(V, name="u")
+        v, dU = ufl.TestFunction(V), ufl.TrialFunction(V)
+        S = section_fields(mesh, cell_material, cell_config.materials, tuple(names),
+                           cell.section)
+        t0, R0 = rest_frame(mesh)
+        G = ufl.grad(U)
+        u = ufl.as_vector([U[i] for i in range(3)])
+        c = ufl.as_vector([U[3 + i] for i in range(3)])
+        du_s = ufl.as_vector([ufl.dot(ufl.as_vector([G[i, j] for j in range(3)]), t0)
+                              for i in range(3)])
+        c_s = ufl.as_vector([ufl.dot(ufl.as_vector([G[3 + i, j] for j in range(3)]), t0)
+                             for i in range(3)])
+        Gamma, kappa, _ = rod_strains(t0, du_s, u[2], c, c_s, R0, ufl.as_matrix([[0.0] * 3] * 3))
+        qd = quadrature_degree or msh.quadrature_degree
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": qd})
+        Pi = rod_energy(Gamma, kappa, S) * dx
+        if scene.perturbation:
+            # the sheet's lateral pressure as a line load: the same total force on the sample
+            from .energy import perturbation_load
+
+            Lx, Ly = scene.size
+            one = fem.Constant(mesh, default_scalar_type(1.0))
+            length = comm.allreduce(fem.assemble_scalar(fem.form(one * dx)))
+            Pi += -(Lx * Ly / length) * perturbation_load(mesh, scene.perturbation, Lx) * u[2] * dx
+        R = ufl.derivative(Pi, U, v)
+        self.forms = [fem.form(f) for f in (Pi, R, ufl.derivative(R, U, dU))]
+        self.X = X = V.tabulate_dof_coordinates()
+        fixed = self._pin_edges(X, np.ones(len(X), bool))
+        if not comm.allreduce(int(fixed.sum())):
+            raise ValueError("native rod sample: no rod reaches a pinned edge, it floats")
+        self._set_free(fixed)
+        self.lu = LUSolver(prefix=f"fenics_hom_native_rods_{id(self)}_", comm=comm,
+                           frozen=frozen)
+        self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(1).size_local)),
+                      "nodes": int(V.dofmap.index_map.size_global),
+                      "unknowns": self.n_unknowns(), "ranks": comm.size, "solver": solver,
+                      "rod_length": net.length}
+        self.setup_time = time.perf_counter() - tic
+
+    def initial_guess(self):
+        """The scene's sin(pi x / Lx) bump with the sections turned to follow it (rotation
+        -atan(f') about y): a bump of the centreline alone would be pure shear strain, which
+        Newton removes first, straightening the rod back onto the compressed saddle."""
+        Lx = self.scene.size[0]
+        u = np.zeros((len(self.X), 6))
+        arg = np.pi * self.X[:, 0] / Lx
+        u[:, 2] = self.scene.imperfection * np.sin(arg)
+        slope = self.scene.imperfection * np.pi / Lx * np.cos(arg)
+        u[:, 4] = np.tan(-0.5 * np.arctan(slope))    # Gibbs vector: tan(angle / 2) axis
+        return u.ravel()[self.free]
+
+
 def native_cell_sample(scene, cell_config, *, mesh_size=None, layers=None, **kw):
     """A structured (or plate) cell tiled over the scene's rectangle, its material and mesh
-    settings (overridable: a native sample is often meshed more coarsely than the probe)."""
+    settings (overridable: a native sample is often meshed more coarsely than the probe);
+    a rod cell's network tiled over it (NativeRods)."""
     from ..meshes.extrude import layer_levels
 
     cell, msh = cell_config.cell, cell_config.mesh
     h = mesh_size or msh.size
     nl = layers or msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / h))
+    if cell.type == "rods":
+        return NativeRods(scene, cell_config, mesh_size=mesh_size, **kw)
     if cell.type == "structured":
         pts2, tris = structured_mesh2d(cell, *scene.size, h)
     elif cell.type == "plate":
         pts2, tris = plate_mesh2d(*scene.size, h)
     else:
         raise ValueError(f"{cell_config.source}: native samples of '{cell.type}' cells are not "
-                         "built (plate and structured cells only)")
+                         "built (plate, structured and rod cells only)")
     if len(cell_config.materials) != 1:
         raise ValueError(f"{cell_config.source}: native samples take one material")
     (mat,) = cell_config.materials.values()

@@ -1,4 +1,5 @@
-"""Per-step output of a macro problem: its displacement (interpolated to P1) in one XDMF file,
+"""Per-step output of a macro problem: its displacement (interpolated to P1; rods: without
+their rotations) in one XDMF file,
 one time stamp per load step (ParaView reads it as a time series)."""
 from __future__ import annotations
 
@@ -8,13 +9,16 @@ class StepWriter:
         from dolfinx import fem, io
 
         self.problem = problem
+        self.block = getattr(problem, "block", 3)
+        self.full = fem.Function(fem.functionspace(problem.mesh, ("Lagrange", 1, (self.block,))))
         V1 = fem.functionspace(problem.mesh, ("Lagrange", 1, (3,)))
         self.u1 = fem.Function(V1, name="u")
         self.file = io.XDMFFile(problem.mesh.comm, str(path), "w")
         self.file.write_mesh(problem.mesh)
 
     def write(self, t: float):
-        self.u1.interpolate(self.problem.u)
+        self.full.interpolate(self.problem.u)
+        self.u1.x.array[:] = self.full.x.array.reshape(-1, self.block)[:, :3].ravel()
         self.file.write_function(self.u1, float(t))
 
     def close(self):

@@ -31,29 +31,31 @@ class DirichletProblem:
 
     _IS = _A = None
     mid_mask = slice(None)
+    block = 3          # unknowns per node, the displacement first (rods: 6)
 
     def _set_free(self, fixed):
-        """fixed: (local dof blocks, 3) bool.  Free = owned and not fixed."""
+        """fixed: (local dof blocks, block) bool.  Free = owned and not fixed."""
         imap = self.V.dofmap.index_map
         fixed = np.array(fixed, bool, copy=True)
         fixed[imap.size_local:] = True            # ghosts belong to their owners' share
         self.free = np.flatnonzero(~fixed.ravel()).astype(np.int32)
-        self._global_free = (self.free + 3 * imap.local_range[0]).astype(np.int32)
+        self._global_free = (self.free + self.block * imap.local_range[0]).astype(np.int32)
         self.comm = self.V.mesh.comm
 
     def _pin_edges(self, X, support):
-        """Fixed dofs (n, 3) of the scene's pinned edges at the dof points in `support` (all
-        of them for the sheet, the mid-plane for solids), and self.u_bc: their prescribed
+        """Fixed dofs (n, block) of the scene's pinned edges at the dof points in `support`
+        (all of them for the sheet, the mid-plane for solids), and self.u_bc: their prescribed
         values per unit load factor (the left and right edges move together by
-        scene.compression, each by half)."""
+        scene.compression, each by half).  Only the displacement is held: rotations (rods)
+        stay free, as the edges of a sheet are free to rotate."""
         Lx, Ly = self.scene.size
         tol = 1e-9 * max(Lx, Ly)
         on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
               "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
-        fixed = np.zeros((len(X), 3), bool)
+        fixed = np.zeros((len(X), self.block), bool)
         for edge in self.scene.pinned:
-            fixed[on[edge] & support] = True
-        u_bc = np.zeros((len(X), 3))
+            fixed[on[edge] & support, :3] = True
+        u_bc = np.zeros((len(X), self.block))
         u_bc[on["left"] & support, 0] = 0.5 * self.scene.compression
         u_bc[on["right"] & support, 0] = -0.5 * self.scene.compression
         u_bc[~fixed] = 0.0
@@ -125,20 +127,20 @@ class DirichletProblem:
         (u1 = dL (1/2 - x/Lx)): a load step starts from the last state plus this increment,
         the pre-buckling answer, instead of a jump at the edges alone."""
         Lx = self.scene.size[0]
-        lin = np.zeros((len(self.X), 3))
+        lin = np.zeros((len(self.X), self.block))
         lin[:, 0] = self.scene.compression * (0.5 - self.X[:, 0] / Lx)
         return lin.ravel()[self.free]
 
     def initial_guess(self):
         """Zero, plus the scene's imperfection: a sin(pi x / Lx) bump of u3."""
-        u = np.zeros((len(self.X), 3))
+        u = np.zeros((len(self.X), self.block))
         u[:, 2] = self.scene.imperfection * np.sin(np.pi * self.X[:, 0] / self.scene.size[0])
         return u.ravel()[self.free]
 
     def mid_surface(self):
         """Deformed positions of the mid-surface dof points (n, 3), of all ranks."""
         n_owned = self.V.dofmap.index_map.size_local
-        P = (self.X + self.u.x.array.reshape(-1, 3))
+        P = self.X + self.u.x.array.reshape(-1, self.block)[:, :3]
         mask = np.zeros(len(P), bool)
         mask[self.mid_mask] = True
         mask[n_owned:] = False
