@@ -25,11 +25,12 @@ def add_args(p, cell: str, out: str):
 
 
 def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=False,
-        scenes=()) -> int:
+        scenes=(), stretch_args=()) -> int:
     """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
     membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
     this run's networks (paths, or (path, label) pairs: the [models] label whose model is
-    replaced, "moment" by default; membrane_model replaced too with membrane=True)."""
+    replaced, "moment" by default; membrane_model replaced too with membrane=True);
+    stretch_args: extra flags of the stretch sweep (e.g. a smaller --strain-step)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -52,7 +53,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
     if membrane:
         stretch = out / "stretch.h5"
         sh(*mpi, *exe, "sweep", args.cell, "--mode", "stretch", "--out", stretch,
-           *(["--angles", "4"] if args.quick else []))
+           *stretch_args, *(["--angles", "4"] if args.quick else []))
         sh(*exe, "train", stretch, "--out", out / "membrane",
            *(["--epochs", "50", "--polish-iterations", "300"] if args.quick else []))
         done.append(f"membrane model {out / 'membrane'}")
@@ -67,7 +68,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
 
 
 def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
-         scenes=()) -> int:
+         scenes=(), stretch_args=()) -> int:
     """The whole command line of a material's script (scripts/<material>.py)."""
     import argparse
 
@@ -77,4 +78,5 @@ def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
                    help="compression scene(s) to run with the trained networks (default: "
                         f"{', '.join(str(x) for x in scenes) or 'none'})")
     args = p.parse_args(argv)
-    return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes)
+    return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes,
+               stretch_args=stretch_args)

@@ -61,7 +61,11 @@ def _h(theta: float, s1: float, s2: float = 0.0) -> tuple:
 
 def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
                  compression_steps: int = 8, biaxial_angles: int = 10,
-                 biaxial_values: tuple = (-0.04, 0.0, 0.04, 0.08)) -> Plan:
+                 biaxial_values: tuple | None = None) -> Plan:
+    """Uniaxial rays in steps of `step`, and biaxial rays over the grid biaxial_values^2
+    (default -4, 0, 4, 8 steps: -0.04 ... 0.08 at the default step), warm-started along it."""
+    if biaxial_values is None:
+        biaxial_values = tuple(m * step for m in (-4.0, 0.0, 4.0, 8.0))
     rays = []
     for i in range(angles):
         theta = i * math.pi / angles
@@ -110,11 +114,21 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
             continue
         param = float(load) if plan.mode == "bending" else float(np.linalg.norm(load))
         x0 = None
-        if len(hist) >= 2:
-            (p1, x1), (p2, x2) = hist[-2:]
-            x0 = x2 + (x2 - x1) * (param - p2) / (p2 - p1)
-        elif len(hist) == 1 and plan.mode == "bending":
-            x0 = hist[-1][1] * (param / hist[-1][0])
+        if plan.mode == "bending":
+            if len(hist) >= 2:
+                (p1, x1), (p2, x2) = hist[-2:]
+                x0 = x2 + (x2 - x1) * (param - p2) / (p2 - p1)
+            elif len(hist) == 1:
+                x0 = hist[-1][1] * (param / hist[-1][0])
+        elif hist:
+            # the last fluctuation on the new affine state, extrapolated along a straight
+            # ray (a biaxial ray turns: loads of equal norm would make the slope 0/0)
+            aff = probe._affine_state(np.array(load, float))
+            (p2, f2), rest = hist[-1], hist[-2:-1]
+            x0 = aff + f2
+            if rest and abs(p2 - rest[0][0]) > 1e-12 * max(abs(p2), 1e-300):
+                p1, f1 = rest[0]
+                x0 = x0 + (f2 - f1) * (param - p2) / (p2 - p1)
         try:
             if plan.mode == "bending":
                 res = probe.bend(param, ray.angle, x0)
@@ -126,9 +140,12 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
                              "message": str(exc)})
             log(f"ray {ray.index} step {step}: FAILED ({exc}); rest of the ray skipped")
             break
-        if plan.mode == "bending" and not hist:
-            hist.append((0.0, np.zeros_like(probe.state())))
-        hist.append((param, probe.state()))
+        if plan.mode == "bending":
+            if not hist:
+                hist.append((0.0, np.zeros_like(probe.state())))
+            hist.append((param, probe.state()))
+        else:       # the fluctuation about the affine state
+            hist.append((param, probe.state() - probe._affine_state(np.array(load, float))))
         records.append(_record(ray, step, res))
         if writer_factory is not None:
             writer = writer or writer_factory(ray)

@@ -25,6 +25,8 @@ MODELS = {
     "sandwich-moment": ("data/sandwich_bending.h5", [], "docs/sandwich-report"),
     "bimaterial-moment": ("data/bimaterial_bending.h5", [], "docs/bimaterial-report"),
     "structured-membrane": ("data/structured_stretch.h5", [], None),
+    "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
+    "rods-membrane": ("data/rods_stretch.h5", [], None),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
     "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],
                            "models/plate-moment-paper/report"),

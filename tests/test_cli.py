@@ -121,8 +121,11 @@ def test_stretch_sweep_stores_strain_and_stress(cell, tmp_path):
     out = tmp_path / "stretch.h5"
     r = run(["sweep", cell, "--out", out, "--mode", "stretch", "--angles", "2", "--steps", "2"])
     assert r.returncode == 0, r.stderr
-    cols, attrs, _ = _read(out)
+    cols, attrs, fails = _read(out)
     assert attrs["mode"] == "stretch"
+    # biaxial rays turn in strain space (loads of equal norm follow each other): the warm
+    # start must not extrapolate by the norm (it gave 0/0 and NaN initial guesses)
+    assert fails == []
     E, n, psi = cols["green_strain"], cols["membrane_stress"], cols["energy_density"]
     assert np.all(psi > 0) and np.all(np.isfinite(n))
     # homogeneous plate: uniform state, n = h * plane-strain-free 3D response; check psi = W h

@@ -286,7 +286,8 @@ def test_train_energy_report_commands(tmp_path):
 
 def test_membrane_energy_from_stretch_sweep(tmp_path):
     """Stretch datasets train the membrane energy: for an SVK-like quadratic truth written in
-    the stretch schema, the fitted stress dPhi/dE matches the data."""
+    the stretch schema (p = sym(F S) stored, S = C E the truth), the loader recovers d psi/dE
+    exactly and the fitted stress dPhi/dE matches it."""
     from fenics_hom.io import write_dataset
     from fenics_hom.nn.data import load_any
 
@@ -295,11 +296,20 @@ def test_membrane_energy_from_stretch_sweep(tmp_path):
     E = rng.uniform(-0.05, 0.1, size=(300, 3))
     n = E @ C.T
     psi = 0.5 * np.sum(E * n, axis=1)
-    cols = {"green_strain": E, "membrane_stress": n, "energy_density": psi,
+    # the symmetric macro F with 1/2 (F^T F - I) = E, and p = sym(F S) as a sweep stores it
+    Et = np.stack([np.stack([E[:, 0], 0.5 * E[:, 2]], -1), np.stack([0.5 * E[:, 2], E[:, 1]], -1)], 1)
+    w, Q = np.linalg.eigh(np.eye(2) + 2 * Et)
+    F = np.einsum("nij,nj,nkj->nik", Q, np.sqrt(w), Q)
+    S = np.stack([np.stack([n[:, 0], n[:, 2]], -1), np.stack([n[:, 2], n[:, 1]], -1)], 1)
+    FS = F @ S
+    P = 0.5 * (FS + np.swapaxes(FS, 1, 2))
+    cols = {"green_strain": E, "membrane_stress": np.zeros_like(n), "energy_density": psi,
+            "macro_F": F, "membrane_force": np.stack([P[:, 0, 0], P[:, 1, 1], P[:, 0, 1]], 1),
             "ray": np.arange(300), "step": np.zeros(300)}
     path = tmp_path / "stretch.h5"
     write_dataset(path, cols, {"mode": "stretch"})
     data, kind = load_any(path)
-    assert kind == "membrane" and data.moment_key == "membrane_stress"
+    assert kind == "membrane" and data.moment_key == "membrane_conjugate"
+    assert np.allclose(data.moment, n[data.ray], rtol=1e-10, atol=1e-9)   # S from p and F
     model, _, summary = train(data, TrainSettings(weight_third=0.0, **FAST), log=lambda m: None)
     assert summary["validation"]["moment_max"] < 0.1

@@ -76,9 +76,29 @@ def load_bending(path, moment_key: str = "auto", min_energy: float = 1e-12) -> B
                        slopes[keep], moment_key, file_hash(path), str(path))
 
 
+def conjugate_stress(F: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The macro second Piola-Kirchhoff stress S = d psi / d E, Voigt (S11, S22, S12), from
+    the average first Piola-Kirchhoff stress p = sym(d psi / d F) (Voigt p11, p22, p12) at a
+    symmetric macro F: d psi = p : dF = S : dE with dE = sym(F^T dF), so sym(F S) = p, a 3x3
+    linear system per sample.  Exact for periodic fluctuations (Hill-Mandel), unlike the
+    average of the local S, which equals it only as F -> I."""
+    F = np.asarray(F, float)
+    p = np.asarray(p, float)
+    basis = np.array([[[1.0, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 1.0]],
+                      [[0.0, 1.0], [1.0, 0.0]]])
+    FB = np.einsum("nij,bjk->nbik", F, basis)
+    sym = 0.5 * (FB + np.swapaxes(FB, -1, -2))
+    A = np.stack([sym[..., 0, 0], sym[..., 1, 1], sym[..., 0, 1]], axis=-2)   # (n, 3, 3)
+    return np.linalg.solve(A, p[..., None])[..., 0]
+
+
 def load_membrane(path, min_energy: float = 1e-12) -> BendingData:
     """A stretch sweep as training data for the membrane energy: inputs the macro Green strain
-    (E11, E22, 2 E12), gradient targets the membrane stress (n11, n22, n12) = (1/A) int S dV.
+    (E11, E22, 2 E12), gradient targets the macro stress d psi / d E (conjugate_stress of the
+    stored membrane_force and macro_F).  Measured on the stretch sweeps: the average of the
+    local S (membrane_stress) misses d psi along the rays by a median 0.15 % (structured
+    sheet) and 6.5 % (rod network, whose section forces are not a 2nd Piola-Kirchhoff
+    stress), the conjugate stress by 0.013-0.017 % (the finite difference's own error).
     Returned in the same container as bending data (field names aside) so that one trainer
     serves both; `k` holds |E| so that input scaling uses the largest strain."""
     import h5py
@@ -89,12 +109,13 @@ def load_membrane(path, min_energy: float = 1e-12) -> BendingData:
         if mode != "stretch":
             raise ValueError(f"{path}: a {mode or 'non-stretch'} dataset, not a stretch sweep")
         g = f["samples"]
-        E, n, psi = g["green_strain"][()], g["membrane_stress"][()], g["energy_density"][()]
+        E, psi = g["green_strain"][()], g["energy_density"][()]
+        n = conjugate_stress(g["macro_F"][()], g["membrane_force"][()])
         ray = g["ray"][()]
     keep = psi > min_energy * psi.max()
     mag = np.linalg.norm(E, axis=1)
     return BendingData(E[keep], n[keep], psi[keep], np.zeros(keep.sum()), mag[keep], ray[keep],
-                       np.zeros(keep.sum()), "membrane_stress", file_hash(path), str(path))
+                       np.zeros(keep.sum()), "membrane_conjugate", file_hash(path), str(path))
 
 
 def load_any(path, moment_key: str = "auto"):
