@@ -102,6 +102,30 @@ def _record(ray: Ray, step: int, res) -> dict:
     return d
 
 
+def _stretch_to(probe, load: np.ndarray, hist: list, step: float):
+    """A stretch sample reached by continuation from the ray's last state (the flat cell at
+    the ray's start): sub-steps of at most `step` in every strain component, each warm-started
+    with the last fluctuation on its affine state, extrapolated along a straight ray.  A
+    biaxial grid jumps by four steps between samples and reaches a point from several sides:
+    one Newton solve per jump converged, measured, to branches up to five times stiffer than
+    the continued one at the same strain."""
+    prev, fluct = hist[-1] if hist else (np.zeros(3), np.zeros(probe.nfree))
+    slope = None
+    if len(hist) >= 2:
+        (l1, f1), (l2, f2) = hist[-2:]
+        d1, d2 = l2 - l1, load - l2
+        # extrapolate only when the new load continues the last step in a straight line
+        if np.allclose(d1, d2, rtol=1e-9, atol=1e-12 * max(np.abs(load).max(), 1e-300)):
+            slope = f2 - f1
+    n = max(1, math.ceil(np.abs(load - prev).max() / step - 1e-9))
+    for j in range(1, n + 1):
+        h = prev + (load - prev) * (j / n)
+        x0 = probe._affine_state(h) + fluct + (slope if slope is not None and n == 1 else 0.0)
+        res = probe.stretch(h, x0)
+        fluct = probe.state() - probe._affine_state(h)
+    return res
+
+
 def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None):
     from .solve import ConvergenceError
 
@@ -120,20 +144,12 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
                 x0 = x2 + (x2 - x1) * (param - p2) / (p2 - p1)
             elif len(hist) == 1:
                 x0 = hist[-1][1] * (param / hist[-1][0])
-        elif hist:
-            # the last fluctuation on the new affine state, extrapolated along a straight
-            # ray (a biaxial ray turns: loads of equal norm would make the slope 0/0)
-            aff = probe._affine_state(np.array(load, float))
-            (p2, f2), rest = hist[-1], hist[-2:-1]
-            x0 = aff + f2
-            if rest and abs(p2 - rest[0][0]) > 1e-12 * max(abs(p2), 1e-300):
-                p1, f1 = rest[0]
-                x0 = x0 + (f2 - f1) * (param - p2) / (p2 - p1)
         try:
             if plan.mode == "bending":
                 res = probe.bend(param, ray.angle, x0)
             else:
-                res = probe.stretch(np.array(load), x0)
+                res = _stretch_to(probe, np.array(load, float), hist,
+                                  plan.settings.get("step", 0.01))
         except ConvergenceError as exc:
             failures.append({"ray": ray.index, "step": step, "angle": ray.angle,
                              "curvature_magnitude": param if plan.mode == "bending" else 0.0,
@@ -144,8 +160,9 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
             if not hist:
                 hist.append((0.0, np.zeros_like(probe.state())))
             hist.append((param, probe.state()))
-        else:       # the fluctuation about the affine state
-            hist.append((param, probe.state() - probe._affine_state(np.array(load, float))))
+        else:       # the load and the fluctuation about its affine state
+            hist.append((np.array(load, float),
+                         probe.state() - probe._affine_state(np.array(load, float))))
         records.append(_record(ray, step, res))
         if writer_factory is not None:
             writer = writer or writer_factory(ray)

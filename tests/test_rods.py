@@ -344,3 +344,28 @@ def test_native_rod_buckles_as_the_elastica():
             p = brentq(lambda p: 2 * ellipe(p * p) / ellipk(p * p) - 1 - (Lr - dL) / L0,
                        1e-6, 0.99)
         assert got == pytest.approx(L0 * p / ellipk(p * p), rel=2e-3), (dL, got)
+
+
+def test_stretch_sweep_is_single_valued(tmp_path):
+    """A stretch sweep of a honeycomb of stocky rods (no buckling within +-8 %: uniaxial rays
+    and the biaxial grid, which reaches points from several sides): no failed sample, and
+    samples at the same macro strain have the same energy (one branch, reached by
+    continuation; one Newton solve per biaxial jump found branches 10-30x stiffer).  Slender
+    rods (r = 0.4 mm here) buckle under compression, and two stable states can then be met
+    at one strain from different paths: that is physics, not checked here."""
+    from scipy.spatial import cKDTree
+
+    from fenics_hom.config import parse
+    from fenics_hom.nn.data import load_membrane
+    from fenics_hom.sweep import run_sweep, stretch_plan
+
+    rods, lat = honeycomb()
+    cfg = parse(rods_dict(rods, lat, {"radius": 7e-4}), "honeycomb.toml")
+    out = tmp_path / "stretch.h5"
+    summary = run_sweep(cfg, str(out), stretch_plan(4, 0.01, 4, 2, 4), fix_macro=True)
+    assert summary["failures"] == 0
+    d = load_membrane(out)
+    pairs = cKDTree(d.curvature).query_pairs(1e-9)
+    assert pairs
+    for i, j in pairs:
+        assert d.energy[i] == pytest.approx(d.energy[j], rel=1e-6)
