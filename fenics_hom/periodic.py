@@ -155,5 +155,10 @@ class MeanFreeSolver:
             self.Y = np.stack([self.linear.resolve(self.U[:, j]) for j in (0, 1)], axis=1)
         else:
             y = self.linear.solve(None, b)
-        S = self.Cinv + self.U.T @ self.Y
-        return y - self.Y @ np.linalg.solve(S, self.U.T @ y)
+        # a singular Hessian (a mechanism) gives non-finite values here: newton() reports it
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            S = self.Cinv + self.U.T @ self.Y
+            try:
+                return y - self.Y @ np.linalg.solve(S, self.U.T @ y)
+            except np.linalg.LinAlgError:
+                return np.full_like(y, np.nan)

@@ -3,7 +3,8 @@
 The problem supplies ``update(x)``, ``energy()``, ``gradient() -> ndarray`` and
 ``hessian() -> PETSc.Mat`` in the reduced unknowns.  Convergence is relative to a residual scale
 given by the caller (the problem's own load), so results do not depend on units or on the
-curvature's magnitude.  A step that makes the energy NaN or increases it is cut; when no cut
+curvature's magnitude; a residual already within 100 rtol that full Newton steps stop reducing
+is taken as converged at the round-off floor (the result's relative_residual says where).  A step that makes the energy NaN or increases it is cut; when no cut
 helps, ConvergenceError says where and why instead of returning a NaN.
 """
 from __future__ import annotations
@@ -184,8 +185,15 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     refresh = not frozen or not linear.has_factor
     it = 0
     shifting, shifted_energies = True, []
+    stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
     while True:
         if hist[-1] <= rtol * scale:
+            break
+        # round-off floor: full Newton steps no longer reduce a residual that is already
+        # within 100 rtol (sums of many element terms carry ~1e-16 of their size each;
+        # measured on rod cells: floors of 1.3e-8 relative at 0.25 mm segments)
+        if stalled >= 3 and hist[-1] <= 100 * rtol * scale:
+            log(f"stopped at the round-off floor, relative residual {hist[-1] / scale:.2e}")
             break
         if it >= limit:
             fail(f"{limit} iterations reached, relative residual "
@@ -244,6 +252,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         hist.append(norm(g))
         if not np.isfinite(hist[-1]):
             fail(f"residual is not finite after iteration {it}")
+        stalled = stalled + 1 if (fresh and hist[-1] > 0.5 * hist[-2]) else 0
         if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
             refresh = True
         log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
