@@ -14,6 +14,10 @@ RUN apt-get update \
 # docker/run mounts the host's CA bundle at /host-ca.crt during the build (TLS-inspecting proxies).
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
     pip install --break-system-packages --no-deps tactile==0.1.0
+# ipctk: the IPC Toolkit's Python bindings (barrier potential, its derivatives, continuous
+# collision detection), the contact library the paper uses; cp313 wheels on PyPI.
+RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
+    pip install --break-system-packages --no-deps ipctk==1.6.1
 # Editable install pointing at /src, where docker/run mounts the checkout: code edits need no rebuild.
 COPY pyproject.toml README.md /src/
 COPY fenics_hom /src/fenics_hom

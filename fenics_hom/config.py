@@ -89,7 +89,7 @@ class ConfigError(ValueError):
 
 
 MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic", "linear")
-CELL_TYPES = ("plate", "structured", "layered", "shell", "rods")
+CELL_TYPES = ("plate", "structured", "layered", "shell", "rods", "scaled")
 ELEMENTS = {"tet10": ("tetrahedron", 2), "tet4": ("tetrahedron", 1),
             "prism18": ("prism", 2), "prism6": ("prism", 1), "kirchhoff": ("triangle", 2),
             "rod": ("interval", 2)}
@@ -182,6 +182,22 @@ class CrossSection:
 
 
 @dataclass(frozen=True)
+class Scales:
+    """One box-shaped scale per cell on top of a substrate layer (mid-plane z = 0)."""
+    substrate_thickness: float
+    size: tuple[float, float]        # footprint (m), centred in the cell
+    height: float                    # m, above the substrate
+    material: str
+
+
+@dataclass(frozen=True)
+class Contact:
+    """IPC barrier between scales (fenics_hom/contact.py)."""
+    dhat: float          # m, activation distance of the barrier
+    stiffness: float     # Pa m: barrier energy = stiffness * sum of b(d, dhat) (m^2)
+
+
+@dataclass(frozen=True)
 class Cell:
     type: str
     lattice: tuple[tuple[float, float], tuple[float, float]]
@@ -194,6 +210,7 @@ class Cell:
     plies: tuple[Ply, ...] = ()      # layered cells, bottom to top
     rods: tuple[Rod, ...] = ()       # rod cells
     section: CrossSection | None = None
+    scales: "Scales | None" = None    # scaled cells
 
     @property
     def area(self) -> float:
@@ -235,6 +252,7 @@ class CellConfig:
     mesh: Mesh = field(default_factory=Mesh)
     solver: Solver = field(default_factory=Solver)
     source: str = "<memory>"
+    contact: Contact | None = None   # a declared effect: None assembles nothing of it
 
     def with_updates(self, **sections) -> "CellConfig":
         """A copy with some sections replaced (e.g. mesh=Mesh(size=...)) for studies."""
@@ -347,7 +365,7 @@ def _pair(ctx, section, key, v):
 
 def parse(data: dict, source: str = "<memory>") -> CellConfig:
     ctx = _Ctx(source)
-    ctx.keys("top level", data, {"cell", "material", "materials", "mesh", "solver"})
+    ctx.keys("top level", data, {"cell", "material", "materials", "mesh", "solver", "contact"})
     if "cell" not in data:
         raise ConfigError(f"{source}: [cell] section is required")
     c = data["cell"]
@@ -364,9 +382,11 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
 
     ctype = ctx.choice("cell", c, "type", CELL_TYPES)
     common = {"type", "base"}
-    if ctype in ("plate", "layered", "shell", "rods"):
+    if ctype in ("plate", "layered", "shell", "rods", "scaled"):
         allowed = {"size", "lattice", "layers"} if ctype == "layered" else \
             {"size", "lattice", "rods", "cross_section"} if ctype == "rods" else \
+            {"size", "lattice", "substrate_thickness", "scale_size", "scale_height",
+             "scale_material"} if ctype == "scaled" else \
             {"size", "lattice", "thickness", "regions"}
         ctx.keys("cell", c, common | allowed)
         if ("size" in c) == ("lattice" in c):
@@ -385,6 +405,9 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         if ctype == "rods":
             extra = _rods(ctx, c, materials, lattice)
             thickness = 2.0 * extra["section"].semi_axes[1]
+        elif ctype == "scaled":
+            extra = {"scales": _scales(ctx, c, materials, lattice)}
+            thickness = extra["scales"].substrate_thickness + extra["scales"].height
         elif ctype != "layered":
             thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
         else:
@@ -478,7 +501,8 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
                     max_iterations=int(ctx.number("solver", s, "max_iterations", 30, lo=0)),
                     verbose=bool(s.get("verbose", False)),
                     linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
-    return CellConfig(cell, materials, mesh, solver, source)
+    contact = _contact(ctx, data.get("contact"), cell, materials)
+    return CellConfig(cell, materials, mesh, solver, source, contact)
 
 
 def _rods(ctx: _Ctx, c: dict, materials: dict, lattice) -> dict:
@@ -526,6 +550,44 @@ def _rods(ctx: _Ctx, c: dict, materials: dict, lattice) -> dict:
                  cs.get("semi_axes", cs.get("radius")),
                  f"the section's width must be < the shorter lattice vector {span:g} m")
     return {"rods": tuple(rods), "section": CrossSection(axes, shear)}
+
+
+def _scales(ctx: _Ctx, c: dict, materials: dict, lattice) -> Scales:
+    t = ctx.number("cell", c, "substrate_thickness", lo=0.0, required=True)
+    h = ctx.number("cell", c, "scale_height", lo=0.0, required=True)
+    if "scale_size" not in c:
+        raise ConfigError(f"{ctx.source}: [cell] scale_size = [ax, ay] (m) is required")
+    ax, ay = _pair(ctx, "cell", "scale_size", c["scale_size"])
+    (l1x, l1y), (l2x, l2y) = lattice
+    if l1y != 0.0 or l2x != 0.0:
+        ctx.fail("cell", "lattice", [list(lattice[0]), list(lattice[1])],
+                 "scaled cells take a rectangular cell (size = [Lx, Ly])")
+    if not (0 < ax < l1x and 0 < ay < l2y):
+        ctx.fail("cell", "scale_size", [ax, ay], f"must satisfy 0 < ax < {l1x:g} and "
+                 f"0 < ay < {l2y:g} m (a gap to the neighbouring scales)")
+    mat = c.get("scale_material")
+    if mat not in materials:
+        ctx.fail("cell", "scale_material", mat, f"must name a material: {sorted(materials)}")
+    return Scales(t, (ax, ay), h, mat)
+
+
+def _contact(ctx: _Ctx, t, cell: Cell, materials: dict) -> Contact | None:
+    """[contact] (declared effect): defaults scaled to the geometry, dhat a tenth of the
+    smallest gap between scales, stiffness E_scale * scale height (Pa m)."""
+    if t is None:
+        return None
+    if not isinstance(t, dict):
+        raise ConfigError(f"{ctx.source}: [contact] must be a table (dhat, stiffness)")
+    if cell.scales is None:
+        raise ConfigError(f"{ctx.source}: [contact] is for scaled cells (type = \"scaled\"): "
+                          "contact acts between scales")
+    ctx.keys("contact", t, {"dhat", "stiffness"})
+    (l1x, _), (_, l2y) = cell.lattice
+    gap = min(l1x - cell.scales.size[0], l2y - cell.scales.size[1])
+    dhat = ctx.number("contact", t, "dhat", 0.1 * gap, lo=0.0, hi=gap)
+    mat = materials[cell.scales.material]
+    E = mat.youngs_modulus if not mat.orthotropic else min(mat.youngs_moduli)
+    return Contact(dhat, ctx.number("contact", t, "stiffness", E * cell.scales.height, lo=0.0))
 
 
 def load(path: str | Path) -> CellConfig:

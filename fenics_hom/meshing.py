@@ -23,6 +23,8 @@ class CellMesh:
     stats: dict
     facet_tags: object = None       # shells: interior facets carrying bending terms (tag 1)
     cell_material: object = None    # shells: material index of every local cell, ghosts too
+    contact_surface: object = None  # scaled cells: (points (n, 3), triangles (m, 3)) of the
+                                    # scale's exposed faces, tet vertices at rest
 
 
 def _pieces(config: CellConfig):
@@ -89,6 +91,8 @@ def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> 
         return build_shell_mesh(config, comm, verbose=verbose)
     if config.cell.type == "rods":
         return build_rod_mesh(config, comm)
+    if config.cell.type == "scaled":
+        return build_scaled_mesh(config, comm, verbose=verbose)
     cell, msh = config.cell, config.mesh
     lattice = np.array(cell.lattice, float)
     pts2, tris, mats = mesh_pieces(_pieces(config), lattice, msh.size, verbose=verbose)
@@ -237,6 +241,71 @@ def build_rod_mesh(config: CellConfig, comm) -> CellMesh:
              "solid_fraction": float(net.length * 2 * cell.section.semi_axes[0] / cell.area)}
     return CellMesh(mesh, tags, tuple(config.materials), lattice, cell.thickness, cell.area,
                     stats, cell_material=seg_mat[orig[:n_local]])
+
+
+def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> CellMesh:
+    """A substrate layer (mid-plane z = 0) over the whole cell and one box-shaped scale on it,
+    centred, both extruded from one periodic triangle mesh (the scale's footprint a region of
+    it), so substrate and scale share the interface's nodes; tets of the same periodic split."""
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+    from shapely.geometry import Polygon, box
+
+    from .meshes.planar import mesh_pieces
+
+    cell, msh, sc = config.cell, config.mesh, config.cell.scales
+    lattice = np.array(cell.lattice, float)
+    Lx, Ly = lattice[0, 0], lattice[1, 1]
+    names = list(config.materials)
+    sub, top = names.index(cell.base), names.index(sc.material)
+    foot = box(0.5 * (Lx - sc.size[0]), 0.5 * (Ly - sc.size[1]),
+               0.5 * (Lx + sc.size[0]), 0.5 * (Ly + sc.size[1]))
+    pieces = [(Polygon([(0, 0), (Lx, 0), (Lx, Ly), (0, Ly)]).difference(foot), sub), (foot, top)]
+    pts2, tris, mats = mesh_pieces(pieces, lattice, msh.size, verbose=verbose)
+    L = math.sqrt(cell.area)
+    master, _ = master_of(pts2, lattice, 1e-6 * L)
+    t = sc.substrate_thickness
+    n_sub = msh.layers or max(2, 2 * math.ceil(0.5 * t / msh.size))
+    p_sub, tet_sub = extrude_tets(pts2, tris, master, layer_levels(t, n_sub))
+    n_top = max(1, math.ceil(sc.height / msh.size))
+    z_top = 0.5 * t + np.linspace(0.0, sc.height, n_top + 1)
+    p_top, tet_top = extrude_tets(pts2, tris[mats == top], master, z_top)
+    # the scale's bottom level is the substrate's top level: share those nodes
+    n2 = len(pts2)
+    ids = np.arange(len(p_top)) + len(p_sub) - n2
+    ids[:n2] = n_sub * n2 + np.arange(n2)          # the substrate's top level
+    pts = np.vstack([p_sub, p_top[n2:]])
+    tets = np.vstack([tet_sub, ids[tet_top]])
+    mat = np.concatenate([np.full(len(tet_sub), sub), np.full(len(tet_top), top)])
+    used = np.unique(tets)
+    renum = -np.ones(len(pts), np.int64)
+    renum[used] = np.arange(len(used))
+    pts, tets = pts[used], renum[tets]
+    # exposed faces of the scale: faces of scale tets not shared with any other tet
+    faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
+                                    tets[:, [1, 2, 3]]]), axis=1)
+    owner = np.tile(mat, 4)
+    uniq, inv, count = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    exposed = (count[inv] == 1) & (owner == top)
+    surf = faces[exposed]
+    sv = np.unique(surf)
+    local = -np.ones(len(pts), np.int64)
+    local[sv] = np.arange(len(sv))
+
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
+    mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts, domain)
+    orig = mesh.topology.original_cell_index
+    n_local = mesh.topology.index_map(3).size_local
+    cells = np.arange(n_local, dtype=np.int32)
+    ctags = dolfinx.mesh.meshtags(mesh, 3, cells, (mat[orig[:n_local]] + 1).astype(np.int32))
+    stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(n2), "cells": int(len(tets)),
+             "cell_shape": "tetrahedron", "tetrahedra": int(len(tets)), "vertices": len(pts),
+             "substrate_layers": int(n_sub), "scale_layers": int(n_top),
+             "contact_triangles": int(len(surf)), "contact_vertices": int(len(sv))}
+    return CellMesh(mesh, ctags, tuple(config.materials), lattice, cell.thickness, cell.area,
+                    stats, contact_surface=(pts[sv], local[surf]))
 
 
 def ply_levels(plies, per_ply: int, names: list[str]):

@@ -144,7 +144,10 @@ class MeanFreeSolver:
         Pf.multTranspose(Ks, a)
         beta = float(Ks.array[2::self.c.block].sum())
         r = self.c.r[: a.getSize()]
-        self.U = np.stack([r, a.array.copy()], axis=1)
+        # effects beyond the forms (contact) add their own K s and s^T K s
+        b_extra, g_extra = getattr(self.probe, "rank2_extra", (0.0, 0.0))
+        beta += g_extra
+        self.U = np.stack([r, a.array + b_extra], axis=1)
         # K' = Kr + U C U^T with C = [[beta, -1], [-1, 0]]
         self.Cinv = np.array([[0.0, -1.0], [-1.0, -beta]])
 

@@ -40,6 +40,8 @@ class ProbeResult:
     reduced_dofs: int
     wall_time_s: float
     residual_history: list[float] = field(default_factory=list)
+    min_distance: float = 0.0       # m, smallest scale-scale distance (0 without contact)
+    contact_pairs: int = 0          # active barrier pairs (0 without contact)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -87,6 +89,13 @@ class Probe:
                            reuse=config.solver.linear == "reuse",
                            frozen=config.solver.linear == "frozen")
         self.linear = MeanFreeSolver(self.lu, self.mean_free, self)
+        # declared effects beyond the cell's forms: contact ([contact] in the cell file)
+        self.extras = []
+        if config.contact is not None:
+            from .contact import PeriodicBarrier
+
+            self.extras.append(PeriodicBarrier(self, config.contact))
+        self._Ar_total = None
         self.setup_time = time.perf_counter() - tic
         self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
         self._output_forms = None   # stress form for XDMF output, compiled on first use
@@ -100,7 +109,7 @@ class Probe:
     def energy(self) -> float:
         from dolfinx import fem
 
-        return float(fem.assemble_scalar(self.forms.energy))
+        return float(fem.assemble_scalar(self.forms.energy)) + sum(e.energy() for e in self.extras)
 
     def _assemble_residual(self):
         from dolfinx.fem.petsc import assemble_vector
@@ -112,7 +121,10 @@ class Probe:
     def gradient(self) -> np.ndarray:
         self._assemble_residual()
         self.Pf.multTranspose(self.b, self.br)
-        return self.mean_free.restrict(self.br.array.copy(), self.b.array)
+        g = self.mean_free.restrict(self.br.array.copy(), self.b.array)
+        for e in self.extras:
+            g = g + e.gradient()
+        return g
 
     def hessian(self):
         from dolfinx.fem.petsc import assemble_matrix
@@ -125,7 +137,49 @@ class Probe:
         self.Ar = self.A.PtAP(self.Pf) if self.Ar is None else self.A.PtAP(self.Pf, self.Ar)
         self.timers["assemble_hessian"] += tac - tic
         self.timers["ptap"] += time.perf_counter() - tac
-        return self.Ar
+        self.rank2_extra = (0.0, 0.0)
+        if not self.extras:
+            return self.Ar
+        return self._with_extras()
+
+    def _with_extras(self):
+        """Ar plus the extras' Hessians, in a matrix whose pattern holds every coupling they
+        can make (fixed, so factorizations keep their symbolic analysis)."""
+        from petsc4py import PETSc
+
+        if self._Ar_total is None:
+            dofs = np.unique(np.concatenate([e.dofs() for e in self.extras])).astype(np.int32)
+            self._extra_dofs = dofs
+            block = PETSc.Mat().createAIJ(self.Ar.getSize(), nnz=len(dofs), comm=PETSc.COMM_SELF)
+            block.setValues(dofs, dofs, np.zeros((len(dofs), len(dofs))))
+            block.assemble()
+            self._Ar_total = self.Ar.copy()
+            self._Ar_total.axpy(1.0, block, PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            block.destroy()
+        T = self._Ar_total
+        T.zeroEntries()
+        T.axpy(1.0, self.Ar, PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        b, gamma = 0.0, 0.0
+        dofs = self._extra_dofs
+        for e in self.extras:
+            Hc, be, ge = e.hessian()
+            sub = Hc[dofs][:, dofs].toarray()
+            T.setValues(dofs, dofs, sub, addv=PETSc.InsertMode.ADD_VALUES)
+            b, gamma = b + be, gamma + ge
+        T.assemble()
+        self.rank2_extra = (b, gamma)
+        return T
+
+    def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
+        """Largest fraction of the step dx free of contact intersections (1 without contact)."""
+        if not self.extras:
+            return 1.0
+        self.update(x)
+        before = [e.positions() for e in self.extras]
+        self.update(x + dx)
+        after = [e.positions() for e in self.extras]
+        self.update(x)
+        return min(e.max_step(a, b) for e, a, b in zip(self.extras, before, after))
 
     # ----------------------------------------------------------------- load states
     def _set_load(self, k: float, theta: float, h: np.ndarray):
@@ -219,7 +273,11 @@ class Probe:
         vec = assemble_vector(self.forms.quantities)
         tot = vec.array.reshape(-1, len(QUANTITIES)).sum(axis=0) / self.cell.area
         vec.destroy()
-        return dict(zip(QUANTITIES, tot.tolist()))
+        q = dict(zip(QUANTITIES, tot.tolist()))
+        for e in self.extras:      # the barrier's energy and its derivative along the ray
+            q["energy"] += e.energy() / self.cell.area
+            q["dW_dk"] += e.dB_dk() / self.cell.area
+        return q
 
     def macro_F(self) -> np.ndarray:
         h = self.z[self.nr:]
@@ -241,7 +299,16 @@ class Probe:
             macro_F=F.tolist(), green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
             newton_iterations=res.iterations, residual_norm=res.residual_norm,
             relative_residual=res.relative_residual, dofs=int(self.pro.P.shape[0]),
-            reduced_dofs=int(self.nfree), wall_time_s=wall, residual_history=res.history)
+            reduced_dofs=int(self.nfree), wall_time_s=wall, residual_history=res.history,
+            **self._contact_report())
+
+    def _contact_report(self) -> dict:
+        out = {"min_distance": 0.0, "contact_pairs": 0}
+        for e in self.extras:
+            rep = e.report()
+            out["min_distance"] = rep["min_distance"]
+            out["contact_pairs"] += rep["contact_pairs"]
+        return out
 
     def state(self) -> np.ndarray:
         return self.z[: self.nfree].copy()

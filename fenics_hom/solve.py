@@ -221,6 +221,15 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         slope = dot(g, dx)
         tic = time.perf_counter()
         alpha, accepted = 1.0, False
+        # contact: continuous collision detection bounds the step, so no iterate penetrates
+        bound = getattr(problem, "max_step", None)
+        if bound is not None:
+            frac = bound(x, dx)
+            if frac < 1.0:
+                if frac <= 1e-12:
+                    fail(f"no collision-free step at iteration {it} (contact)")
+                alpha = 0.9 * frac
+                log(f"step bounded by collision detection to {alpha:.3g}")
         descent = slope < 0
         for _ in range(12):
             xn = x + alpha * dx

@@ -3,7 +3,7 @@ returning a ``solid.SolidForms`` (energy, residual, Hessian, moments, output): t
 drives any of them the same way."""
 
 MODELS = {"plate": "solid", "structured": "solid", "layered": "solid", "shell": "shell",
-          "rods": "rods"}
+          "rods": "rods", "scaled": "solid"}
 
 
 def build_cell(cell_mesh, config):

@@ -1,0 +1,211 @@
+r"""Contact between a cell's scale and its periodic images: the Incremental Potential Contact
+barrier (Li et al. 2020) of the IPC Toolkit (`ipctk`), chained through the probe's map.
+
+Collision mesh: the scale's exposed faces (tet vertices) in the cell and in its eight
+neighbours.  A neighbour's vertex sits at w = X + s + u(X) + H s in flat coordinates (s the
+lattice shift: the fluctuation is periodic and the macro stretch H moves the image), and the
+barrier acts on the mapped positions x = Phi(w) (first displace, then map):
+
+    B(z) = kappa_B sum_c omega_c b(d_c(x(z)), dhat),
+
+b IPC's log barrier, d_c the distance of collision c (vertex-face, edge-edge, ...).  Every
+physical pair appears once per cell: a collision's weight omega_c is the fraction of its
+vertices that belong to the central copy, which sums to one over the pair's periodic
+translates inside the 3 x 3 window (pairs reach only neighbouring cells).  With J = dx/dz
+(the map's Jacobian on the prolongation's rows, the zero-mean normal correction included),
+
+    grad B = J^T grad_x B,   Hess B = J^T Hess_x B J + sum_v (grad_x B)_v . d^2 Phi(w_v)[W, W].
+
+Newton's line search never crosses a contact: continuous collision detection bounds every
+step (`max_step`).  Declared effect: a cell without [contact] builds none of this.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+
+def cylinder_map(w: np.ndarray, k: float, theta: float, second: bool = False):
+    """x = Phi(w) for points w (n, 3) on the probe's cylinder (curvature k along theta), its
+    Jacobian (n, 3, 3), and with `second` its second derivatives (n, 3, 3, 3) and dx/dk."""
+    c, s = math.cos(theta), math.sin(theta)
+    R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])   # w -> bending frame
+    wf = w @ R.T
+    w1, w2, w3 = wf.T
+    a = k * w1
+    r = 1.0 + k * w3
+    S = w1 * np.sinc(a / np.pi)                         # sin(a) / k
+    C = -0.5 * k * w1**2 * np.sinc(a / (2 * np.pi))**2  # (cos(a) - 1) / k
+    ca, sa = np.cos(a), np.sin(a)
+    xf = np.stack([r * S, w2, w3 + r * C], axis=1)
+    n = len(w)
+    Jf = np.zeros((n, 3, 3))
+    Jf[:, 0, 0], Jf[:, 0, 2] = r * ca, sa
+    Jf[:, 1, 1] = 1.0
+    Jf[:, 2, 0], Jf[:, 2, 2] = -r * sa, ca
+    x = xf @ R
+    J = np.einsum("ai,nab,bj->nij", R, Jf, R)
+    if not second:
+        return x, J
+    Hf = np.zeros((n, 3, 3, 3))
+    Hf[:, 0, 0, 0] = -r * k * sa
+    Hf[:, 0, 0, 2] = Hf[:, 0, 2, 0] = k * ca
+    Hf[:, 2, 0, 0] = -r * k * ca
+    Hf[:, 2, 0, 2] = Hf[:, 2, 2, 0] = -k * sa
+    H = np.einsum("ai,nabc,bj,ck->nijk", R, Hf, R, R)
+    # d/dk of S and C, by series where a is small (no 1/k)
+    small = np.abs(a) < 1e-3
+    a_ = np.where(small, 1.0, a)
+    dS = np.where(small, -w1**2 * (a / 3 - a**3 / 30), w1**2 * (a_ * ca - sa) / a_**2)
+    dC = np.where(small, w1**2 * (-0.5 + a**2 / 8), w1**2 * (1 - ca - a_ * sa) / a_**2)
+    dxf = np.stack([w3 * S + r * dS, np.zeros(n), w3 * C + r * dC], axis=1)
+    return x, J, H, dxf @ R
+
+
+class PeriodicBarrier:
+    """The IPC barrier of a probe's scaled cell; adds to the probe's energy, gradient and
+    Hessian in its reduced unknowns."""
+
+    def __init__(self, probe, contact):
+        import ipctk
+        from scipy.spatial import cKDTree
+
+        self.probe, self.dhat = probe, contact.dhat
+        self.barrier = ipctk.BarrierPotential(contact.dhat, contact.stiffness)
+        pts, tris = probe.cell.contact_surface
+        lat = probe.cell.lattice
+        nv = len(pts)
+        self.shifts = np.array([i * lat[0] + j * lat[1] for i in (-1, 0, 1) for j in (-1, 0, 1)])
+        ncopy = len(self.shifts)
+        self.central_copy = 4
+        rest = np.vstack([pts + np.r_[sh, 0.0] for sh in self.shifts])
+        faces = np.vstack([tris + c * nv for c in range(ncopy)]).astype(np.int32)
+        edges = ipctk.edges(faces)
+        self.mesh = ipctk.CollisionMesh(np.asfortranarray(rest), edges, faces)
+        self.edges, self.faces = edges, faces
+        self.is_central = np.repeat(np.arange(ncopy) == self.central_copy, nv)
+        self.copy_of = np.repeat(np.arange(ncopy), nv)
+        # each surface vertex's node in the probe's dof layout
+        d, node = cKDTree(probe.pro.coords).query(pts)
+        if np.any(d > 1e-9 * math.sqrt(probe.cell.area)):
+            raise ValueError("contact surface vertices are not dof points of the cell")
+        self.X = rest                       # rest positions, shifts included
+        self.node = np.tile(node, ncopy)
+        self.W = self._w_jacobian()
+
+    def _w_jacobian(self) -> sp.csr_matrix:
+        """dw/dz (3 n_c x n_free) without the zero-mean normal correction (which the probe's
+        Woodbury solve carries, as for the elastic Hessian): the prolongation's rows of each
+        vertex's displacement, plus d(H s)/dh for the images."""
+        pr = self.probe
+        bs, nfree = pr.forms.block, pr.nfree
+        Pf = pr.pro.P[:, :nfree].tocsr()
+        rows = []
+        for v in range(len(self.X)):
+            n, sh = self.node[v], self.shifts[self.copy_of[v]]
+            block = Pf[bs * n: bs * n + 3].toarray()
+            if pr.free_macro:
+                # u0 += h0 s0 + h1 s1, u1 += h1 s0 + h2 s1
+                block[0, pr.nr:pr.nr + 2] += sh
+                block[1, pr.nr + 1:pr.nr + 3] += sh
+            rows.append(sp.csr_matrix(block))
+        return sp.vstack(rows).tocsr()
+
+    # ------------------------------------------------------------------ state
+    def flat_positions(self) -> np.ndarray:
+        pr = self.probe
+        u = pr.forms.u.x.array.reshape(-1, pr.forms.block)[self.node, :3]
+        h = pr.z[pr.nr:]
+        H = np.array([[h[0], h[1]], [h[1], h[2]]])
+        w = self.X + u
+        w[:, :2] += self.shifts[self.copy_of] @ H.T
+        return w
+
+    def _load(self):
+        return float(self.probe.forms.k.value), math.atan2(*self.probe.forms.cs.value[::-1])
+
+    def positions(self) -> np.ndarray:
+        k, th = self._load()
+        return cylinder_map(self.flat_positions(), k, th)[0]
+
+    def _collisions(self, x):
+        import ipctk
+
+        col = ipctk.NormalCollisions()
+        col.build(self.mesh, np.asfortranarray(x), self.dhat)
+        for i in range(len(col)):
+            ids = [j for j in col[i].vertex_ids(self.edges, self.faces) if j >= 0]
+            col[i].weight = float(np.mean(self.is_central[ids]))
+        return col
+
+    def energy(self) -> float:
+        x = self.positions()
+        return float(self.barrier(self._collisions(x), self.mesh, np.asfortranarray(x)))
+
+    def gradient(self) -> np.ndarray:
+        """d B / d z, the zero-mean normal correction included (as MeanFreeNormal.restrict)."""
+        k, th = self._load()
+        x, J = cylinder_map(self.flat_positions(), k, th)
+        gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
+        gw = np.einsum("nij,ni->nj", J, gx.reshape(-1, 3))
+        r = self.probe.mean_free.r[: self.probe.nfree]
+        return self.W.T @ gw.ravel() - r * gw[:, 2].sum()
+
+    def hessian(self):
+        """(W^T M W, W^T M s, s^T M s): M the barrier's Hessian in the flat positions w and s
+        a uniform normal shift of them; the last two join the probe's rank-2 correction."""
+        k, th = self._load()
+        x, J, H, _ = cylinder_map(self.flat_positions(), k, th, second=True)
+        xf = np.asfortranarray(x)
+        col = self._collisions(x)
+        gx = self.barrier.gradient(col, self.mesh, xf).reshape(-1, 3)
+        Hx = self.barrier.hessian(col, self.mesh, xf)
+        Jb = sp.block_diag(list(J), format="csr")
+        G = sp.block_diag(list(np.einsum("ni,nijk->njk", gx, H)), format="csr")
+        M = (Jb.T @ Hx @ Jb + G).tocsr()
+        shift = np.zeros(M.shape[0])
+        shift[2::3] = 1.0
+        Ms = M @ shift
+        return (self.W.T @ M @ self.W).tocsr(), self.W.T @ Ms, float(shift @ Ms)
+
+    def dofs(self) -> np.ndarray:
+        """Reduced unknowns the barrier can couple (its Hessian's pattern is within them)."""
+        return np.unique(self.W.indices)
+
+    def dB_dk(self) -> float:
+        k, th = self._load()
+        x, J, H, dxdk = cylinder_map(self.flat_positions(), k, th, second=True)
+        gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
+        return float(gx @ dxdk.ravel())
+
+    def max_step(self, x_from: np.ndarray, x_to: np.ndarray) -> float:
+        """The largest fraction of the step between two mapped states free of intersections
+        (continuous collision detection on the straight path)."""
+        import ipctk
+
+        return float(ipctk.compute_collision_free_stepsize(
+            self.mesh, np.asfortranarray(x_from), np.asfortranarray(x_to)))
+
+    def report(self) -> dict:
+        """min_distance (m): the smallest distance between the cell's scale and another scale
+        at the state (exact for pairs within 10 dhat; beyond, the smallest vertex-vertex
+        distance, an upper bound); contact_pairs: active barrier pairs."""
+        import ipctk
+        from scipy.spatial import cKDTree
+
+        x = np.asfortranarray(self.positions())
+        col = self._collisions(x)
+        active = sum(1 for i in range(len(col)) if col[i].weight > 0)
+        near = ipctk.NormalCollisions()
+        near.build(self.mesh, x, 10 * self.dhat)
+        best = math.inf
+        for i in range(len(near)):
+            ids = [j for j in near[i].vertex_ids(self.edges, self.faces) if j >= 0]
+            copies = set(self.copy_of[ids].tolist())
+            if self.central_copy in copies and len(copies) > 1:    # two different scales
+                best = min(best, math.sqrt(near[i].compute_distance(x[ids].ravel())))
+        if not math.isfinite(best):
+            best = float(cKDTree(x[~self.is_central]).query(x[self.is_central])[0].min())
+        return {"min_distance": float(best), "contact_pairs": int(active)}
