@@ -114,8 +114,8 @@ def test_single_rod_per_cell_is_exact():
 
 
 # a skewed honeycomb: rods meet at three-rod joints at 20-degree inclined walls
-def honeycomb(l=0.004, h=0.005, angle=math.radians(20.0)):
-    c, s = l * math.cos(angle), l * math.sin(angle)
+def honeycomb(wall=0.004, h=0.005, angle=math.radians(20.0)):
+    c, s = wall * math.cos(angle), wall * math.sin(angle)
     W, H = 2 * c, 2 * (s + h)
     rods = [[[0.0, s], [0.0, s + h]], [[0.0, s + h], [c, 2 * s + h]],
             [[W, s + h], [c, 2 * s + h]], [[c, 2 * s + h], [c, H]],
