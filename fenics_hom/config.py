@@ -292,6 +292,28 @@ class _Ctx:
             self.fail(section, key, v, f"must be {'<' if hi_open else '<='} {hi}")
         return v
 
+    def integer(self, section, table, key, default, *, lo=None, hi=None):
+        """An int (a float such as 2.5 is refused, not truncated)."""
+        v = table.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.fail(section, key, v, "must be an integer")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            self.fail(section, key, v, f"must be in [{lo}, {hi}]")
+        return v
+
+    def boolean(self, section, table, key, default):
+        v = table.get(key, default)
+        if not isinstance(v, bool):
+            self.fail(section, key, v, "must be true or false (a TOML boolean, not a string)")
+        return v
+
+    def table(self, section, data, key):
+        """A sub-table (default empty); anything else is refused by name."""
+        v = data.get(key, {})
+        if not isinstance(v, dict):
+            raise ConfigError(f"{self.source}: [{section}] must be a table, got {v!r}")
+        return v
+
     def choice(self, section, table, key, choices, default=None):
         v = table.get(key, default)
         if v not in choices:
@@ -340,6 +362,8 @@ def _orthotropic(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
 
 
 def _material(ctx: _Ctx, name: str, section: str, t: dict, rods: bool = False) -> Material:
+    if not isinstance(t, dict):
+        raise ConfigError(f"{ctx.source}: [{section}] must be a table, got {t!r}")
     model = ctx.choice(section, t, "model", MATERIAL_MODELS, "linear" if rods else "neo-hookean")
     if rods != (model == "linear"):
         ctx.fail(section, "model", model, 'rod cells take the linear rod law (omit model, or '
@@ -368,14 +392,14 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     ctx.keys("top level", data, {"cell", "material", "materials", "mesh", "solver", "contact"})
     if "cell" not in data:
         raise ConfigError(f"{source}: [cell] section is required")
-    c = data["cell"]
-    rods = isinstance(c, dict) and c.get("type") == "rods"
+    c = ctx.table("cell", data, "cell")
+    rods = c.get("type") == "rods"
 
     # materials
     materials: dict[str, Material] = {}
     if "material" in data:
         materials["default"] = _material(ctx, "default", "material", data["material"], rods)
-    for name, t in data.get("materials", {}).items():
+    for name, t in ctx.table("materials", data, "materials").items():
         materials[name] = _material(ctx, name, f"materials.{name}", t, rods)
     if not materials:
         raise ConfigError(f"{source}: no [material] or [materials.NAME] section")
@@ -430,7 +454,7 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     else:
         ctx.keys("cell", c, common | {"tiling", "tiling_parameters", "area", "wall_width",
                                       "height", "regions"})
-        tiling = int(ctx.number("cell", c, "tiling", 16, lo=0, hi=94))
+        tiling = ctx.integer("cell", c, "tiling", 16, lo=1, hi=93)
         params = c.get("tiling_parameters", [0.11])
         if not isinstance(params, list):
             ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
@@ -438,7 +462,13 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         wall = ctx.number("cell", c, "wall_width", 1.0e-3, lo=0.0)
         thickness = ctx.number("cell", c, "height", 4.0e-3, lo=0.0)
         from .meshes.tiling import tiling_lattice  # light: tactile only
-        lattice = tiling_lattice(tiling, tuple(float(p) for p in params), area)
+        if not all(isinstance(p, (int, float)) and not isinstance(p, bool) for p in params):
+            ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
+        try:
+            lattice = tiling_lattice(tiling, tuple(float(p) for p in params), area)
+        except (ValueError, IndexError) as exc:
+            ctx.fail("cell", "tiling_parameters", params,
+                     f"not valid for isohedral tiling {tiling} ({exc})")
         if wall >= 0.5 * math.sqrt(area):
             ctx.fail("cell", "wall_width", wall, f"must be < {0.5 * math.sqrt(area):g} m "
                      "(half the cell's length scale)")
@@ -464,7 +494,7 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     if cell.area <= 0:
         ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
 
-    m = data.get("mesh", {})
+    m = ctx.table("mesh", data, "mesh")
     ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply",
                          "penalty"})
     element = ctx.choice("mesh", m, "element", tuple(ELEMENTS),
@@ -495,11 +525,11 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     penalty = ctx.number("mesh", m, "penalty", 10.0, lo=0.0)
     mesh = Mesh(element, size, layers, qd, lpp, penalty)
 
-    s = data.get("solver", {})
+    s = ctx.table("solver", data, "solver")
     ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})
     solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
-                    max_iterations=int(ctx.number("solver", s, "max_iterations", 30, lo=0)),
-                    verbose=bool(s.get("verbose", False)),
+                    max_iterations=ctx.integer("solver", s, "max_iterations", 30, lo=1),
+                    verbose=ctx.boolean("solver", s, "verbose", False),
                     linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
     contact = _contact(ctx, data.get("contact"), cell, materials)
     return CellConfig(cell, materials, mesh, solver, source, contact)

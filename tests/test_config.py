@@ -61,3 +61,24 @@ def test_non_periodic_points_are_refused():
     pts[1, 1] = 0.31   # far side no longer matches
     with pytest.raises(PeriodicityError, match="not periodic"):
         master_of(pts, lattice, 1e-9)
+
+
+@pytest.mark.parametrize("mutate, words", [
+    (lambda d: d["solver"].update(verbose="false"), ["[solver] verbose", "boolean"]),
+    (lambda d: d["solver"].update(max_iterations=2.5), ["max_iterations", "integer"]),
+    (lambda d: d.update(mesh=3), ["[mesh] must be a table"]),
+    (lambda d: d.update(cell="plate"), ["[cell] must be a table"]),
+    (lambda d: d.update(material=1.0), ["[material] must be a table"]),
+    (lambda d: d.update(cell={"type": "structured", "tiling_parameters": [0.1, 0.2]}),
+     ["tiling_parameters", "IH16", "1 parameter"]),
+])
+def test_types_are_checked_not_coerced(mutate, words):
+    """A string where a boolean belongs is not True, a float is not truncated to an int, a
+    section that is not a table and a wrong parameter count are ConfigErrors (exit 2)."""
+    d = plate_dict()
+    d["solver"] = {}
+    mutate(d)
+    with pytest.raises(ConfigError) as err:
+        parse(d, "typed.toml")
+    for w in ["typed.toml"] + words:
+        assert w in str(err.value)
