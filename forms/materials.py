@@ -23,8 +23,8 @@ C the inverse of the normal block of the orthotropic compliance (1/E_i on the di
 Li and Barbic (2015) start from the same energy and change it only under large compression
 (inversion), which bending probes of sheets do not reach.  Shear moduli default to Huber's
 estimate (config.huber_shear_moduli), which LB15 use to set them from E_i and nu_ij.  Both
-index orders of e appear in every term, so ufl.diff gives the symmetric stress (NOTES: Voigt
-energies written with e_12 only give wrong shear stresses).
+index orders of e appear in every term, so ufl.diff gives the symmetric stress (an energy
+written with e_12 alone gives a non-symmetric one: S_12 doubled, S_21 zero).
 """
 from __future__ import annotations
 

@@ -144,3 +144,15 @@ def test_sweep_writes_xdmf_per_ray(cell, tmp_path):
     text = (tmp_path / "viz" / "ray_000.xdmf").read_text()
     assert "mapped_displacement" in text and 'Name="S"' in text
     assert text.count('Time Value="10"') == 4 and text.count('Time Value="20"') == 4  # k steps
+
+
+def test_version_and_info():
+    """`fenics-hom --version` and `fenics-hom info --json` for bug reports."""
+    r = run(["--version"])
+    assert r.returncode == 0 and r.stdout.startswith("fenics-hom ")
+    r = run(["info", "--json"])
+    assert r.returncode == 0, r.stderr
+    env = json.loads(r.stdout)
+    for key in ("dolfinx", "petsc", "petsc_mumps", "torch", "mpi_size", "libblas", "python"):
+        assert key in env
+    assert env["petsc_mumps"] is True and env["dolfinx"].startswith("0.9")

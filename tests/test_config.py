@@ -45,7 +45,8 @@ def test_shipped_cells_load():
 
 
 def test_structured_defaults_match_reference_lattice():
-    # NOTES.md: t1 = (0, -10.746) mm, t2 = (9.306, -5.373) mm for IH16(0.11) scaled to 1 cm^2
+    # the reference implementation's IH16(0.11) lattice scaled to 1 cm^2:
+    # t1 = (0, -10.746) mm, t2 = (9.306, -5.373) mm
     cfg = load("cells/structured.toml")
     t1, t2 = np.array(cfg.cell.lattice) * 1e3
     assert np.allclose(t1, [0.0, -10.746], atol=1e-3)

@@ -24,7 +24,7 @@ T1 = 10.746e-3          # |t1| of the structured cell (m); 2 t2 - t1 = (18.612 m
 def test_rectangle_of_whole_periods_holds_whole_cells_of_wall():
     """IH16 lattice: t1 = (0, -10.746) mm, 2 t2 - t1 = (18.612, 0) mm, so an 18.612 x 10.746 mm
     rectangle is two cells: its walls must have twice the cell's wall area (the cell's solid
-    fraction, 0.306 per NOTES, measured on the periodic parallelogram)."""
+    fraction, 0.306, measured on the periodic parallelogram)."""
     from shapely.geometry import box
 
     from fenics_hom.meshes.tiling import tiling_lattice, wall_polygons

@@ -1,6 +1,7 @@
 """Homogeneous isotropic plate against classical plate theory, and hard cases.
 
-Closed form (NOTES.md section 4): D = E h^3 / (12 (1 - nu^2)),
+Closed form (Kirchhoff plate theory, e.g. Timoshenko & Woinowsky-Krieger, Theory of Plates and
+Shells, ch. 1): D = E h^3 / (12 (1 - nu^2)),
 m = D [[1, nu, 0], [nu, 1, 0], [0, 0, (1 - nu)/2]] (k11, k22, 2 k12), psi = 1/2 kappa . m.
 For small curvature the exact 3D solution is a quadratic displacement, which P2 tets represent
 exactly, so the probe must match to far better than the 0.5 % asked for.

@@ -13,11 +13,15 @@ SUBCOMMANDS = {
     "report": "validation errors and plots of a trained model against a dataset",
     "synthetic": "write a synthetic sweep dataset from a closed-form energy",
     "simulate": "run a macro-scale scene (TOML) and write its steps and XDMF",
+    "info": "the environment (versions, MUMPS, BLAS, MPI), for bug reports",
 }
 
 
 def main(argv=None) -> int:
+    from .info import _version
+
     parser = argparse.ArgumentParser(prog="fenics-hom", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"fenics-hom {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for name, help_text in SUBCOMMANDS.items():
         mod = importlib.import_module(f"fenics_hom.cli.{name}")

@@ -176,7 +176,7 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, c
 
 def errors(model, data: BendingData, idx) -> dict:
     """Per-sample relative errors (energy |dPhi|/psi, moment |dm|/|m|): max and mean; and the
-    statistic the authors' training script prints (NOTES: signed, over the given samples):
+    statistic the authors' training script prints (signed, over the given samples):
     max of 1 - Phi/psi and of (m_i - dPhi/dk_i)/|m| over samples and components."""
     phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
     psi, mom = data.energy[idx], data.moment[idx]
