@@ -234,14 +234,35 @@ class Probe:
 
     def _bend(self, k: float, theta: float, x0: np.ndarray | None) -> ProbeResult:
         tic = time.perf_counter()
+        res = self._solve_bend(k, theta, x0)
+        self._last_bend = (k, theta, res.x.copy())
+        return self._result("bending", k, theta, res, time.perf_counter() - tic)
+
+    def _solve_bend(self, k: float, theta: float, x0, depth: int = 0):
+        """Newton at (k, theta).  With contact, a failed warm-started solve is retried by
+        bisecting the curvature step from the last converged sample on the same ray (contact
+        onset can bring a whole edge into the barrier's range within one step)."""
+        from .solve import ConvergenceError
+
         self._set_load(k, theta, np.zeros(3))
         ref = self._reference_scale(np.zeros(self.nfree))
-        x0 = np.zeros(self.nfree) if x0 is None else x0
-        res = newton(self, x0, ref, rtol=self.config.solver.rtol,
-                     max_iterations=self.config.solver.max_iterations, linear=self.linear,
-                     verbose=self.verbose, label=f"k={k:g} 1/m theta={theta:.4f}")
+        guess = np.zeros(self.nfree) if x0 is None else x0
+        try:
+            res = newton(self, guess, ref, rtol=self.config.solver.rtol,
+                         max_iterations=self.config.solver.max_iterations, linear=self.linear,
+                         verbose=self.verbose, label=f"k={k:g} 1/m theta={theta:.4f}")
+        except ConvergenceError:
+            last = getattr(self, "_last_bend", None)
+            if (not self.extras or x0 is None or last is None or last[1] != theta
+                    or depth >= 6 or abs(last[0] - k) < 1e-12):
+                raise
+            k0, _, xl = last
+            mid = 0.5 * (k0 + k)
+            r_mid = self._solve_bend(mid, theta, xl, depth + 1)
+            self._last_bend = (mid, theta, r_mid.x.copy())
+            res = self._solve_bend(k, theta, r_mid.x, depth + 1)
         self.update(res.x)
-        return self._result("bending", k, theta, res, time.perf_counter() - tic)
+        return res
 
     def _account(self, res):
         for key, val in res.timings.items():

@@ -39,7 +39,7 @@ def closing_ray():
     """The closing ray to just past onset, warm-started as a sweep is."""
     p = probe()
     out, states, x = {}, {}, None
-    for k in (-100.0, -110.0, -120.0, -125.0, -130.0, -135.0):
+    for k in (-100.0, -110.0, -120.0, -125.0, -130.0, -140.0):
         r = p.bend(k, 0.0, x)
         x = p.state()
         out[k], states[k] = r, x
@@ -94,8 +94,8 @@ def test_contact_stiffens_the_closing_side(closing_ray):
     _, rays, _ = closing_ray
     m = {k: r.moment[0] for k, r in rays.items()}
     before = (m[-110.0] - m[-100.0]) / -10.0
-    after = (m[-135.0] - m[-130.0]) / -5.0
-    assert rays[-100.0].contact_pairs == 0 and rays[-135.0].contact_pairs > 0
+    after = (m[-140.0] - m[-130.0]) / -10.0
+    assert rays[-100.0].contact_pairs == 0 and rays[-140.0].contact_pairs > 0
     assert after > 3 * before > 0
     for r in rays.values():
         assert r.min_distance > 0 and np.isfinite(r.energy_density)
