@@ -23,6 +23,7 @@ UNITS = {
     "membrane_stress": "N/m (n11, n22, n12)", "membrane_force": "N/m",
     "green_strain": "1 (E11, E22, 2 E12)", "macro_F": "1", "wall_time_s": "s",
     "material_curvature": "1/m (F^T kappa F in Voigt form)",
+    "min_distance": "m (smallest scale-scale distance; 0 without contact)",
 }
 
 
