@@ -91,9 +91,10 @@ def main():
                   f"{r['newton_iterations']} | {r['factorizations']} | {r['krylov_iterations']} | "
                   f"{per:.1f} | " + " | ".join(f"{r['timers_s'].get(k, 0.0):.2f}" for k in keys)
                   + " |")
-    md += ["", "`assemble`: residual and energy assembly and reduction (P^T r); `assemble_hessian`: "
-           "Jacobian assembly; `ptap`: P^T K P; `solve`: linear solves (factorization, triangular "
-           "solves, GMRES); `line_search`: energy evaluations; `postprocess`: moments etc.", ""]
+    md += ["", "`assemble`: residual and energy assembly and reduction (P^T r); "
+           "`assemble_hessian`: Jacobian assembly; `ptap`: P^T K P; `solve`: linear solves "
+           "(factorization, triangular solves, GMRES); `line_search`: energy evaluations; "
+           "`postprocess`: moments etc.", ""]
     (OUT / "profile_probe.md").write_text("\n".join(md))
     return 0
 

@@ -18,6 +18,9 @@ RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
 # collision detection), the contact library the paper uses; cp313 wheels on PyPI.
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
     pip install --break-system-packages --no-deps ipctk==1.6.1
+# ruff: the lint run by .ci/run before the tests (rules in pyproject.toml).
+RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
+    pip install --break-system-packages --no-deps ruff==0.17.7
 # Editable install pointing at /src, where docker/run mounts the checkout: code edits need no rebuild.
 COPY pyproject.toml README.md /src/
 COPY fenics_hom /src/fenics_hom

@@ -483,7 +483,8 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         sec = f"cell.regions[{i}]"
         ctx.keys(sec, r, {"material", "polygon"})
         if r.get("material") not in materials:
-            ctx.fail(sec, "material", r.get("material"), f"must name a material: {sorted(materials)}")
+            ctx.fail(sec, "material", r.get("material"),
+                     f"must name a material: {sorted(materials)}")
         poly = r.get("polygon")
         if not isinstance(poly, list) or len(poly) < 3:
             ctx.fail(sec, "polygon", poly, "must list at least 3 [x, y] points (m)")

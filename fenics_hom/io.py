@@ -19,7 +19,8 @@ SCHEMA_VERSION = 1
 
 UNITS = {
     "curvature": "1/m (k11, k22, 2 k12)", "curvature_magnitude": "1/m", "angle": "rad",
-    "moment": "N (m11, m22, m12) = N m/m", "moment_conjugate": "N (m11, m22, m12)", "energy_density": "J/m^2", "dpsi_dk": "N",
+    "moment": "N (m11, m22, m12) = N m/m", "moment_conjugate": "N (m11, m22, m12)",
+    "energy_density": "J/m^2", "dpsi_dk": "N",
     "membrane_stress": "N/m (n11, n22, n12)", "membrane_force": "N/m",
     "green_strain": "1 (E11, E22, 2 E12)", "macro_F": "1", "wall_time_s": "s",
     "material_curvature": "1/m (F^T kappa F in Voigt form)",

@@ -4,8 +4,9 @@ The problem supplies ``update(x)``, ``energy()``, ``gradient() -> ndarray`` and
 ``hessian() -> PETSc.Mat`` in the reduced unknowns.  Convergence is relative to a residual scale
 given by the caller (the problem's own load), so results do not depend on units or on the
 curvature's magnitude; a residual already within 100 rtol that full Newton steps stop reducing
-is taken as converged at the round-off floor (the result's relative_residual says where).  A step that makes the energy NaN or increases it is cut; when no cut
-helps, ConvergenceError says where and why instead of returning a NaN.
+is taken as converged at the round-off floor (the result's relative_residual says where).  A
+step that makes the energy NaN or increases it is cut; when no cut helps, ConvergenceError
+says where and why instead of returning a NaN.
 """
 from __future__ import annotations
 

@@ -167,7 +167,8 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
         if writer_factory is not None:
             writer = writer or writer_factory(ray)
             writer.write(res, t=param)
-        log(f"ray {ray.index:3d} theta={ray.angle:.4f} step {step:+5d}: psi={res.energy_density:.6e}"
+        log(f"ray {ray.index:3d} theta={ray.angle:.4f} step {step:+5d}: "
+            f"psi={res.energy_density:.6e}"
             f" m=({res.moment[0]:.4e}, {res.moment[1]:.4e}, {res.moment[2]:.4e}) "
             f"newton {res.newton_iterations} ({res.wall_time_s:.2f} s)")
     if writer is not None:

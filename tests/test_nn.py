@@ -259,7 +259,8 @@ def test_train_energy_report_commands(tmp_path):
     assert subprocess.run(exe + ["synthetic", "--out", str(data), "--angles", "6", "--steps",
                                  "4"]).returncode == 0
     r = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "m"), "--epochs", "30",
-                              "--epochs-fine", "5", "--polish-iterations", "50"], capture_output=True, text=True)
+                              "--epochs-fine", "5", "--polish-iterations", "50"],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "m" / "model.json").read_text())
     assert meta["variant"] == "moment" and meta["data"]["sha256"]
@@ -297,7 +298,8 @@ def test_membrane_energy_from_stretch_sweep(tmp_path):
     n = E @ C.T
     psi = 0.5 * np.sum(E * n, axis=1)
     # the symmetric macro F with 1/2 (F^T F - I) = E, and p = sym(F S) as a sweep stores it
-    Et = np.stack([np.stack([E[:, 0], 0.5 * E[:, 2]], -1), np.stack([0.5 * E[:, 2], E[:, 1]], -1)], 1)
+    Et = np.stack([np.stack([E[:, 0], 0.5 * E[:, 2]], -1),
+                   np.stack([0.5 * E[:, 2], E[:, 1]], -1)], 1)
     w, Q = np.linalg.eigh(np.eye(2) + 2 * Et)
     F = np.einsum("nij,nj,nkj->nik", Q, np.sqrt(w), Q)
     S = np.stack([np.stack([n[:, 0], n[:, 2]], -1), np.stack([n[:, 2], n[:, 1]], -1)], 1)

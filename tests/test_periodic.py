@@ -1,5 +1,4 @@
 """Periodic constraints: slaves follow masters plus (F - I) offset; a free F relaxes the force."""
-import math
 
 import numpy as np
 import pytest

@@ -32,7 +32,7 @@ def test_conjugate_moment_is_energy_consistent_over_the_range(probe):
     theta = 0.3
     x = None
     for k in (30, 60, 90, 99):
-        r = probe.bend(k, theta, x)
+        probe.bend(k, theta, x)
         x = probe.state()
     lo, mid, hi = (probe.bend(kk, theta, x) for kk in (99.0, 100.0, 101.0))
     fd = (hi.energy_density - lo.energy_density) / 2.0
@@ -49,7 +49,6 @@ def test_symmetric_cell_has_odd_moments(probe):
 @pytest.mark.parametrize("sign", [1, -1])
 def test_range_end_converges_and_is_sensible(probe, sign):
     theta, x, psi_prev = 0.5, None, 0.0
-    hist = [(0.0, None)]
     for k in range(10, 160, 10):
         kk = sign * k
         r = probe.bend(kk, theta, x)

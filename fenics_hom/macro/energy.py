@@ -97,8 +97,6 @@ class QuadratureNetwork:
 class SheetEnergy:
     def __init__(self, mesh, U, w, v, dw, material, effects, gravity, load_factor,
                  perturbation=0.0, size_x=1.0):
-        import basix
-        import basix.ufl
         import ufl
         from dolfinx import default_scalar_type, fem
 

@@ -92,7 +92,8 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
     _keys(source, "scene", s, {"name", "effects", "experiment"})
     if s.get("experiment", "sheet") != "sheet":
         raise ConfigError(f"{source}: [scene] experiment = {s['experiment']!r}: this loader "
-                          "reads 'sheet' scenes ('paraboloid', 'compression': fenics_hom.experiments)")
+                          "reads 'sheet' scenes ('paraboloid', 'compression': "
+                          "fenics_hom.experiments)")
     effects = s.get("effects")
     if not isinstance(effects, list) or not effects or any(e not in EFFECTS for e in effects):
         raise ConfigError(f"{source}: [scene] effects = {effects!r}: must be a non-empty list "

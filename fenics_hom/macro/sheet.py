@@ -225,8 +225,9 @@ class Sheet(DirichletProblem):
 
 def step_loads(problem, x0=None, log=None, on_step=None):
     """Ramp the load factor 0 -> 1 in scene.steps steps; a failed step is halved and retried
-    (down to scene.min_step), never skipped, and the step doubles back after each success.  Returns the list of step records.  problem:
-    Sheet or NativePlate (newton()'s protocol plus scene, set_load, initial_guess)."""
+    (down to scene.min_step), never skipped, and the step doubles back after each success.
+    Returns the list of step records.  problem: Sheet or NativePlate (newton()'s protocol plus
+    scene, set_load, initial_guess)."""
     log = log or getattr(problem, "log", None) or (
         lambda msg: print(msg, file=sys.stderr, flush=True))
     sc = problem.scene

@@ -2,7 +2,8 @@
 benchmarks of the trainer: the double-curvature truth is known).
 
 linear:     psi = 1/2 kappa . D kappa,                    m = D kappa
-nonlinear:  psi = 1/2 q (1 + gamma q / q_ref),  q = kappa . D kappa,  m = D kappa (1 + 2 gamma q / q_ref)
+nonlinear:  psi = 1/2 q (1 + gamma q / q_ref),  q = kappa . D kappa,
+            m = D kappa (1 + 2 gamma q / q_ref)
 with q_ref = D11 k_max^2.  kappa is Voigt (k11, k22, 2 k12) and m = dpsi/dkappa exactly.
 """
 from __future__ import annotations
