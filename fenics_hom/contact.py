@@ -101,17 +101,18 @@ class PeriodicBarrier:
         vertex's displacement, plus d(H s)/dh for the images."""
         pr = self.probe
         bs, nfree = pr.forms.block, pr.nfree
-        Pf = pr.pro.P[:, :nfree].tocsr()
-        rows = []
-        for v in range(len(self.X)):
-            n, sh = self.node[v], self.shifts[self.copy_of[v]]
-            block = Pf[bs * n: bs * n + 3].toarray()
-            if pr.free_macro:
-                # u0 += h0 s0 + h1 s1, u1 += h1 s0 + h2 s1
-                block[0, pr.nr:pr.nr + 2] += sh
-                block[1, pr.nr + 1:pr.nr + 3] += sh
-            rows.append(sp.csr_matrix(block))
-        return sp.vstack(rows).tocsr()
+        rows = (bs * self.node[:, None] + np.arange(3)).ravel()
+        W = pr.pro.P[:, :nfree].tocsr()[rows]
+        if pr.free_macro:
+            # u0 += h0 s0 + h1 s1, u1 += h1 s0 + h2 s1
+            sh = self.shifts[self.copy_of]
+            n = len(sh)
+            r = np.concatenate([3 * np.arange(n)] * 2 + [3 * np.arange(n) + 1] * 2)
+            c = np.concatenate([np.full(n, pr.nr), np.full(n, pr.nr + 1),
+                                np.full(n, pr.nr + 1), np.full(n, pr.nr + 2)])
+            v = np.concatenate([sh[:, 0], sh[:, 1], sh[:, 0], sh[:, 1]])
+            W = W + sp.csr_matrix((v, (r, c)), shape=W.shape)
+        return W.tocsr()
 
     # ------------------------------------------------------------------ state
     def flat_positions(self) -> np.ndarray:

@@ -286,7 +286,7 @@ def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cel
     faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
                                     tets[:, [1, 2, 3]]]), axis=1)
     owner = np.tile(mat, 4)
-    uniq, inv, count = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
+    _, inv, count = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
     inv = inv.ravel()
     exposed = (count[inv] == 1) & (owner == top)
     surf = faces[exposed]

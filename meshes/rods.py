@@ -119,37 +119,50 @@ def check_crossings(pieces, lattice, tol):
                         "both (add the point to both rods to make it a joint)")
 
 
+def _end_nodes(pieces, tol):
+    """Node coordinates of the pieces' ends, ends within tol merged (hashed on a tol grid), and
+    the (start, end) node of every piece."""
+    key_of: dict = {}
+    coords: list[np.ndarray] = []
+
+    def node(x):
+        key = tuple(np.round(x / tol).astype(np.int64))
+        for dk in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+            k2 = (key[0] + dk[0], key[1] + dk[1])
+            if k2 in key_of and np.linalg.norm(coords[key_of[k2]] - x) <= tol:
+                return key_of[k2]
+        key_of[key] = len(coords)
+        coords.append(np.asarray(x, float))
+        return key_of[key]
+
+    return coords, [(node(p), node(q)) for _, p, q in pieces]
+
+
+def _split(pieces, ends, coords, size):
+    """Points (n, 3) and segments of the pieces, each split into ceil(L / size) segments."""
+    nodes = list(coords)
+    segs, rod_of = [], []
+    for (rod, p, q), (a, b) in zip(pieces, ends):
+        n = max(1, math.ceil(float(np.linalg.norm(q - p)) / size - 1e-9))
+        chain = [a] + [len(nodes) + j for j in range(n - 1)] + [b]
+        nodes.extend(p + (q - p) * (j + 1) / n for j in range(n - 1))
+        segs += [(chain[j], chain[j + 1]) for j in range(n)]
+        rod_of += [rod] * n
+    pts = np.zeros((len(nodes), 3))
+    pts[:, :2] = np.asarray(nodes)
+    return pts, np.asarray(segs, np.int64), np.asarray(rod_of)
+
+
 def build_network(rods, lattice, size: float, tol: float) -> Network:
     """Nodes and segments of the network, each straight piece split into ceil(L / size)."""
     lattice = np.asarray(lattice, float)
     pieces = _pieces(rods, lattice, tol)
     check_crossings(pieces, lattice, tol)
-    nodes: list[np.ndarray] = []
-
-    def node(x):
-        for k, y in enumerate(nodes):
-            if np.linalg.norm(x - y) <= tol:
-                return k
-        nodes.append(np.asarray(x, float))
-        return len(nodes) - 1
-
-    segs, rod_of, ends = [], [], {}
-    total = 0.0
-    for i, p, q in pieces:
-        L = float(np.linalg.norm(q - p))
-        total += L
-        n = max(1, math.ceil(L / size - 1e-9))
-        a, b = node(p), node(q)
-        ends[a] = ends.get(a, 0) + 1
-        ends[b] = ends.get(b, 0) + 1
-        chain = [a] + [len(nodes) + j for j in range(n - 1)] + [b]
-        nodes.extend(p + (q - p) * (j + 1) / n for j in range(n - 1))
-        segs += [(chain[j], chain[j + 1]) for j in range(n)]
-        rod_of += [i] * n
-    pts = np.zeros((len(nodes), 3))
-    pts[:, :2] = np.asarray(nodes)
-    return Network(pts, np.asarray(segs, np.int64), np.asarray(rod_of),
-                   sum(1 for v in ends.values() if v > 2), total)
+    coords, ends = _end_nodes(pieces, tol)
+    pts, segs, rod_of = _split(pieces, ends, coords, size)
+    degree = np.bincount(np.asarray(ends).ravel(), minlength=len(coords))
+    total = sum(float(np.linalg.norm(q - p)) for _, p, q in pieces)
+    return Network(pts, segs, rod_of, int((degree > 2).sum()), total)
 
 
 def _clip(p, q, lo, hi):
@@ -192,21 +205,7 @@ def tile_network(rods, lattice, box, size: float, tol: float) -> Network:
                 cut = _clip(p + sh, q + sh, lo, hi)
                 if cut is not None and np.linalg.norm(cut[1] - cut[0]) > tol:
                     tiled.append((rod, cut[0], cut[1]))
-    # nodes by rounding to the tolerance grid (coincident ends of neighbouring cells merge)
-    key_of = {}
-    coords: list[np.ndarray] = []
-
-    def node(x):
-        key = tuple(np.round(x / tol).astype(np.int64))
-        for dk in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
-            k2 = (key[0] + dk[0], key[1] + dk[1])
-            if k2 in key_of and np.linalg.norm(coords[key_of[k2]] - x) <= tol:
-                return key_of[k2]
-        key_of[key] = len(coords)
-        coords.append(np.asarray(x, float))
-        return key_of[key]
-
-    ends = [(node(p), node(q)) for _, p, q in tiled]
+    coords, ends = _end_nodes(tiled, tol)
     # the largest connected piece (union-find over the pieces' ends)
     parent = list(range(len(coords)))
 
@@ -222,20 +221,8 @@ def tile_network(rods, lattice, box, size: float, tol: float) -> Network:
     lengths = np.array([np.linalg.norm(q - p) for _, p, q in tiled])
     best = max(set(roots.tolist()), key=lambda r: lengths[roots == r].sum())
     keep = [k for k in range(len(tiled)) if roots[k] == best]
-    nodes = [coords[i] for i in range(len(coords))]
-    segs, rod_of = [], []
-    for k in keep:
-        rod, p, q = tiled[k]
-        a_, b_ = ends[k]
-        n = max(1, math.ceil(lengths[k] / size - 1e-9))
-        chain = [a_] + [len(nodes) + j for j in range(n - 1)] + [b_]
-        nodes.extend(p + (q - p) * (j + 1) / n for j in range(n - 1))
-        segs += [(chain[j], chain[j + 1]) for j in range(n)]
-        rod_of += [rod] * n
-    used = np.unique(np.asarray(segs).ravel())
-    renum = -np.ones(len(nodes), np.int64)
+    pts, segs, rod_of = _split([tiled[k] for k in keep], [ends[k] for k in keep], coords, size)
+    used = np.unique(segs.ravel())
+    renum = -np.ones(len(pts), np.int64)
     renum[used] = np.arange(len(used))
-    pts = np.zeros((len(used), 3))
-    pts[:, :2] = np.asarray(nodes)[used]
-    return Network(pts, renum[np.asarray(segs, np.int64)], np.asarray(rod_of), 0,
-                   float(lengths[keep].sum()))
+    return Network(pts[used], renum[segs], rod_of, 0, float(lengths[keep].sum()))
