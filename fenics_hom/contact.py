@@ -181,6 +181,50 @@ class PeriodicBarrier:
         gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
         return float(gx @ dxdk.ravel())
 
+    def map_theta_derivative(self, w: np.ndarray, k: float, th: float) -> np.ndarray:
+        """dx/dtheta of the cylinder map at fixed flat positions (central difference of the
+        map alone, step 1e-6 rad: O(1e-12) relative, no solve involved)."""
+        h = 1e-6
+        return (cylinder_map(w, k, th + h)[0] - cylinder_map(w, k, th - h)[0]) / (2 * h)
+
+    def moment_conjugate(self) -> np.ndarray:
+        """dB/dkappa (J; Voigt (d/dk11, d/dk22, d/d(2 k12))), the barrier's part of the
+        conjugate moment.  In the uniaxial span it is exact: along the ray m : d d^T = dB/dk
+        and across it m : (d d'^T + d' d) = (1/k) dB/dtheta, both by the chain rule through
+        the map.  The transverse component m : d' d'^T (double curvature, which no periodic
+        map realizes) takes the parallel-surface model that the elastic conjugate uses (the
+        metric (I + w3 kappa)^2): near collision c, a point at in-plane offset s from the
+        collision's centre and height w3 moves by (w3 dkappa s, -1/2 s.dkappa s) in the local
+        frame (our sign: kappa > 0 bends towards -z), so its share is sum_v g_v . R_c dx_v.
+        The model's error is first order in k s (tests/test_contact.py checks it against the
+        exact uniaxial components)."""
+        k, th = self._load()
+        w = self.flat_positions()
+        x, _, _, dxdk = cylinder_map(w, k, th, second=True)
+        col = self._collisions(x)
+        c, s = math.cos(th), math.sin(th)
+        d, e = np.array([c, s]), np.array([-s, c])
+        transverse = 0.0
+        xf = np.asfortranarray(x)
+        for i in range(len(col)):
+            if col[i].weight == 0.0:
+                continue
+            ids = [j for j in col[i].vertex_ids(self.edges, self.faces) if j >= 0]
+            g = np.asarray(self.barrier.gradient(col[i], x[ids].ravel())).reshape(-1, 3)
+            centre = np.r_[w[ids, :2].mean(axis=0), 0.0]
+            R = cylinder_map(centre[None], k, th)[1][0]     # the map's rotation there
+            gl = g @ R                                      # gradient in the local frame
+            off = (w[ids, :2] - centre[:2]) @ e             # offset along d'
+            z = w[ids, 2]
+            transverse += float((z * off * (gl[:, :2] @ e) - 0.5 * off**2 * gl[:, 2]).sum())
+        gx = self.barrier.gradient(col, self.mesh, xf)
+        along = float(gx @ dxdk.ravel())
+        across = float(gx @ self.map_theta_derivative(w, k, th).ravel()) / k if k else 0.0
+        # m . voigt(T) = m11 T11 + m22 T22 + 2 m12 T12 for the three basis tensors
+        basis = [np.outer(d, d), np.outer(d, e) + np.outer(e, d), np.outer(e, e)]
+        A = np.array([[T[0, 0], T[1, 1], 2 * T[0, 1]] for T in basis])
+        return np.linalg.solve(A, np.array([along, across, transverse]))
+
     def max_step(self, x_from: np.ndarray, x_to: np.ndarray) -> float:
         """The largest fraction of the step between two mapped states free of intersections
         (continuous collision detection on the straight path)."""

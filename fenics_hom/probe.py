@@ -298,6 +298,8 @@ class Probe:
         for e in self.extras:      # the barrier's energy and its derivative along the ray
             q["energy"] += e.energy() / self.cell.area
             q["dW_dk"] += e.dB_dk() / self.cell.area
+            for key, val in zip(("c11", "c22", "c12"), e.moment_conjugate()):
+                q[key] += val / self.cell.area
         return q
 
     def macro_F(self) -> np.ndarray:

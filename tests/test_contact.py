@@ -108,3 +108,98 @@ def test_contact_needs_scales():
          "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}, "contact": {}}
     with pytest.raises(ConfigError, match="contact"):
         parse(d, "plate.toml")
+
+
+def _voigt(k, theta):
+    c, s = np.cos(theta), np.sin(theta)
+    return k * np.array([c * c, s * s, 2 * c * s])
+
+
+@pytest.mark.parametrize("k", [-110.0, -120.0, -140.0])
+def test_energy_and_conjugate_moment_consistent_through_onset(closing_ray, k):
+    """The paper's Fig. 3 claim as finite differences: before onset (-110 1/m), just past it
+    (-120: the gap first closes between -110 and -120) and in contact (-140), dpsi/dk along
+    the ray and dpsi/dtheta across it equal the conjugate moment's projections m . dkappa/dk
+    and m . dkappa/dtheta (the barrier's share included), to the central differences' O(h^2)."""
+    p, rays, states = closing_ray
+    r = rays[k]
+    m = np.array(r.moment_conjugate)
+    # ht: at onset two faces meet parallel, and states a few 1e-4 rad apart can settle on
+    # neighbouring equilibria (active sets of 80 vs 82 pairs, energies 3e-5 apart, measured at
+    # +-2e-4 rad); 1e-3 rad steps over that and its O(h^2) error is still ~1e-7 of m k
+    hk, ht = 0.05, 1e-3
+    psi = {}
+    for key, (kk, tt) in {"k+": (k + hk, 0.0), "k-": (k - hk, 0.0),
+                          "t+": (k, ht), "t-": (k, -ht)}.items():
+        psi[key] = p.bend(kk, tt, states[k]).energy_density
+    fd_k = (psi["k+"] - psi["k-"]) / (2 * hk)
+    fd_t = (psi["t+"] - psi["t-"]) / (2 * ht)
+    dk = _voigt(1.0, 0.0)
+    dt = (_voigt(k, ht) - _voigt(k, -ht)) / (2 * ht)
+    assert m @ dk == pytest.approx(r.dpsi_dk, rel=1e-9)
+    assert fd_k == pytest.approx(m @ dk, rel=1e-4)
+    # across the ray the derivative is small (the cell's twist coupling): judge it on the scale
+    # of the moment itself
+    assert abs(fd_t - m @ dt) < 1e-4 * np.linalg.norm(m) * abs(k)
+
+
+def test_barrier_conjugate_moment_local_model_matches_the_map():
+    """The transverse component of the barrier's conjugate moment uses a parallel-surface
+    model near each collision; applied to the two uniaxial directions, where the exact answer
+    comes from the map (dB/dk, dB/dtheta), the same model agrees to its first-order error
+    k s, s the largest distance of a collision's vertex from its centre."""
+    import math
+
+    from fenics_hom.contact import cylinder_map
+
+    p = probe()
+    x = None
+    for k in (-120.0, -130.0, -140.0):
+        p.bend(k, 0.3, x)
+        x = p.state()
+    b = p.extras[0]
+    k, th = b._load()
+    w = b.flat_positions()
+    xs = cylinder_map(w, k, th)[0]
+    col = b._collisions(xs)
+    assert len(col) > 0
+    d = np.array([math.cos(th), math.sin(th)])
+    e = np.array([-d[1], d[0]])
+    along = across = extent = 0.0
+    for i in range(len(col)):
+        ids = [j for j in col[i].vertex_ids(b.edges, b.faces) if j >= 0]
+        g = np.asarray(b.barrier.gradient(col[i], xs[ids].ravel())).reshape(-1, 3)
+        centre = np.r_[w[ids, :2].mean(axis=0), 0.0]
+        gl = g @ cylinder_map(centre[None], k, th)[1][0]
+        sd, se = (w[ids, :2] - centre[:2]) @ d, (w[ids, :2] - centre[:2]) @ e
+        extent = max(extent, float(np.hypot(sd, se).max()))
+        z = w[ids, 2]
+        along += float((z * sd * (gl[:, :2] @ d) - 0.5 * sd**2 * gl[:, 2]).sum())
+        across += float((z * (se * (gl[:, :2] @ d) + sd * (gl[:, :2] @ e))
+                         - sd * se * gl[:, 2]).sum())
+    gx = b.barrier.gradient(col, b.mesh, np.asfortranarray(xs))
+    tol = abs(k) * extent
+    assert 0 < tol < 0.2
+    assert along == pytest.approx(b.dB_dk(), rel=tol)
+    exact_across = float(gx @ b.map_theta_derivative(w, k, th).ravel()) / k
+    assert across == pytest.approx(exact_across, rel=tol)
+
+
+def test_onset_exactly_at_a_sample(closing_ray):
+    """A sample where the closest pair sits at dhat (the barrier's support starts there; the
+    barrier is C2 at dhat, so nothing jumps): located by the secant method on min_distance, it
+    converges with a finite energy and a gap."""
+    p, rays, states = closing_ray
+    dhat = p.extras[0].dhat
+    (k0, d0), (k1, d1) = (-110.0, rays[-110.0].min_distance), (-120.0, rays[-120.0].min_distance)
+    assert d0 > dhat > d1
+    x = states[-110.0]
+    for _ in range(4):
+        k2 = k1 + (dhat - d1) * (k1 - k0) / (d1 - d0)
+        r = p.bend(k2, 0.0, x)
+        (k0, d0), (k1, d1) = (k1, d1), (k2, r.min_distance)
+        if abs(d1 - dhat) < 1e-3 * dhat:
+            break
+    assert abs(r.min_distance - dhat) < 1e-2 * dhat
+    assert np.isfinite(r.energy_density) and r.relative_residual < 1e-6
+    assert rays[-110.0].energy_density < r.energy_density < rays[-120.0].energy_density
