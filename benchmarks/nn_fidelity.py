@@ -115,7 +115,14 @@ def plan(quick: bool):
     struct = {"kind": "file", "name": "structured_bending.h5"}
     jobs = []
 
+    # the rows measured before the Levenberg-Marquardt polish became the default keep their
+    # L-BFGS polish (the table's "polish" column says which)
+    lbfgs = {"polish": "lbfgs", "polish_iterations": 3000}
+
     def add(section, label, data, preset="default", **settings):
+        if preset == "default":
+            settings = {**lbfgs, **settings} if settings.pop("measured_with_lbfgs", True) \
+                else {"polish": "lm", "polish_iterations": 120, **settings}
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
                      "settings": settings})
 
@@ -138,8 +145,10 @@ def plan(quick: bool):
         output="softplus", rest=False, quadratic=False)
     add("architecture", "structured, convexity weight 1e-2", struct, weight_convex=1e-2)
     for it in (0, 1000, 3000):
-        add("optimizer", f"Adam 300 + L-BFGS {it}" + (" (default)" if it == 3000 else ""),
-            struct, polish_iterations=it)
+        add("optimizer", f"Adam 300 + L-BFGS {it}", struct, polish_iterations=it)
+    for it in (40, 120, 300):
+        add("optimizer", f"Adam 300 + LM {it}" + (" (default)" if it == 120 else ""), struct,
+            measured_with_lbfgs=False, polish_iterations=it)
     add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
     if quick:
         for j in jobs:
@@ -166,13 +175,19 @@ def write(results, machine, quick):
     sections = list(dict.fromkeys(r["section"] for r in results))
     for sec in sections:
         rows = [r for r in results if r["section"] == sec]
-        md += [f"## {sec}", "", "| run | train (s) | val energy | val moment | biaxial energy | "
-               "D12/D11 error | non-PSD (range / +20 %) |", "|---|---|---|---|---|---|---|"]
+        md += [f"## {sec}", "", "| run | polish | train (s) | val energy | val moment | "
+               "biaxial energy | D12/D11 error | non-PSD (range / +20 %) |",
+               "|---|---|---|---|---|---|---|---|"]
         for r in rows:
             x = r["result"]
             bi = f"{100 * x['biaxial_energy_max']:.3g} %" if "biaxial_energy_max" in x else ""
             dc = f"{x['d12_over_d11_error']:+.1e}" if "d12_over_d11_error" in x else ""
-            md.append(f"| {r['label']} | {x['train_s']:.0f} | {100 * x['val_energy_max']:.3g} % "
+            st = r["settings"]
+            pol = ("none" if r["preset"] == "paper" or not st.get("polish_iterations", 1)
+                   else f"{'L-BFGS' if st.get('polish') == 'lbfgs' else 'LM'} "
+                        f"{st.get('polish_iterations')}")
+            md.append(f"| {r['label']} | {pol} | {x['train_s']:.0f} | "
+                      f"{100 * x['val_energy_max']:.3g} % "
                       f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
                       f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
         md.append("")

@@ -25,21 +25,25 @@ def add_args(p, cell: str, out: str):
 
 
 def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=False,
-        scenes=(), stretch_args=()) -> int:
+        scenes=(), stretch_args=(), sweep_args=(), train_args=()) -> int:
     """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
     membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
     this run's networks (paths, or (path, label) pairs: the [models] label whose model is
     replaced, "moment" by default; membrane_model replaced too with membrane=True);
-    stretch_args: extra flags of the stretch sweep (e.g. a smaller --strain-step)."""
+    stretch_args, sweep_args, train_args: extra flags of the stretch sweep (e.g. a smaller
+    --strain-step), of the bending sweep (--angles, --steps) and of the bending training."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
     data = out / "bending.h5"
     sweep = ["sweep", args.cell, "--out", data, "--max-curvature", args.max_curvature]
-    train = ["train", data, "--out", out / "model"]
+    train = ["train", data, "--out", out / "model", *train_args]
+    quick_train = ["--epochs", "50", "--polish-iterations", "20"]
     if args.quick:
         sweep += ["--angles", "4"]
-        train += ["--epochs", "50", "--polish-iterations", "300"]
+        train += quick_train
+    else:
+        sweep += list(sweep_args)
     mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
     sh(*mpi, *exe, *sweep)
     for frac, theta in xdmf_loads:
@@ -55,7 +59,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         sh(*mpi, *exe, "sweep", args.cell, "--mode", "stretch", "--out", stretch,
            *stretch_args, *(["--angles", "4"] if args.quick else []))
         sh(*exe, "train", stretch, "--out", out / "membrane",
-           *(["--epochs", "50", "--polish-iterations", "300"] if args.quick else []))
+           *(quick_train if args.quick else []))
         done.append(f"membrane model {out / 'membrane'}")
     for scene in scenes:
         scene, label = scene if isinstance(scene, tuple) else (scene, "moment")
@@ -68,15 +72,18 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
 
 
 def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
-         scenes=(), stretch_args=()) -> int:
+         scenes=(), stretch_args=(), sweep_args=(), train_args=(),
+         max_curvature: float = 150.0, xdmf_loads=None) -> int:
     """The whole command line of a material's script (scripts/<material>.py)."""
     import argparse
 
     p = argparse.ArgumentParser(description=description.splitlines()[0])
     add_args(p, cell, out)
+    p.set_defaults(max_curvature=max_curvature)
     p.add_argument("--scene", action="append", default=None,
                    help="compression scene(s) to run with the trained networks (default: "
                         f"{', '.join(str(x) for x in scenes) or 'none'})")
     args = p.parse_args(argv)
+    extra = {} if xdmf_loads is None else {"xdmf_loads": xdmf_loads}
     return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes,
-               stretch_args=stretch_args)
+               stretch_args=stretch_args, sweep_args=sweep_args, train_args=train_args, **extra)

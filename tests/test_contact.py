@@ -203,3 +203,19 @@ def test_onset_exactly_at_a_sample(closing_ray):
     assert abs(r.min_distance - dhat) < 1e-2 * dhat
     assert np.isfinite(r.energy_density) and r.relative_residual < 1e-6
     assert rays[-110.0].energy_density < r.energy_density < rays[-120.0].energy_density
+
+
+def test_scales_closer_than_dhat_at_rest_are_refused():
+    """IPC's barrier is active below dhat: a dhat larger than the rest gap would pre-stress the
+    flat cell (psi(0) != 0, which no energy density with a stress-free rest state can fit).
+    The cell file is refused with the field and its valid range named (exit 2 in every
+    command)."""
+    import copy
+
+    from fenics_hom.config import ConfigError, parse
+
+    d = copy.deepcopy(CELL)
+    d["contact"] = {"dhat": 0.9e-3}            # the gaps are 0.6 mm
+    with pytest.raises(ConfigError, match=r"dhat.*0.0006") as exc:
+        parse(d, "scaled-test.toml")
+    assert "scaled-test.toml" in str(exc.value)

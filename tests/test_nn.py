@@ -23,8 +23,10 @@ from fenics_hom.nn.taylor import moments, principal_third_derivatives
 from fenics_hom.nn.train import TrainSettings, _directions, preset, train
 
 torch.set_num_threads(1)
-FAST = dict(epochs=100, polish_iterations=500, log_every=10**9)
-TINY = dict(epochs=30, polish_iterations=20, log_every=10**9)
+# short trainings for the tests of what the data identify (the L-BFGS polish: cheap, and what
+# they test does not depend on the optimizer); the default (LM) is tested as it ships below
+FAST = dict(epochs=100, polish="lbfgs", polish_iterations=500, log_every=10**9)
+TINY = dict(epochs=30, polish="lbfgs", polish_iterations=20, log_every=10**9)
 # isotropic plates: a 0.2 mm soft film and a 3 mm board, D 3.4e8 apart (same nu, so their
 # uniaxial data differ by a factor only)
 FILM = (1.0e5, 0.35, 0.2e-3)
@@ -192,7 +194,7 @@ def test_default_is_scale_invariant(tmp_path):
     network is the other's times the ratio of their stiffnesses."""
     film, Df = _plate_data(tmp_path, FILM, "film")
     board, Db = _plate_data(tmp_path, BOARD, "board")
-    s = preset("default", **TINY)
+    s = preset("default", epochs=30, polish_iterations=5, log_every=10**9)   # LM, as shipped
     mf, _, _ = train(film, s, log=lambda m: None)
     mb, _, _ = train(board, s, log=lambda m: None)
     kap = _biaxial_points()
@@ -259,7 +261,7 @@ def test_train_energy_report_commands(tmp_path):
     assert subprocess.run(exe + ["synthetic", "--out", str(data), "--angles", "6", "--steps",
                                  "4"]).returncode == 0
     r = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "m"), "--epochs", "30",
-                              "--epochs-fine", "5", "--polish-iterations", "50"],
+                              "--epochs-fine", "5", "--polish-iterations", "5"],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     meta = json.loads((tmp_path / "m" / "model.json").read_text())
@@ -315,3 +317,17 @@ def test_membrane_energy_from_stretch_sweep(tmp_path):
     assert np.allclose(data.moment, n[data.ray], rtol=1e-10, atol=1e-9)   # S from p and F
     model, _, summary = train(data, TrainSettings(weight_third=0.0, **FAST), log=lambda m: None)
     assert summary["validation"]["moment_max"] < 0.1
+
+
+def test_training_range_is_judged_by_principal_curvature():
+    """The range check compares principal curvatures with the trained |k| (the rays are
+    uniaxial): a pure twist k12 has principal curvatures +-k12, while its Voigt component
+    2 k12 is twice that (the old check warned at half the range)."""
+    from fenics_hom.nn.data import principal_curvatures_max
+
+    rng = np.random.default_rng(3)
+    kap = rng.normal(size=(200, 3)) * 100.0
+    ref = [np.abs(np.linalg.eigvalsh([[a, c / 2], [c / 2, b]])).max() for a, b, c in kap]
+    assert np.allclose(principal_curvatures_max(kap), ref, rtol=1e-12)
+    assert principal_curvatures_max([0.0, 0.0, 2 * 90.0]) == pytest.approx(90.0)
+    assert principal_curvatures_max([-120.0, 30.0, 0.0]) == pytest.approx(120.0)

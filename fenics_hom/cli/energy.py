@@ -18,8 +18,9 @@ def add_args(p):
 
 
 def principal_magnitude(kappa) -> float:
-    k11, k22, two_k12 = kappa
-    return float(np.abs(np.linalg.eigvalsh([[k11, two_k12 / 2], [two_k12 / 2, k22]])).max())
+    from ..nn.data import principal_curvatures_max
+
+    return float(principal_curvatures_max(kappa))
 
 
 def run(args) -> int:

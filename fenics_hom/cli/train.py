@@ -9,8 +9,9 @@ _OVERRIDES = {
     "lr": (float, "Adam learning rate"),
     "lr-fine": (float, "Adam learning rate of the fine stage"),
     "batch-size": (int, "Adam mini-batch size"),
-    "polish-iterations": (int, "full-batch L-BFGS iterations after Adam (0: none)"),
-    "polish-points": (int, "fixed regularization points of the L-BFGS polish"),
+    "polish-iterations": (int, "full-batch polish after Adam: Jacobians (lm) or loss "
+                          "evaluations (lbfgs); 0: none"),
+    "polish-points": (int, "fixed regularization points of the polish"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
     "weight-moment": (float, "weight of the moment loss"),
@@ -30,7 +31,8 @@ def add_args(p):
                    "energy on (E11, E22, 2 E12) with the membrane stress as gradient target")
     p.add_argument("--out", required=True, help="model directory to write")
     p.add_argument("--preset", choices=sorted(PRESETS), default="default",
-                   help="'default': dimensionless from the data, Adam + L-BFGS polish; "
+                   help="'default': dimensionless from the data, Adam + Levenberg-Marquardt "
+                   "polish; "
                    "'paper': the authors' protocol (Adam 1000 + 500 epochs, batch 16, raw units)")
     p.add_argument("--variant", choices=VARIANTS, default="moment")
     p.add_argument("--moment-key", choices=("auto", "moment", "moment_conjugate"),
@@ -39,6 +41,8 @@ def add_args(p):
     for flag, (typ, text) in _OVERRIDES.items():
         p.add_argument(f"--{flag}", type=typ, help=text)
     p.add_argument("--third-units", choices=("reference", "dimensionless"))
+    p.add_argument("--polish", choices=("lm", "lbfgs"),
+                   help="polish method: Levenberg-Marquardt (default) or L-BFGS")
     p.add_argument("--threads", type=int, default=1,
                    help="torch threads (small nets: 1 is fastest)")
 
@@ -75,7 +79,8 @@ def run(args) -> int:
     torch.set_num_threads(args.threads)
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
-    s = preset(args.preset, variant=args.variant, third_units=args.third_units, **overrides)
+    s = preset(args.preset, variant=args.variant, third_units=args.third_units,
+               polish=args.polish, **overrides)
     _check(s, args.data)
     try:
         data, kind = load_any(args.data, args.moment_key)

@@ -78,11 +78,12 @@ class QuadratureNetwork:
         self.max_seen = 0.0
 
     def update(self, hessian: bool = False):
+        from ..nn.data import principal_curvatures_max
         from ..nn.model import evaluate
 
         ncell = self.mesh.topology.index_map(2).size_local
         q = self.expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
-        self.max_seen = float(np.abs(q).max()) if len(q) else 0.0
+        self.max_seen = float(principal_curvatures_max(q).max()) if len(q) else 0.0
         phi, m, Hs = evaluate(self.network, q, hessian=hessian)
         phi = phi.ravel() - self.offset[0] - q @ self.offset[1]
         m = m - self.offset[1]

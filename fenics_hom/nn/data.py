@@ -28,6 +28,16 @@ class BendingData:
         return float(np.abs(self.k).max())
 
 
+def principal_curvatures_max(kappa) -> np.ndarray:
+    """max |principal curvature| of Voigt curvatures (..., 3) = (k11, k22, 2 k12): the
+    quantity a network's training range bounds (its rays are uniaxial, so there the principal
+    curvature is the ray's |k|; the Voigt components overstate a twist by 2)."""
+    k = np.asarray(kappa, float)
+    mean = 0.5 * (k[..., 0] + k[..., 1])
+    radius = np.hypot(0.5 * (k[..., 0] - k[..., 1]), 0.5 * k[..., 2])
+    return np.abs(mean) + radius
+
+
 def file_hash(path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:

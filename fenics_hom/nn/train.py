@@ -16,9 +16,10 @@ Two presets (`PRESETS`):
 - "default": dimensionless from the data itself.  z = kappa / max|k|, Phi = max(psi) h(z) with
   h's energy and moments zero at rest (model.py), the third-order and convexity terms on h(z),
   so a dataset multiplied by any stiffness or curvature unit trains to the same h.  Adam
-  (fresh third-order points every step), then a full-batch L-BFGS polish in float64 on fixed
-  points (Nocedal & Wright, Numerical Optimization, Ch. 7): Adam's noise floor, not capacity,
-  is what limits the fit (benchmarks/nn_fidelity.py).
+  (fresh third-order points every step), then a full-batch Levenberg-Marquardt polish in
+  float64 on fixed points (lm.py): the loss is a near zero-residual least-squares problem that
+  Adam and L-BFGS (Nocedal & Wright, Numerical Optimization, Ch. 7; still `polish = "lbfgs"`)
+  stall above, not a capacity limit (benchmarks/nn_fidelity.py).
 - "paper": the authors' protocol: raw curvatures in 1/m, targets times 100, softplus output,
   third derivatives of 100 Phi in 1/m with weight 100, Adam 1e-3 x 1000 + 1e-4 x 500 epochs,
   batch 16, no polish.
@@ -51,7 +52,10 @@ class TrainSettings:
     lr: float = 1e-3
     lr_fine: float = 1e-4
     batch_size: int = 32
-    polish_iterations: int = 3000   # full-batch L-BFGS after Adam (0: none)
+    # full-batch polish after Adam: "lm" (Levenberg-Marquardt, lm.py) or "lbfgs"; iterations
+    # are Jacobians for "lm", loss evaluations for "lbfgs" (0: no polish)
+    polish: str = "lm"
+    polish_iterations: int = 120
     polish_points: int = 128        # fixed third-order / convexity points during the polish
     validation: float = 0.05
     weight_moment: float = 1.0
@@ -88,6 +92,8 @@ class TrainSettings:
             raise ValueError(f"third_terms {self.third_terms!r}: 'all' or 'transverse'")
         if self.output not in ("softplus", "linear"):
             raise ValueError(f"output {self.output!r}: 'softplus' or 'linear'")
+        if self.polish not in ("lm", "lbfgs"):
+            raise ValueError(f"polish {self.polish!r}: 'lm' or 'lbfgs'")
 
 
 PRESETS = {
@@ -144,34 +150,49 @@ def _hessians(d2):
     return H
 
 
-def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, convex=False,
-           third_terms="all"):
-    """(energy, moment or gradient, third-order, convexity) loss terms by Taylor-mode passes:
-    order 1 along the coordinate axes at the samples; at the regularization points order 3
-    along a, b, a + b, a - b and, for the convexity term, order 2 along six directions (the
-    full Hessian by polarization)."""
+def residual_terms(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0,
+                   convex=False, third_terms="all"):
+    """The loss's residuals, unweighted: energy (n,), moment or gradient (n, 3) / (n, 1) /
+    (n, 0), third-order (P, 2 or 4) and convexity (P,), by Taylor-mode passes: order 1 along
+    the coordinate axes at the samples; at the regularization points order 3 along a, b,
+    a + b, a - b and, for the convexity term, order 2 along six directions (the full Hessian by
+    polarization)."""
     phi, grad = moments(model, kap)
-    zero = torch.zeros((), dtype=torch.float64)
-    e = (((phi - psi) / psi) ** 2).mean()
+    re = (phi - psi) / psi
     if variant in ("moment", "no-third-order"):
-        mm = (((grad - m) ** 2).sum(1) / (m**2).sum(1)).mean()
+        rm = (grad - m) / m.norm(dim=1, keepdim=True)
     elif variant == "nhylc":
-        mm = ((((grad * u).sum(1) - slope) / slope.abs().clamp_min(1e-300)) ** 2).mean()
+        rm = (((grad * u).sum(1) - slope) / slope.abs().clamp_min(1e-300))[:, None]
     else:
-        mm = zero
+        rm = grad[:, :0]
     if third is None:
-        return e, mm, zero, zero
+        empty = phi[:0]
+        return re, rm, empty[:, None], empty
     x, a, b = third
     zt = x[:, :1] * a + x[:, 1:] * b
     d3 = [third_scale * d for d in principal_third_derivatives(model, x, a, b)]
-    l3 = sum(d**2 for d in (d3 if third_terms == "all" else d3[2:])).mean()
-    lc = zero
+    r3 = torch.stack(d3 if third_terms == "all" else d3[2:], dim=1)
+    rc = zt[:, 0] * 0.0
     if convex:
         dirs = _hessian_directions().repeat_interleave(len(zt), dim=0)
         f2 = energy_directional(model, zt.repeat(6, 1), dirs, order=2)
         lam = torch.linalg.eigvalsh(_hessians(f2[2].reshape(6, -1)))[:, 0]
-        lc = (torch.clamp(lam, max=0.0) ** 2).mean()
-    return e, mm, l3, lc
+        rc = torch.clamp(lam, max=0.0)
+    return re, rm, r3, rc
+
+
+def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, convex=False,
+           third_terms="all"):
+    """(energy, moment or gradient, third-order, convexity) loss terms: mean squares of the
+    residual_terms."""
+    re, rm, r3, rc = residual_terms(model, variant, kap, m, psi, u, slope, third, third_scale,
+                                    convex, third_terms)
+    zero = torch.zeros((), dtype=torch.float64)
+
+    def mean_sq(r):
+        return (r**2).reshape(len(r), -1).sum(1).mean() if r.numel() else zero
+
+    return mean_sq(re), mean_sq(rm), mean_sq(r3), mean_sq(rc)
 
 
 def errors(model, data: BendingData, idx) -> dict:
@@ -318,10 +339,12 @@ def train(data: BendingData, settings: TrainSettings, log=None):
         if epoch % s.log_every == 0 or epoch == total - 1:
             record("adam", epoch, sums / math.ceil(len(perm) / s.batch_size))
     if s.polish_iterations > 0:
-        its, parts = polish(model, objective, tr, s, gen,
-                            lambda it, parts: record("lbfgs", it, parts)
-                            if it % s.log_every == 0 else None)
-        record("lbfgs", its, parts)
+        run = polish_lm if s.polish == "lm" else polish
+        every = max(1, s.log_every // 10) if s.polish == "lm" else s.log_every
+        its, parts = run(model, objective, tr, s, gen,
+                         lambda it, parts: record(s.polish, it, parts)
+                         if it % every == 0 else None)
+        record(s.polish, its, parts)
     summary = {"train": errors(model, data, tr), "validation": errors(model, data, va),
                "all_samples": errors(model, data, np.arange(len(data))),
                "train_time_s": time.perf_counter() - t0,
@@ -353,6 +376,104 @@ def polish(model, objective, tr, s: TrainSettings, gen, callback=None):
 
     opt.step(closure)
     return state["it"], state["parts"]
+
+
+class _Residuals(torch.nn.Module):
+    """The objective's residual vector as a module of the model's parameters (for
+    torch.func.functional_call): "data" residuals of a batch of samples and "reg" residuals of
+    a batch of regularization points, each scaled so that their squares sum to the loss."""
+
+    def __init__(self, model, objective, n_samples: int, n_points: int):
+        super().__init__()
+        self.model = model
+        self.__dict__["objective"] = objective      # not a submodule
+        self.ws = (1.0 / n_samples, objective.wm / n_samples)
+        self.wr = (objective.w3 / max(n_points, 1), objective.wc / max(n_points, 1))
+
+    def forward(self, part, *t):
+        o = self.objective
+        if part == "data":
+            kap, m, psi, u, slope = t
+            re, rm, _, _ = residual_terms(self.model, o.s.variant, kap, m, psi, u, slope)
+            # rows sample by sample (the Jacobian is built per sample)
+            return torch.cat([re[:, None] * self.ws[0] ** 0.5, rm * self.ws[1] ** 0.5],
+                             dim=1).reshape(-1)
+        x, a, b = t
+        z = torch.zeros(0, 3, dtype=torch.float64)
+        _, _, r3, rc = residual_terms(self.model, o.s.variant, z, z, z[:, 0], z, z[:, 0],
+                                      (x, a, b), o.third_scale, o.wc > 0, o.third_terms)
+        parts = [r3 * self.wr[0] ** 0.5]
+        if o.wc > 0:
+            parts.append(rc[:, None] * self.wr[1] ** 0.5)
+        return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
+
+
+def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None):
+    """Levenberg-Marquardt (lm.py) on the training samples and a fixed set of regularization
+    points: per-sample Jacobian rows by torch.func (vmap of reverse mode over samples)."""
+    from torch.func import functional_call, jacrev, vmap
+
+    from .lm import levenberg_marquardt
+
+    idx = torch.as_tensor(tr)
+    data = [t[idx] for t in (objective.kap, objective.m, objective.psi, objective.u,
+                             objective.slope)]
+    third = objective.points(s.polish_points, gen)
+    res = _Residuals(model, objective, len(idx), 0 if third is None else len(third[0]))
+    names = [n for n, _ in res.named_parameters()]
+    shapes = [p.shape for _, p in res.named_parameters()]
+
+    def unflat(flat):
+        out, i = {}, 0
+        for n, sh in zip(names, shapes):
+            out[n] = flat[i:i + sh.numel()].reshape(sh)
+            i += sh.numel()
+        return out
+
+    def part(flat, name, *t):
+        return functional_call(res, unflat(flat), (name, *t))
+
+    def one(name):
+        return lambda flat, *t: part(flat, name, *(x[None] for x in t))
+
+    def residual(flat):
+        out = [part(flat, "data", *data)]
+        if third is not None:
+            out.append(part(flat, "reg", *third))
+        return torch.cat(out)
+
+    def jacobian(flat):
+        n = len(data)
+        out = [vmap(jacrev(one("data")), in_dims=(None,) + (0,) * n)(flat, *data)
+               .reshape(-1, flat.numel())]
+        if third is not None:
+            out.append(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(flat, *third)
+                       .reshape(-1, flat.numel()))
+        return torch.cat(out)
+
+    def parts_now():
+        with torch.no_grad():
+            _, parts = objective(idx, third)
+        return [p.item() for p in parts]
+
+    flat0 = torch.cat([p.detach().reshape(-1) for p in res.parameters()])
+
+    def set_params(flat):
+        with torch.no_grad():
+            for p, v in zip(res.parameters(), unflat(flat).values()):
+                p.copy_(v)
+
+    def step_done(it, flat, loss):
+        if not math.isfinite(loss):
+            raise FloatingPointError("training loss is not finite in the LM polish")
+        if callback is not None:
+            set_params(flat)
+            callback(it, parts_now())
+
+    flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
+                                       step_done)
+    set_params(flat)
+    return its, parts_now()
 
 
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
