@@ -98,12 +98,18 @@ class LUSolver:
         self.ksp.solve(self._b, self._x)
         return self._x.array.copy()
 
-    def negative_pivots(self) -> int:
-        """Negative pivots of the last LDL^T factorization (MUMPS INFOG(12)); 0 if unknown."""
+    def negative_pivots(self) -> int | None:
+        """Negative pivots of the last LDL^T factorization (MUMPS INFOG(12)); None when the
+        solver has no factorization to ask (an iterative solver such as GAMG)."""
+        from petsc4py import PETSc
+
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("cholesky", "lu"):
+            return None
         try:
-            return int(self.ksp.getPC().getFactorMatrix().getMumpsInfog(12))
-        except Exception:   # not a MUMPS factorization: nothing to report
-            return 0
+            return int(pc.getFactorMatrix().getMumpsInfog(12))
+        except PETSc.Error:   # a factorization that is not MUMPS's: no inertia reported
+            return None
 
     @property
     def has_factor(self) -> bool:
@@ -269,10 +275,32 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
 
 
-def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
-    """The step of the Hessian shifted to positive definite (MUMPS's negative-pivot count,
-    INFOG(12), of the LDL^T factorization)."""
+def _curvature(A, dx: np.ndarray) -> float:
+    """dx . A dx (a global dot product for distributed operators)."""
+    v = A.createVecRight()
+    v.array[:] = dx
+    w = A.createVecLeft()
+    A.mult(v, w)
+    out = float(v.dot(w))
+    v.destroy()
+    w.destroy()
+    return out
+
+
+def _indefinite(linear, A, dx: np.ndarray):
+    """Evidence that the (shifted) Hessian is indefinite: MUMPS's negative-pivot count of the
+    LDL^T factorization when there is one; otherwise (an iterative solver) negative curvature
+    along the step, dx . A dx <= 0 -- a necessary sign only, as an indefinite Hessian can
+    still curve upwards along one direction."""
     neg = linear.negative_pivots()
+    if neg is not None:
+        return neg
+    return "negative curvature along the step" if _curvature(A, dx) <= 0 else 0
+
+
+def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
+    """The step of the Hessian shifted to positive definite (see _indefinite)."""
+    neg = _indefinite(linear, A, dx)
     if not neg:
         return dx, False
     diag = A.getDiagonal()
@@ -285,9 +313,10 @@ def _stabilized(linear, A, b, dx, log, max_shifts: int = 30):
         A.shift(sigma - total)
         total = sigma
         dx = linear.solve(A, b)
-        left = linear.negative_pivots()
+        left = _indefinite(linear, A, dx)
         if not left:
-            log(f"indefinite Hessian ({neg} negative pivots): shifted by {total:.3g}")
+            log(f"indefinite Hessian ({neg}{' negative pivots' if isinstance(neg, int) else ''})"
+                f": shifted by {total:.3g}")
             linear.last_shift = total
             return dx, True
         sigma *= 10.0

@@ -1,0 +1,54 @@
+"""The Newton driver (fenics_hom/solve.py) on small closed-form problems."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+class DoubleWell:
+    """E(x) = sum(x^4/4 - x^2/2): minima at x_i = +-1, a maximum at 0 (Hessian -I there).
+    Plain Newton from x = 0.1 converges to the maximum (the nearest root of x^3 - x)."""
+
+    def __init__(self, n=4):
+        from petsc4py import PETSc
+
+        self.A = PETSc.Mat().createAIJ((n, n), nnz=1, comm=PETSc.COMM_SELF)
+        self.A.setUp()
+        self.x = np.zeros(n)
+
+    def update(self, x):
+        self.x = np.array(x, float)
+
+    def energy(self):
+        return float(np.sum(self.x**4 / 4 - self.x**2 / 2))
+
+    def gradient(self):
+        return self.x**3 - self.x
+
+    def hessian(self):
+        n = len(self.x)
+        self.A.zeroEntries()
+        for i in range(n):
+            self.A.setValue(i, i, 3 * self.x[i] ** 2 - 1)
+        self.A.assemble()
+        return self.A
+
+
+@pytest.mark.parametrize("options", [{}, {"ksp_type": "gmres", "ksp_rtol": 1e-12,
+                                          "pc_type": "jacobi"}],
+                         ids=["mumps", "iterative"])
+def test_minimizing_newton_leaves_a_maximum_with_any_linear_solver(options):
+    """minimize=True must find a minimum also when the linear solver reports no inertia (an
+    iterative solver, as the native sheet's GAMG): indefiniteness is then detected by the
+    step's curvature.  Before, only MUMPS's negative-pivot count was asked, so an iterative
+    solver never shifted and Newton converged to the maximum."""
+    from fenics_hom.solve import LUSolver, newton
+
+    p = DoubleWell()
+    lin = LUSolver(prefix=f"test_dw_{len(options)}_", options=options)
+    res = newton(p, np.full(4, 0.1), 1.0, rtol=1e-10, max_iterations=60, linear=lin,
+                 minimize=True)
+    assert np.allclose(np.abs(res.x), 1.0, atol=1e-8)
+    plain = newton(DoubleWell(), np.full(4, 0.1), 1.0, rtol=1e-10, max_iterations=60,
+                   linear=LUSolver(prefix=f"test_dw_plain_{len(options)}_", options=options))
+    assert np.allclose(plain.x, 0.0, atol=1e-8)      # the maximum: why minimize exists
