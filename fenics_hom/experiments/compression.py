@@ -128,7 +128,6 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
     rows, timing = [], {}
     cases = [(w, replace(scene, size=(scene.size[0], float(w)))) for w in widths] \
         if widths else [(scene.size[1], scene)]
-    from ..nn.data import file_hash
 
     for width, sc in cases:
         for label, model in models.items():
@@ -138,10 +137,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
             # a finished case is kept in DIR/cases/KEY.json and reused while the scene file
             # and the models are the same, on any number of ranks (long runs resume where they
             # stopped; the timing record keeps the ranks it was measured on)
-            stamp = {"scene_sha256": file_hash(scene_path), "model": model,
-                     "model_sha256": _model_hash(model), "width": width,
-                     "membrane_sha256": None if model.startswith("native")
-                     else _model_hash(sc.material.membrane_model)}
+            stamp = case_stamp(scene_path, model, sc.material.membrane_model, width)
             cached = out / "cases" / f"{key}.json"
             if cached.exists():
                 old = json.loads(cached.read_text())
@@ -185,6 +181,44 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
     if root:
         write(rows, timing, models, out, widths)
     return rows, timing
+
+
+# the modules whose code decides a compression case's numbers (meshes, forms, the sheets,
+# the solver, the networks' evaluation, the curvature fit)
+CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom.solve",
+        "fenics_hom.meshing", "fenics_hom.config", "fenics_hom.contact", "fenics_hom.nn.model",
+        "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.experiments.compression")
+
+
+def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
+    """What a cached case's numbers depend on: the scene file, the model (its weights, or the
+    native cell file's content), the membrane network, the width and the code."""
+    from ..nn.data import file_hash
+
+    native = model.startswith("native")
+    return {"scene_sha256": file_hash(scene_path), "model": model,
+            "model_sha256": _model_hash(model), "width": width,
+            "membrane_sha256": None if native else _model_hash(membrane_model),
+            "native_cell_sha256": file_hash(model[len("native:"):])
+            if model.startswith("native:") else None,
+            "code_sha256": code_hash()}
+
+
+def code_hash() -> str:
+    """sha256 over the sources of CODE (a package: all its .py files), so a cached case is
+    not reused across code changes."""
+    import hashlib
+    import importlib
+
+    h = hashlib.sha256()
+    for name in CODE:
+        mod = importlib.import_module(name)
+        path = Path(mod.__file__)
+        files = sorted(path.parent.glob("*.py")) if path.name == "__init__.py" else [path]
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
 
 
 def _model_hash(model):
