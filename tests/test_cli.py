@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,3 +157,17 @@ def test_version_and_info():
     for key in ("dolfinx", "petsc", "petsc_mumps", "torch", "mpi_size", "libblas", "python"):
         assert key in env
     assert env["petsc_mumps"] is True and env["dolfinx"].startswith("0.9")
+
+
+def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
+    """Input errors of `synthetic` and `simulate --model` are exit 2 with the flag and its
+    valid range named (before: SystemExit, exit 1)."""
+    r = run(["synthetic", "--out", tmp_path / "d.h5", "--D", "1", "2", "1", "0", "0", "1"])
+    assert r.returncode == 2 and "positive definite" in r.stderr and "--D" in r.stderr
+    r = run(["synthetic", "--out", tmp_path / "d.h5", "--isotropic", "1e6", "0.7", "1e-3"])
+    assert r.returncode == 2 and "NU" in r.stderr and "(-1, 0.5)" in r.stderr
+    assert not (tmp_path / "d.h5").exists()
+    root = Path(__file__).resolve().parents[1]
+    r = run(["simulate", root / "scenes" / "compression_structured.toml", "--out",
+             tmp_path / "o", "--model", "moment"])
+    assert r.returncode == 2 and "LABEL=DIR" in r.stderr, r.stderr

@@ -30,12 +30,20 @@ def main(argv=None) -> int:
         p.set_defaults(_module=mod)
     args = parser.parse_args(argv)
     from ..config import ConfigError
+    from ..solve import ConvergenceError
 
     try:
         return int(args._module.run(args) or 0)
     except ConfigError as exc:
         print(f"fenics-hom {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ConvergenceError as exc:      # anywhere, also inside experiments: exit 3
+        print(f"fenics-hom {args.command}: {exc}", file=sys.stderr)
+        if getattr(args, "json", False):
+            from ._util import print_json
+
+            print_json({"error": str(exc), "converged": False})
+        return 3
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ def run(args) -> int:
     import json
     from pathlib import Path
 
+    from ..config import ConfigError
     from ..macro.scene import load
     from ..solve import ConvergenceError
 
@@ -38,12 +39,12 @@ def run(args) -> int:
         if kind == "compression":
             bad = [m for m in args.model if "=" not in m]
             if bad:
-                raise SystemExit(f"fenics-hom simulate: --model {bad[0]!r}: use LABEL=DIR")
+                raise ConfigError(f"{args.scene}: --model {bad[0]!r}: use LABEL=DIR")
             extra = {"models": dict(m.split("=", 1) for m in args.model),
                      "membrane_model": args.membrane_model}
         elif args.model or args.membrane_model:
-            raise SystemExit("fenics-hom simulate: --model/--membrane-model are for "
-                             "compression scenes")
+            raise ConfigError(f"{args.scene}: --model/--membrane-model are for compression "
+                              f"scenes (this scene's experiment: {kind})")
         with stdout_to_stderr(args.json):
             rows = exp.run(args.scene, out, **extra)
         if args.json:
