@@ -158,7 +158,7 @@ class CellWriter:
     def __init__(self, probe, path: str | Path):
         import basix.ufl
         import ufl
-        from dolfinx import fem, io
+        from dolfinx import fem
 
         self.probe = probe
         forms = probe.forms
@@ -195,10 +195,27 @@ class CellWriter:
                 f = fem.Function(Q0, name=name)
                 f.x.array[:] = val
                 self.constant.append(f)
+        # meshio's XDMF time series (one collection, every field per step), readable by
+        # meshio and ParaView alike; dolfinx's own writer puts each function in its own
+        # collection (and mesh tags in a grid of their own), of which meshio reads one.
+        # Points: the P1 dofs (the vertices), cells in those dofs (quadratic geometry is
+        # drawn through its vertices).
+        import meshio
+
+        kind = {"tetrahedron": "tetra", "prism": "wedge", "triangle": "triangle",
+                "interval": "line"}[mesh.topology.cell_name()]
+        self.points = self.V1.tabulate_dof_coordinates()
+        self.cells = [(kind, self.V1.dofmap.list.copy())]
+        self.cell_dof = Q0.dofmap.list[:, 0].copy()      # DG0 dof of each cell
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.file = io.XDMFFile(mesh.comm, str(path), "w")
-        self.file.write_mesh(mesh)
-        self.file.write_meshtags(probe.cell.cell_tags, mesh.geometry)
+        self.file = meshio.xdmf.TimeSeriesWriter(str(path))
+        # what __enter__ does, with the heavy data beside the .xdmf: meshio 5.3 opens it as
+        # "<stem>.h5" relative to the working directory (the XML refers to it by basename)
+        import h5py
+
+        self.file.h5_filename = str(Path(path).with_suffix(".h5"))
+        self.file.h5_file = h5py.File(self.file.h5_filename, "w")
+        self.file.write_points_cells(self.points, self.cells)
 
     def write(self, result, t: float | None = None):
         from dolfinx import fem
@@ -217,9 +234,13 @@ class CellWriter:
             vals = fem.assemble_vector(form).array.reshape(len(self.vol), -1)
             f.x.array[:] = (vals / self.vol[:, None]).ravel()
         t = result.curvature_magnitude if t is None else t
-        for f in (self.disp, self.fluct, *self.extra, *(f for f, _ in self.fields), self.mat,
-                  *self.constant):
-            self.file.write_function(f, t)
+        point = {f.name: f.x.array.reshape(len(self.points), 3).copy()
+                 for f in (self.disp, self.fluct, *self.extra)}
+        cell = {}
+        for f in (*(f for f, _ in self.fields), self.mat, *self.constant):
+            per_dof = f.x.array.reshape(len(self.cell_dof), -1)[self.cell_dof]
+            cell[f.name] = [per_dof[:, 0] if per_dof.shape[1] == 1 else per_dof]
+        self.file.write_data(float(t), point_data=point, cell_data=cell)
 
     def close(self):
-        self.file.close()
+        self.file.__exit__(None, None, None)

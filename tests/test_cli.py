@@ -142,9 +142,17 @@ def test_sweep_writes_xdmf_per_ray(cell, tmp_path):
     assert r.returncode == 0, r.stderr
     files = sorted(p.name for p in (tmp_path / "viz").iterdir())
     assert files == ["ray_000.h5", "ray_000.xdmf", "ray_001.h5", "ray_001.xdmf"]
-    text = (tmp_path / "viz" / "ray_000.xdmf").read_text()
-    assert "mapped_displacement" in text and 'Name="S"' in text
-    assert text.count('Time Value="10"') == 4 and text.count('Time Value="20"') == 4  # k steps
+    # read back with meshio (as ParaView would): one step per curvature, every field in it
+    import meshio
+
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "viz" / "ray_000.xdmf") as rd:
+        points, cells = rd.read_points_cells()
+        assert cells[0].type == "tetra" and cells[0].data.max() < len(points)
+        steps = [rd.read_data(k) for k in range(rd.num_steps)]
+    assert [t for t, _, _ in steps] == [10.0, 20.0]
+    for _, pd, cd in steps:
+        assert pd["mapped_displacement"].shape == (len(points), 3)
+        assert cd["S"][0].shape == (len(cells[0].data), 9) and "material" in cd
 
 
 def test_version_and_info():

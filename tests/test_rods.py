@@ -289,19 +289,16 @@ def test_probe_cli_on_a_rod_cell(tmp_path):
                 "dpsi_dk", "newton_iterations", "dofs", "mesh"):
         assert key in out
     assert out["moment"][0] > 0 and out["dpsi_dk"] > 0
-    # the XDMF (ParaView) and its HDF5 heavy data: lines, 21 nodes, the fields of the rods
-    import xml.etree.ElementTree as ET
+    # the XDMF (ParaView), read back with meshio: line cells through the rods' vertices and
+    # the fields of the rods
+    import meshio
 
-    import h5py
-
-    root = ET.parse(tmp_path / "x" / "probe.xdmf").getroot()
-    topo = root.find(".//Topology")
-    assert topo.get("TopologyType") == "PolyLine" and topo.get("NumberOfElements") == "20"
-    names = {a.get("Name") for a in root.iter("Attribute")}
-    assert {"mapped_displacement", "rotation", "bending_moment", "torque",
-            "semi_axis_a"} <= names
-    with h5py.File(tmp_path / "x" / "probe.h5") as f:
-        assert f["Mesh/mesh/geometry"].shape == (21, 3)
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "x" / "probe.xdmf") as rd:
+        points, cells = rd.read_points_cells()
+        _, pd, cd = rd.read_data(0)
+    assert cells[0].type == "line" and len(points) == len(cells[0].data) + 1   # a tree
+    assert {"mapped_displacement", "rotation"} <= set(pd)
+    assert {"bending_moment", "torque", "semi_axis_a"} <= set(cd)
     bad = tmp_path / "bad.toml"
     bad.write_text(ROD_TOML.replace("[0.0, 0.005], [0.005, 0.005], [0.01, 0.005]",
                                     "[0.0, 0.005], [0.01, 0.005]"))

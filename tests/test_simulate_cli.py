@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).parents[1]
 
 STRIP = """
@@ -64,6 +66,12 @@ def test_sheet_scene_writes_json_and_one_time_stamp_per_step(tmp_path):
     assert [r["load_factor"] for r in summary["steps"]] == [1 / 3, 2 / 3, 1.0]
     xdmf = (tmp_path / "out" / "sheet.xdmf").read_text()
     assert len(re.findall(r"<Time Value=", xdmf)) == 3
+    import meshio      # readable by meshio too (one function: one temporal collection)
+
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "out" / "sheet.xdmf") as rd:
+        points, cells = rd.read_points_cells()
+        u = [rd.read_data(k)[1]["u"] for k in range(rd.num_steps)]
+    assert len(u) == 3 and u[-1].shape == (len(points), 3) and np.abs(u[-1]).max() > 0
 
 
 def test_compression_models_from_the_command_line_and_reuse(tmp_path):
