@@ -7,6 +7,17 @@ curvature's magnitude; a residual already within 100 rtol that full Newton steps
 is taken as converged at the round-off floor (the result's relative_residual says where).  A
 step that makes the energy NaN or increases it is cut; when no cut helps, ConvergenceError
 says where and why instead of returning a NaN.
+
+Why not PETSc's SNES or TAO (NLS): their line searches judge a step by the residual norm or by
+an objective they evaluate themselves, while here every step must also (i) reject NaN energies
+from a network or a barrier outside its domain, (ii) stay within the bound continuous
+collision detection gives (contact: no iterate may interpenetrate), (iii) reuse a factorization
+across iterations and across the samples of a sweep by our own refactor policy (modified
+Newton: about one factorization per sample), (iv) solve with the rank-2 Woodbury correction of
+the zero-mean normal constraint on top of that factorization, and (v) on macro scenes shift an
+indefinite Hessian by its LDL^T inertia (or the step's curvature) to descend to a minimum.
+Each could be bolted onto SNES through callbacks and shell preconditioners; the loop below is
+shorter than those callbacks together and keeps one place where a failure is explained.
 """
 from __future__ import annotations
 
