@@ -114,8 +114,9 @@ class Material:
     @property
     def lame(self) -> tuple[float, float]:
         """(lambda, mu) of the 3D isotropic material."""
-        E, nu = self.youngs_modulus, self.poisson_ratio
-        return E * nu / ((1 + nu) * (1 - 2 * nu)), E / (2 * (1 + nu))
+        from .forms.elastic import lame
+
+        return lame(self.youngs_modulus, self.poisson_ratio)
 
     @property
     def stiffness(self) -> np.ndarray:

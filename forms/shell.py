@@ -39,12 +39,8 @@ from __future__ import annotations
 
 import ufl
 
+from .elastic import interior_penalty, plane_stress_lame, plate_law
 from .solid import QUANTITIES, SolidForms
-
-
-def _curvature(u, k, d, H):
-    """(eps, kappa, n) of the mid-surface mapped onto the cylinder of curvature k along d."""
-    return mapped_surface(u, k * ufl.outer(d, d), H)
 
 
 def mapped_surface(u, K, H):
@@ -113,12 +109,10 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     lam_s, mu = fem.Function(Q0, name="lambda_s"), fem.Function(Q0, name="mu")
     cell_dofs = Q0.dofmap.list[:, 0]
     names = cell_mesh.material_names
+    consts = np.array([plane_stress_lame(materials[m].youngs_modulus,
+                                         materials[m].poisson_ratio) for m in names])
     for field, pick in ((lam_s, 0), (mu, 1)):
-        vals = []
-        for m in names:
-            E, nu = materials[m].youngs_modulus, materials[m].poisson_ratio
-            vals.append((E * nu / (1 - nu**2), E / (2 * (1 + nu)))[pick])
-        field.x.array[cell_dofs] = np.asarray(vals)[cell_mesh.cell_material]
+        field.x.array[cell_dofs] = consts[cell_mesh.cell_material, pick]
 
     k = ufl.variable(k_c)
     # the curvature tensor as a variable of its own: dW/dK is the conjugate moment
@@ -127,10 +121,9 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     H = ufl.variable(ufl.grad(u))
     eps, kappa, n = mapped_surface(u, K, H)
     eps, kappa = ufl.variable(eps), ufl.variable(kappa)
-    I2 = ufl.Identity(2)
 
     def C(e):
-        return lam_s * ufl.tr(e) * I2 + 2 * mu * e
+        return plate_law(lam_s, mu, e)
 
     Wm = 0.5 * h * ufl.inner(C(eps), eps)
     Wb = h**3 / 24 * ufl.inner(C(kappa), kappa)
@@ -138,13 +131,8 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     M = h**3 / 12 * C(kappa)
     N = h * C(eps)
 
-    nF = ufl.FacetNormal(mesh)("+")
-    n3 = ufl.as_vector([nF[0], nF[1], 0.0])
-    theta = -ufl.dot(n("+") - n("-"), n3)
-    Mnn = 0.5 * (ufl.dot(nF, M("+") * nF) + ufl.dot(nF, M("-") * nF))
     Dfield = h**3 / 12 * (lam_s + 2 * mu)
-    hF = ufl.avg(ufl.CellDiameter(mesh))
-    Wf = Mnn * theta + alpha * ufl.avg(Dfield) / (2 * hF) * theta**2
+    Wf = interior_penalty(M, n, mesh, alpha * ufl.avg(Dfield))
 
     used = tuple(sorted({int(t) for t in cell_mesh.cell_tags.values if t > 0}))
     dxc, dSb = dx(used), dS(1)

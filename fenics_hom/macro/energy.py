@@ -101,7 +101,8 @@ class SheetEnergy:
         import ufl
         from dolfinx import default_scalar_type, fem
 
-        from ..forms.shell import _curvature
+        from ..forms.elastic import interior_penalty, plane_stress_lame, plate_law
+        from ..forms.shell import mapped_surface
 
         qd = QUADRATURE_DEGREE
         md = {"quadrature_degree": qd}
@@ -114,18 +115,18 @@ class SheetEnergy:
         mat = material
         h = c(mat.thickness)
         E, nu = mat.youngs_modulus, mat.poisson_ratio
-        eps, kappa, n = _curvature(U, c(0.0), ufl.as_vector([1.0, 0.0, 0.0]), ufl.grad(U))
-        I2 = ufl.Identity(2)
+        # the flat reference: the probe's mapped surface at zero curvature tensor
+        eps, kappa, n = mapped_surface(U, ufl.as_matrix([[0.0] * 3] * 3), ufl.grad(U))
         closed = (("membrane" in effects and not mat.membrane_model)
                   or ("bending" in effects and not mat.bending_model))
         if closed:
             if E is None:
                 raise ValueError("a closed-form membrane or bending energy needs "
                                  "[material] youngs_modulus")
-            lam_s, mu = c(E * nu / (1 - nu**2)), c(E / (2 * (1 + nu)))
+            lam_s, mu = (c(x) for x in plane_stress_lame(E, nu))
 
         def Cof(e):
-            return lam_s * ufl.tr(e) * I2 + 2 * mu * e
+            return plate_law(lam_s, mu, e)
 
         self.mesh, self.kappa, self.eps = mesh, kappa, eps
         Pi, R_extra, J_extra = 0, 0, 0
@@ -157,12 +158,7 @@ class SheetEnergy:
                 Pi += h**3 / 24 * ufl.inner(Cof(kappa), kappa) * dx
                 M = h**3 / 12 * Cof(kappa)
                 Dpen = h**3 / 12 * (lam_s + 2 * mu)
-            nF = ufl.FacetNormal(mesh)("+")
-            n3 = ufl.as_vector([nF[0], nF[1], 0.0])
-            theta = -ufl.dot(n("+") - n("-"), n3)
-            Mnn = 0.5 * (ufl.dot(nF, M("+") * nF) + ufl.dot(nF, M("-") * nF))
-            hF = ufl.avg(ufl.CellDiameter(mesh))
-            Pi += (Mnn * theta + c(PENALTY) * Dpen / (2 * hF) * theta**2) * dS   # D uniform
+            Pi += interior_penalty(M, n, mesh, c(PENALTY) * Dpen) * dS   # D uniform
             self.terms.append("bending")
         if "gravity" in effects:
             Pi += -load_factor * mat.density * h * ufl.dot(c(gravity), U) * dx

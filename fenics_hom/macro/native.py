@@ -76,6 +76,7 @@ class NativeSolid(DirichletProblem):
         from dolfinx import default_scalar_type, fem
         from mpi4py import MPI
 
+        from ..forms.elastic import lame
         from ..forms.materials import ENERGIES
         from ..meshes.extrude import extrude_tets
 
@@ -96,8 +97,7 @@ class NativeSolid(DirichletProblem):
         self.u = u = fem.Function(V, name="u")
         v, du = ufl.TestFunction(V), ufl.TrialFunction(V)
         E, nu = youngs_modulus, poisson_ratio
-        lam = fem.Constant(mesh, default_scalar_type(E * nu / ((1 + nu) * (1 - 2 * nu))))
-        mu = fem.Constant(mesh, default_scalar_type(E / (2 * (1 + nu))))
+        lam, mu = (fem.Constant(mesh, default_scalar_type(x)) for x in lame(E, nu))
         H = ufl.grad(u)
         Eg = ufl.variable(ufl.sym(H) + 0.5 * H.T * H)
         dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": quadrature_degree})
