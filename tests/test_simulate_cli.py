@@ -109,17 +109,17 @@ def test_compression_cli_errors_are_clear(tmp_path):
 def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, monkeypatch):
     """A cached case is reused only for the same inputs: editing the native cell file (same
     path) or the code changes its stamp (before, both were ignored and stale cases reused)."""
-    from fenics_hom.experiments import compression
+    from fenics_hom.experiments import cache
 
     scene = tmp_path / "c.toml"
     scene.write_text(COMPRESSION)
     cell = tmp_path / "cell.toml"
     cell.write_text((ROOT / "cells" / "structured.toml").read_text())
     model = f"native:{cell}"
-    a = compression.case_stamp(scene, model, None, 0.05)
-    assert compression.case_stamp(scene, model, None, 0.05) == a
+    a = cache.case_stamp(scene, model, None, 0.05)
+    assert cache.case_stamp(scene, model, None, 0.05) == a
     cell.write_text(cell.read_text().replace("poisson_ratio = 0.4", "poisson_ratio = 0.3"))
-    b = compression.case_stamp(scene, model, None, 0.05)
+    b = cache.case_stamp(scene, model, None, 0.05)
     assert b["native_cell_sha256"] != a["native_cell_sha256"]
-    monkeypatch.setattr(compression, "code_hash", lambda: "another version")
-    assert compression.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]
+    monkeypatch.setattr(cache, "code_hash", lambda: "another version")
+    assert cache.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]

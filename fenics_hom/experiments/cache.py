@@ -1,0 +1,50 @@
+"""The cache of finished compression cases (DIR/cases/KEY.json): what a case's numbers depend
+on, hashed, so a rerun reuses a case only when nothing it depends on has changed."""
+from __future__ import annotations
+
+from pathlib import Path
+
+# the modules whose code decides a compression case's numbers (meshes, forms, the sheets,
+# the solver, the networks' evaluation, the curvature fit)
+CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom.solve",
+        "fenics_hom.meshing", "fenics_hom.config", "fenics_hom.contact", "fenics_hom.nn.model",
+        "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.experiments.compression")
+
+
+def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
+    """What a cached case's numbers depend on: the scene file, the model (its weights, or the
+    native cell file's content), the membrane network, the width and the code."""
+    from ..nn.data import file_hash
+
+    native = model.startswith("native")
+    return {"scene_sha256": file_hash(scene_path), "model": model,
+            "model_sha256": _model_hash(model), "width": width,
+            "membrane_sha256": None if native else _model_hash(membrane_model),
+            "native_cell_sha256": file_hash(model[len("native:"):])
+            if model.startswith("native:") else None,
+            "code_sha256": code_hash()}
+
+
+def code_hash() -> str:
+    """sha256 over the sources of CODE (a package: all its .py files), so a cached case is
+    not reused across code changes."""
+    import hashlib
+    import importlib
+
+    h = hashlib.sha256()
+    for name in CODE:
+        mod = importlib.import_module(name)
+        path = Path(mod.__file__)
+        files = sorted(path.parent.glob("*.py")) if path.name == "__init__.py" else [path]
+        for f in files:
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _model_hash(model):
+    """The weights' hash of a model directory (None for closed-form and native entries)."""
+    from ..nn.data import file_hash
+
+    f = Path(str(model)) / "model.pt" if model else None
+    return file_hash(f) if f is not None and f.exists() else None

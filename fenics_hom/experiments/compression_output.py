@@ -1,0 +1,110 @@
+"""What a compression run writes: compression.csv, compression.json (the contract: `rows` and
+`timing`), compression.md (kappa tables, errors against native, Table 2 timing) and the plots."""
+from __future__ import annotations
+
+import csv
+import json
+
+
+def write(rows, timing, models, out, widths):
+    with open(out / "compression.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=["model", "width", "dL", "kappa1", "kappa2",
+                                            "gaussian", "fit_rms", "newton_iterations"],
+                            extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+    (out / "compression.json").write_text(json.dumps({"rows": rows, "timing": timing},
+                                                     indent=1))
+    plot(rows, models, out / "compression.png")
+    if widths:
+        plot_widths(rows, models, out / "gaussian_vs_width.png")
+    (out / "compression.md").write_text(tables(rows, timing, models))
+
+
+def tables(rows, timing, models) -> str:
+    """Markdown: kappa1 / kappa2 per model and load step, errors against the first native
+    model (or the first model), and the timing table (Table 2) with speed-ups."""
+    labels = list(models)
+    # errors only against a native-scale model (a closed-form sheet is not ground truth)
+    ref = next((l for l in labels if str(models[l]).startswith("native")), None)
+    others = [l for l in labels if l != ref] if ref else []
+    out = []
+    for w in sorted({r["width"] for r in rows}):
+        sel = {(r["model"], round(r["dL"], 9)): r for r in rows if r["width"] == w}
+        steps = sorted({d for (l, d) in sel if l == (ref or labels[0])})
+        out += [f"Width {w * 1e2:.2f} cm: kappa1 / kappa2 (1/m)" + (
+                    f", and relative errors against '{ref}' (|dk1| / |k1|, |dk2| / |k2|)"
+                    if ref else " (no native-scale model: no errors)") + "\n",
+                "| dL (mm) | " + " | ".join(labels + [f"err {l}" for l in others]) + " |",
+                "|---" * (1 + len(labels) + len(others)) + "|"]
+        for d in steps:
+            cells, errs = [], []
+            r0 = sel.get((ref, d))
+            for l in labels:
+                r = sel.get((l, d))
+                cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" if r else "-")
+                if ref and l != ref:
+                    errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
+                                f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
+                                if r else "-")
+            out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
+        out.append("")
+    out += ["Timings (Table 2; wall time includes setup and form compilation when not "
+            "cached)\n", "| case | ranks | nodes | unknowns | load steps | Newton iterations "
+            "| factorizations | wall (s) | speed-up vs native |", "|---" * 9 + "|"]
+    for key, t in timing.items():
+        nat = next((v for k, v in timing.items() if v["width"] == t["width"]
+                    and str(models.get(v["model"], "")).startswith("native")), None)
+        sp = f"{nat['wall_time_s'] / t['wall_time_s']:.1f}x" if nat else "-"
+        out.append(f"| {key} | {t['ranks']} | {t['nodes']} | {t['unknowns']} | {t['steps']} | "
+                   f"{t['newton_iterations']} | {t['factorizations']} | "
+                   f"{t['wall_time_s']:.1f} | {sp} |")
+    return "\n".join(out) + "\n"
+
+
+def plot_widths(rows, models, path):
+    """Gaussian curvature at the largest dL against the sample width, per model (Fig. 8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4))
+    for label in models:
+        sel = [r for r in rows if r["model"] == label]
+        if not sel:
+            continue
+        dL = max(r["dL"] for r in sel)
+        ws = sorted({r["width"] for r in sel})
+        K = [next(r["gaussian"] for r in sel if r["width"] == w and r["dL"] == dL) for w in ws]
+        ax.plot([w * 1e2 for w in ws], K, "o-", label=f"{label} (dL = {dL * 1e3:.0f} mm)")
+    ax.set(xlabel="sample width (cm)", ylabel="Gaussian curvature K (1/m^2)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot(rows, models, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    widths = sorted({r.get("width") for r in rows})
+    for label in models:
+        for w in widths:
+            sel = [r for r in rows if r["model"] == label and r.get("width") == w]
+            name = label if len(widths) == 1 else f"{label}, {w * 1e2:.1f} cm"
+            for a, key in zip(ax, ("kappa1", "kappa2")):
+                a.plot([r["dL"] * 1e3 for r in sel], [r[key] for r in sel], "o-", ms=3,
+                       label=name)
+    for a, key in zip(ax, ("kappa1 (along the compression)", "kappa2 (across)")):
+        a.set(xlabel="dL (mm)", ylabel=f"{key}, 1/m")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
