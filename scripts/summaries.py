@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""The numbers the prose quotes, computed from the experiments' own output files, so no
+summary is typed by hand (docs/summary.md; docs/results.md and the README point to it).
+
+    docker/run python3 scripts/summaries.py     (after the experiments: docs/*/compression.json,
+                                                 docs/paraboloid/paraboloid.json)
+
+Per compression experiment and model: the largest relative error of kappa1 and kappa2 against
+each native model of the scene over all load steps and widths, and the speed-up (native wall
+time over the model's, per width; Table 2).  Per paraboloid model: the largest relative error
+of B against the native sheet at A >= 5 1/m (the criterion of issue #11) on every disk.
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def compression(path: Path) -> list[str]:
+    d = json.loads(path.read_text())
+    rows, timing = d["rows"], d["timing"]
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    refs = [m for m in models if m.startswith("native")]
+    if not refs:
+        return [f"| {path.parent.name} | {m} | (no native model) | | |" for m in models]
+    out = []
+    for ref in refs:
+        out += _against(path, rows, timing, models, ref)
+    return out
+
+
+def _against(path, rows, timing, models, ref) -> list[str]:
+    base = {(r["width"], round(r["dL"], 9)): r for r in rows if r["model"] == ref}
+    out = []
+    for m in models:
+        if m == ref or (m.startswith("native") and models.index(m) < models.index(ref)):
+            continue
+        e1 = e2 = 0.0
+        for r in rows:
+            b = base.get((r["width"], round(r["dL"], 9)))
+            if r["model"] != m or b is None:
+                continue
+            e1 = max(e1, abs(r["kappa1"] - b["kappa1"]) / abs(b["kappa1"]))
+            e2 = max(e2, abs(r["kappa2"] - b["kappa2"]) / abs(b["kappa2"]))
+        speed = []
+        for t in timing.values():
+            if t["model"] != m:
+                continue
+            nat = [u for u in timing.values() if u["model"] == ref and u["width"] == t["width"]]
+            if nat:
+                speed.append(nat[0]["wall_time_s"] / t["wall_time_s"])
+        sp = (f"{min(speed):.1f}-{max(speed):.1f}x" if len(speed) > 1 else
+              f"{speed[0]:.1f}x" if speed else "-")
+        out.append(f"| {path.parent.name} | {m} (vs {ref}) | {100 * e1:.2f} % | "
+                   f"{100 * e2:.2f} % | {sp} |")
+    return out
+
+
+def paraboloid(path: Path) -> list[str]:
+    rows = json.loads(path.read_text())["rows"]
+    native = {(r["diameter"], r["A"]): r["B"] for r in rows if r["model"] == "native"}
+    out = []
+    for m in dict.fromkeys(r["model"] for r in rows):
+        if m == "native":
+            continue
+        err = max(abs(r["B"] - native[(r["diameter"], r["A"])]) / abs(native[(r["diameter"],
+                                                                             r["A"])])
+                  for r in rows if r["model"] == m and r["A"] >= 5)
+        out.append(f"| {m} | {100 * err:.2f} % |")
+    return out
+
+
+def main() -> int:
+    md = ["# Summaries of the experiments (computed, not typed)", "",
+          "Written by `docker/run python3 scripts/summaries.py` from the files named in each "
+          "table.  Errors are relative to each native model of the scene (native-tets: the 3D "
+          "solid; native: the closed-form sheet or the native-scale cell sample).", "",
+          "## Compression (docs/compression-*/compression.json)", "",
+          "| experiment | model | max kappa1 error | max kappa2 error | speed-up (Table 2) |",
+          "|---|---|---|---|---|"]
+    for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
+        md += compression(p)
+    par = ROOT / "docs" / "paraboloid" / "paraboloid.json"
+    if par.exists():
+        md += ["", "## Paraboloid disk (docs/paraboloid/paraboloid.json)", "",
+               "| model | max B error at A >= 5 1/m, every disk |", "|---|---|"]
+        md += paraboloid(par)
+    (ROOT / "docs" / "summary.md").write_text("\n".join(md) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
