@@ -44,7 +44,8 @@ def add_args(p):
     p.add_argument("--polish", choices=("lm", "lbfgs"),
                    help="polish method: Levenberg-Marquardt (default) or L-BFGS")
     p.add_argument("--threads", type=int, default=1,
-                   help="torch threads (small nets: 1 is fastest)")
+                   help="threads of the polish's dense algebra (J J^T, Cholesky); the rest "
+                   "runs on one (small nets: one is fastest).  2 on an idle two-core machine")
 
 
 def _check(s, data_path):
@@ -68,7 +69,6 @@ def _check(s, data_path):
 
 
 def run(args) -> int:
-    import torch
 
     from ..config import ConfigError
     from ..nn.data import load_any
@@ -76,7 +76,8 @@ def run(args) -> int:
     from ..nn.train import preset, save, train, with_overrides
 
     one_thread()
-    torch.set_num_threads(args.threads)
+    if args.threads < 1:
+        raise ConfigError(f"{args.data}: --threads = {args.threads}: must be >= 1")
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
@@ -91,7 +92,7 @@ def run(args) -> int:
         # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit
         # wiggles between the 1 % strain steps, third-order loss 2e3, energy loss 2e-3)
         s = with_overrides(s, weight_third=1e-3, third_terms="all")
-    model, hist, summary = train(data, s)
+    model, hist, summary = train(data, s, threads=args.threads)
     save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]
     print(f"validation: max rel. energy error {v['energy_max']:.3e}, moment {v['moment_max']:.3e}"

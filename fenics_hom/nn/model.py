@@ -21,14 +21,11 @@ import torch
 from torch import nn
 
 
-def one_thread() -> None:
-    """One thread for torch and for the BLAS under it.  The network's matrices are tiny (32 x
-    32): measured with Debian's torch 2.6 on OpenBLAS (pthread build) here, two BLAS threads
-    per process made a 4096 x 32 by 32 x 32 product 40x slower (11.7 ms vs 0.28 ms) as soon as
-    a second process ran; torch.set_num_threads does not reach OpenBLAS's own pool."""
+def blas_threads(n: int) -> None:
+    """OpenBLAS's own thread count (torch.set_num_threads does not reach it); the LM polish's
+    dense products take `fenics-hom train --threads` of them."""
     import ctypes
 
-    torch.set_num_threads(1)
     for name in ("libopenblas.so.0", "libblas.so.3"):
         try:
             lib = ctypes.CDLL(name)
@@ -36,8 +33,17 @@ def one_thread() -> None:
             continue
         setter = getattr(lib, "openblas_set_num_threads", None)
         if setter is not None:
-            setter(1)
+            setter(int(n))
             return
+
+
+def one_thread() -> None:
+    """One thread for torch and for the BLAS under it.  The network's matrices are tiny (32 x
+    32): measured with Debian's torch 2.6 on OpenBLAS (pthread build) here, two BLAS threads
+    per process made a 4096 x 32 by 32 x 32 product 40x slower (11.7 ms vs 0.28 ms) as soon as
+    a second process ran; torch.set_num_threads does not reach OpenBLAS's own pool."""
+    torch.set_num_threads(1)
+    blas_threads(1)
 
 
 class EnergyMLP(nn.Module):

@@ -298,8 +298,9 @@ class _Objective:
         return e + self.wm * mm + self.w3 * l3 + self.wc * lc, (e, mm, l3, lc)
 
 
-def train(data: BendingData, settings: TrainSettings, log=None):
-    """Fit a model; returns (model, history list of dicts, summary dict)."""
+def train(data: BendingData, settings: TrainSettings, log=None, threads: int = 1):
+    """Fit a model; returns (model, history list of dicts, summary dict).  threads: of the LM
+    polish's dense algebra (the result does not depend on it beyond round-off)."""
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     s = settings
     torch.manual_seed(s.seed)
@@ -341,9 +342,10 @@ def train(data: BendingData, settings: TrainSettings, log=None):
     if s.polish_iterations > 0:
         run = polish_lm if s.polish == "lm" else polish
         every = max(1, s.log_every // 10) if s.polish == "lm" else s.log_every
+        extra = {"threads": threads} if s.polish == "lm" else {}
         its, parts = run(model, objective, tr, s, gen,
                          lambda it, parts: record(s.polish, it, parts)
-                         if it % every == 0 else None)
+                         if it % every == 0 else None, **extra)
         record(s.polish, its, parts)
     summary = {"train": errors(model, data, tr), "validation": errors(model, data, va),
                "all_samples": errors(model, data, np.arange(len(data))),
@@ -408,7 +410,7 @@ class _Residuals(torch.nn.Module):
         return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
 
 
-def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None):
+def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1):
     """Levenberg-Marquardt (lm.py) on the training samples and a fixed set of regularization
     points: per-sample Jacobian rows by torch.func (vmap of reverse mode over samples)."""
     from torch.func import functional_call, jacrev, vmap
@@ -470,8 +472,16 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None):
             set_params(flat)
             callback(it, parts_now())
 
-    flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
-                                       step_done)
+    from .model import blas_threads
+
+    # the polish's dense J J^T and Cholesky are the only large matrices of a training: they
+    # get `threads` BLAS threads, everything else stays single-threaded
+    blas_threads(threads)
+    try:
+        flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
+                                           step_done)
+    finally:
+        blas_threads(1)
     set_params(flat)
     return its, parts_now()
 
