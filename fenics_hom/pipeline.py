@@ -37,7 +37,9 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
     exe = [sys.executable, "-m", "fenics_hom"]
     data = out / "bending.h5"
     sweep = ["sweep", args.cell, "--out", data, "--max-curvature", args.max_curvature]
-    train = ["train", data, "--out", out / "model", *train_args]
+    # training runs alone between the sweeps: its LM polish may use the cores (up to 4)
+    threads = ["--threads", str(min(os.cpu_count() or 1, 4))]
+    train = ["train", data, "--out", out / "model", *threads, *train_args]
     quick_train = ["--epochs", "50", "--polish-iterations", "20"]
     if args.quick:
         sweep += ["--angles", "4"]
@@ -58,7 +60,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         stretch = out / "stretch.h5"
         sh(*mpi, *exe, "sweep", args.cell, "--mode", "stretch", "--out", stretch,
            *stretch_args, *(["--angles", "4"] if args.quick else []))
-        sh(*exe, "train", stretch, "--out", out / "membrane",
+        sh(*exe, "train", stretch, "--out", out / "membrane", *threads,
            *(quick_train if args.quick else []))
         done.append(f"membrane model {out / 'membrane'}")
     for scene in scenes:
