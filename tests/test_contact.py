@@ -219,3 +219,23 @@ def test_scales_closer_than_dhat_at_rest_are_refused():
     with pytest.raises(ConfigError, match=r"dhat.*0.0006") as exc:
         parse(d, "scaled-test.toml")
     assert "scaled-test.toml" in str(exc.value)
+
+
+def test_a_step_that_collision_detection_must_cut(capsys):
+    """From the open state at -110 1/m straight to -150 1/m (no intermediate samples): the
+    first full Newton steps would push the scales through each other; continuous collision
+    detection cuts them, Newton still converges, and the scales stay apart."""
+    import copy
+
+    from fenics_hom.config import parse
+    from fenics_hom.probe import Probe
+
+    p = Probe(parse(copy.deepcopy(CELL), "scaled-test.toml"), verbose=True)
+    p.bend(-110.0, 0.0)
+    x = p.state()
+    capsys.readouterr()
+    r = p.bend(-150.0, 0.0, x)
+    err = capsys.readouterr().err
+    assert "step bounded by collision detection" in err
+    assert r.contact_pairs > 0 and r.min_distance > 0 and np.isfinite(r.energy_density)
+    assert r.relative_residual < 1e-6
