@@ -53,7 +53,7 @@ def run_probe(cfg, loads):
             x = p.state()
     except ConvergenceError as exc:
         print(f"failed: {exc}", file=sys.stderr)
-        res = Failed(int(p.pro.P.shape[0]))
+        res = Failed(int(p.prolongation.P.shape[0]))
     return res, setup, time.perf_counter() - t1, p
 
 
@@ -135,7 +135,8 @@ def sandwich_rows(quick):
         t1 = time.perf_counter()
         Dp = probe_stiffness(p)
         rows.append({"cell": "sandwich", "element": element, "size_mm": size * 1e3,
-                     "layers": per_ply, "quadrature_degree": qd, "dofs": int(p.pro.P.shape[0]),
+                     "layers": per_ply, "quadrature_degree": qd,
+                     "dofs": int(p.prolongation.P.shape[0]),
                      "err_Dstar": float(np.abs(Dp - Dstar).max() / np.abs(Dstar).max()),
                      "setup_s": setup, "solve_s": time.perf_counter() - t1})
         print(rows[-1], file=sys.stderr, flush=True)
@@ -160,7 +161,7 @@ def shell_rows(quick):
         t1 = time.perf_counter()
         D = probe_stiffness(p)
         psi = p.bend(100.0, 0.3).energy_density
-        return D, psi, setup, time.perf_counter() - t1, int(p.pro.P.shape[0])
+        return D, psi, setup, time.perf_counter() - t1, int(p.prolongation.P.shape[0])
 
     Dref, psiref, _, tref, nref = run(0.00025 if quick else 0.000125, 10.0, 4)
     rows = []

@@ -30,7 +30,7 @@ CELL = Path(__file__).parents[1] / "cells" / "structured.toml"
 
 
 def one_ray(probe, theta=0.3, steps=15, kmax=150.0):
-    xs, ks, its = [np.zeros(probe.nfree)], [0.0], 0
+    xs, ks, its = [np.zeros(probe.n_free)], [0.0], 0
     t0 = time.perf_counter()
     for j in range(1, steps + 1):
         k = j * kmax / steps
@@ -71,8 +71,9 @@ def main():
                         "factorizations": probe.linear.factorizations,
                         "krylov_iterations": probe.linear.krylov_iterations,
                         "samples_per_minute": 15 * 60.0 / wall,
-                        "timers_s": t, "setup_s": probe.setup_time, "dofs": probe.pro.P.shape[0],
-                        "reduced_dofs": probe.nfree}
+                        "timers_s": t, "setup_s": probe.setup_time,
+                        "dofs": probe.prolongation.P.shape[0],
+                        "reduced_dofs": probe.n_free}
         print(linear, rows[linear], file=sys.stderr, flush=True)
     tf = factorization_time(probe)
     info = {"machine": machine(), "cell": str(CELL.name), "factorization_s": tf, "rows": rows}

@@ -38,7 +38,7 @@ def run(config):
     for k, th in LOADS:
         r = p.bend(k, th)
         out.append((r.energy_density, np.array(r.moment_conjugate)))
-    return setup, time.perf_counter() - tic, out, int(p.nfree)
+    return setup, time.perf_counter() - tic, out, int(p.n_free)
 
 
 def errors(res, ref):

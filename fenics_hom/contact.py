@@ -88,7 +88,7 @@ class PeriodicBarrier:
         self.is_central = np.repeat(np.arange(ncopy) == self.central_copy, nv)
         self.copy_of = np.repeat(np.arange(ncopy), nv)
         # each surface vertex's node in the probe's dof layout
-        d, node = cKDTree(probe.pro.coords).query(pts)
+        d, node = cKDTree(probe.prolongation.coords).query(pts)
         if np.any(d > 1e-9 * math.sqrt(probe.cell.area)):
             raise ValueError("contact surface vertices are not dof points of the cell")
         self.X = rest                       # rest positions, shifts included
@@ -100,16 +100,16 @@ class PeriodicBarrier:
         Woodbury solve carries, as for the elastic Hessian): the prolongation's rows of each
         vertex's displacement, plus d(H s)/dh for the images."""
         pr = self.probe
-        bs, nfree = pr.forms.block, pr.nfree
+        bs, n_free = pr.forms.block, pr.n_free
         rows = (bs * self.node[:, None] + np.arange(3)).ravel()
-        W = pr.pro.P[:, :nfree].tocsr()[rows]
+        W = pr.prolongation.P[:, :n_free].tocsr()[rows]
         if pr.free_macro:
             # u0 += h0 s0 + h1 s1, u1 += h1 s0 + h2 s1
             sh = self.shifts[self.copy_of]
             n = len(sh)
             r = np.concatenate([3 * np.arange(n)] * 2 + [3 * np.arange(n) + 1] * 2)
-            c = np.concatenate([np.full(n, pr.nr), np.full(n, pr.nr + 1),
-                                np.full(n, pr.nr + 1), np.full(n, pr.nr + 2)])
+            c = np.concatenate([np.full(n, pr.n_fluct), np.full(n, pr.n_fluct + 1),
+                                np.full(n, pr.n_fluct + 1), np.full(n, pr.n_fluct + 2)])
             v = np.concatenate([sh[:, 0], sh[:, 1], sh[:, 0], sh[:, 1]])
             W = W + sp.csr_matrix((v, (r, c)), shape=W.shape)
         return W.tocsr()
@@ -118,7 +118,7 @@ class PeriodicBarrier:
     def flat_positions(self) -> np.ndarray:
         pr = self.probe
         u = pr.forms.u.x.array.reshape(-1, pr.forms.block)[self.node, :3]
-        h = pr.z[pr.nr:]
+        h = pr.z[pr.n_fluct:]
         H = np.array([[h[0], h[1]], [h[1], h[2]]])
         w = self.X + u
         w[:, :2] += self.shifts[self.copy_of] @ H.T
@@ -151,7 +151,7 @@ class PeriodicBarrier:
         x, J = cylinder_map(self.flat_positions(), k, th)
         gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
         gw = np.einsum("nij,ni->nj", J, gx.reshape(-1, 3))
-        r = self.probe.mean_free.r[: self.probe.nfree]
+        r = self.probe.mean_free.r[: self.probe.n_free]
         return self.W.T @ gw.ravel() - r * gw[:, 2].sum()
 
     def hessian(self):

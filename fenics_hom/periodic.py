@@ -46,10 +46,10 @@ class Prolongation:
         from petsc4py import PETSc
 
         ncols = self.n_reduced + (3 if free_macro else 0)
-        Pf = self.P[:, :ncols].tocsr()
-        Pf.sort_indices()
-        return PETSc.Mat().createAIJ(size=Pf.shape, csr=(Pf.indptr.astype(PETSc.IntType),
-                                     Pf.indices.astype(PETSc.IntType), Pf.data),
+        P_free = self.P[:, :ncols].tocsr()
+        P_free.sort_indices()
+        return PETSc.Mat().createAIJ(size=P_free.shape, csr=(P_free.indptr.astype(PETSc.IntType),
+                                     P_free.indices.astype(PETSc.IntType), P_free.data),
                                      comm=PETSc.COMM_SELF)
 
 
@@ -115,7 +115,7 @@ class MeanFreeNormal:
 
 
 class MeanFreeSolver:
-    """Linear solves with K' = P'^T K P' = Kr - r a^T - a r^T + beta r r^T (a = Pf^T K s,
+    """Linear solves with K' = P'^T K P' = Kr - r a^T - a r^T + beta r r^T (a = P_free^T K s,
     beta = s^T K s), by Woodbury on the sparse Kr's factorization; two extra back-substitutions
     a factorization.  Same interface as solve.LUSolver for newton()."""
 
@@ -135,13 +135,13 @@ class MeanFreeSolver:
         return getattr(self.__dict__["linear"], name)
 
     def _rank2(self):
-        K, Pf = self.probe.A, self.probe.Pf
+        K, P_free = self.probe.A, self.probe.P_free
         s, Ks = K.createVecs()
         s.set(0.0)
         s.array[2::self.c.block] = 1.0
         K.mult(s, Ks)
-        a = Pf.createVecRight()
-        Pf.multTranspose(Ks, a)
+        a = P_free.createVecRight()
+        P_free.multTranspose(Ks, a)
         beta = float(Ks.array[2::self.c.block].sum())
         r = self.c.r[: a.getSize()]
         # effects beyond the forms (contact) add their own K s and s^T K s

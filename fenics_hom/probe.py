@@ -70,21 +70,22 @@ class Probe:
         self.forms = build_cell(self.cell, config)
         V = self.forms.V
         coords = V.tabulate_dof_coordinates()[: V.dofmap.index_map.size_local]
-        self.pro = build_prolongation(coords, self.cell.lattice, 1e-6 * math.sqrt(self.cell.area),
-                                      wrap=self.forms.wrap, block=self.forms.block)
+        self.prolongation = build_prolongation(coords, self.cell.lattice,
+                                               1e-6 * math.sqrt(self.cell.area),
+                                               wrap=self.forms.wrap, block=self.forms.block)
         self.free_macro = not fix_macro
-        self.Pf = self.pro.petsc(self.free_macro)
-        self.nr = self.pro.n_reduced
-        self.nfree = self.nr + (3 if self.free_macro else 0)
-        self.z = np.zeros(self.nr + 3)          # reduced state: masters, then h
+        self.P_free = self.prolongation.petsc(self.free_macro)
+        self.n_fluct = self.prolongation.n_reduced
+        self.n_free = self.n_fluct + (3 if self.free_macro else 0)
+        self.z = np.zeros(self.n_fluct + 3)          # reduced state: masters, then h
         self.A = create_matrix(self.forms.jacobian)
         self.b = create_vector(self.forms.residual)
-        self.br = self.Pf.createVecRight()
+        self.br = self.P_free.createVecRight()
         self.Ar = None
         from dolfinx.fem import assemble_vector as _assemble
 
         self.mean_free = MeanFreeNormal(_assemble(self.forms.u3_weights).array,
-                                        self.pro.P, self.forms.block)
+                                        self.prolongation.P, self.forms.block)
         self.lu = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
                            reuse=config.solver.linear == "reuse",
                            frozen=config.solver.linear == "frozen")
@@ -102,8 +103,8 @@ class Probe:
 
     # ----------------------------------------------------------------- problem protocol
     def update(self, x: np.ndarray):
-        self.z[: self.nfree] = x
-        self.forms.u.x.array[:] = self.mean_free.prolong(self.pro.P @ self.z, self.z)
+        self.z[: self.n_free] = x
+        self.forms.u.x.array[:] = self.mean_free.prolong(self.prolongation.P @ self.z, self.z)
         self.forms.u.x.scatter_forward()
 
     def energy(self) -> float:
@@ -120,7 +121,7 @@ class Probe:
 
     def gradient(self) -> np.ndarray:
         self._assemble_residual()
-        self.Pf.multTranspose(self.b, self.br)
+        self.P_free.multTranspose(self.b, self.br)
         g = self.mean_free.restrict(self.br.array.copy(), self.b.array)
         for e in self.extras:
             g = g + e.gradient()
@@ -134,7 +135,7 @@ class Probe:
         assemble_matrix(self.A, self.forms.jacobian)
         self.A.assemble()
         tac = time.perf_counter()
-        self.Ar = self.A.PtAP(self.Pf) if self.Ar is None else self.A.PtAP(self.Pf, self.Ar)
+        self.Ar = self.A.PtAP(self.P_free) if self.Ar is None else self.A.PtAP(self.P_free, self.Ar)
         self.timers["assemble_hessian"] += tac - tic
         self.timers["ptap"] += time.perf_counter() - tac
         self.rank2_extra = (0.0, 0.0)
@@ -185,7 +186,7 @@ class Probe:
     def _set_load(self, k: float, theta: float, h: np.ndarray):
         self.forms.k.value = k
         self.forms.cs.value[:] = (math.cos(theta), math.sin(theta))
-        self.z[self.nr:] = h
+        self.z[self.n_fluct:] = h
 
     def _reference_scale(self, x_ref: np.ndarray) -> float:
         """Norm of the unreduced nodal forces at the load's natural reference state."""
@@ -196,14 +197,14 @@ class Probe:
     def _affine_state(self, h: np.ndarray) -> np.ndarray:
         """Reduced state whose masters follow u = H X (in-plane)."""
         H = np.array([[h[0], h[1]], [h[1], h[2]]])
-        x = np.zeros(self.nfree)
-        col = self.pro.column
+        x = np.zeros(self.n_free)
+        col = self.prolongation.column
         nodes = np.flatnonzero(col[:, 0] >= 0)        # free masters
-        uv = self.pro.coords[nodes, :2] @ H.T
+        uv = self.prolongation.coords[nodes, :2] @ H.T
         x[col[nodes, 0]] = uv[:, 0]
         x[col[nodes, 1]] = uv[:, 1]
         if self.free_macro:
-            x[self.nr:] = h
+            x[self.n_fluct:] = h
         return x
 
     def bend(self, k: float, theta: float, x0: np.ndarray | None = None,
@@ -219,7 +220,7 @@ class Probe:
             return self._bend(k, theta, x0)
         tic = time.perf_counter()
         its = 0
-        xs, ks = [np.zeros(self.nfree)], [0.0]
+        xs, ks = [np.zeros(self.n_free)], [0.0]
         for j in range(1, n + 1):
             kj = k * j / n
             guess = xs[-1] if len(xs) < 2 else xs[-1] + (xs[-1] - xs[-2]) * (kj - ks[-1]) / (
@@ -245,8 +246,8 @@ class Probe:
         from .solve import ConvergenceError
 
         self._set_load(k, theta, np.zeros(3))
-        ref = self._reference_scale(np.zeros(self.nfree))
-        guess = np.zeros(self.nfree) if x0 is None else x0
+        ref = self._reference_scale(np.zeros(self.n_free))
+        guess = np.zeros(self.n_free) if x0 is None else x0
         try:
             res = newton(self, guess, ref, rtol=self.config.solver.rtol,
                          max_iterations=self.config.solver.max_iterations, linear=self.linear,
@@ -303,7 +304,7 @@ class Probe:
         return q
 
     def macro_F(self) -> np.ndarray:
-        h = self.z[self.nr:]
+        h = self.z[self.n_fluct:]
         return np.eye(2) + np.array([[h[0], h[1]], [h[1], h[2]]])
 
     def _result(self, mode, k, theta, res, wall) -> ProbeResult:
@@ -322,8 +323,8 @@ class Probe:
             membrane_force=[q["p11"], q["p22"], q["p12"]], dpsi_dk=q["dW_dk"],
             macro_F=F.tolist(), green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
             newton_iterations=res.iterations, residual_norm=res.residual_norm,
-            relative_residual=res.relative_residual, dofs=int(self.pro.P.shape[0]),
-            reduced_dofs=int(self.nfree), wall_time_s=wall, residual_history=res.history,
+            relative_residual=res.relative_residual, dofs=int(self.prolongation.P.shape[0]),
+            reduced_dofs=int(self.n_free), wall_time_s=wall, residual_history=res.history,
             **self._contact_report())
 
     def _contact_report(self) -> dict:
@@ -335,4 +336,4 @@ class Probe:
         return out
 
     def state(self) -> np.ndarray:
-        return self.z[: self.nfree].copy()
+        return self.z[: self.n_free].copy()

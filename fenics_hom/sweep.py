@@ -109,7 +109,7 @@ def _stretch_to(probe, load: np.ndarray, hist: list, step: float):
     biaxial grid jumps by four steps between samples and reaches a point from several sides:
     one Newton solve per jump converged, measured, to branches up to five times stiffer than
     the continued one at the same strain."""
-    prev, fluct = hist[-1] if hist else (np.zeros(3), np.zeros(probe.nfree))
+    prev, fluct = hist[-1] if hist else (np.zeros(3), np.zeros(probe.n_free))
     slope = None
     if len(hist) >= 2:
         (l1, f1), (l2, f2) = hist[-2:]
@@ -228,8 +228,8 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
     todo = [r for r in plan.rays if r.index % size == rank and r.index not in failed_rays
             and any((r.index, s) not in done for s, _ in r.loads)]
     probe = Probe(config, fix_macro=fix_macro or plan.mode == "stretch", verbose=verbose)
-    meta = {"mesh_stats": probe.cell.stats, "dofs": int(probe.pro.P.shape[0]),
-            "reduced_dofs": int(probe.nfree), "setup_time_s": probe.setup_time}
+    meta = {"mesh_stats": probe.cell.stats, "dofs": int(probe.prolongation.P.shape[0]),
+            "reduced_dofs": int(probe.n_free), "setup_time_s": probe.setup_time}
     if rank == 0:
         log(f"{plan.mode} sweep of {config.source}: {plan.n_samples} samples in "
             f"{len(plan.rays)} rays over {size} rank(s); {len(done)} already done; "

@@ -82,7 +82,7 @@ def test_barrier_derivatives_through_the_map(closing_ray):
     fd = (vals[0][0] - vals[1][0]) / 2
     assert g @ v == pytest.approx(fd, rel=1e-5)
     # the Hessian in z: W^T M W minus the rank-2 zero-mean terms (as the probe's solver adds)
-    r = p.mean_free.r[: p.nfree]
+    r = p.mean_free.r[: p.n_free]
     Hv = Hc @ v - r * (b @ v) - b * (r @ v) + gamma * r * (r @ v)
     fdg = (vals[0][1] - vals[1][1]) / 2
     assert np.abs(Hv - fdg).max() < 1e-4 * np.abs(fdg).max()

@@ -13,7 +13,7 @@ def structured_probe():
 
 
 def test_mesh_is_periodic_with_parallelogram_lattice(structured_probe):
-    pro = structured_probe.pro
+    pro = structured_probe.prolongation
     n = len(pro.coords)
     slaves = np.flatnonzero(pro.master != np.arange(n))
     assert len(slaves) > 0
@@ -31,7 +31,7 @@ def test_slaves_equal_master_plus_macro_offset(structured_probe):
     u = p.forms.u.x.array.reshape(-1, 3)
     F = p.macro_F()
     assert not np.allclose(F, np.eye(2), atol=1e-6), "the test needs a non-trivial macro F"
-    pro = p.pro
+    pro = p.prolongation
     slaves = np.flatnonzero(pro.master != np.arange(len(pro.coords)))
     D = pro.shift[slaves] @ p.cell.lattice
     expect = u[pro.master[slaves], :2] + D @ (F - np.eye(2)).T
