@@ -123,3 +123,27 @@ def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, 
     assert b["native_cell_sha256"] != a["native_cell_sha256"]
     monkeypatch.setattr(cache, "code_hash", lambda: "another version")
     assert cache.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]
+
+
+def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
+    """[native] and [paraboloid] values are checked with the field and its valid range named
+    (before: a float layers count or a string diameter went through to a traceback, exit 1)."""
+    for text, needle in ((COMPRESSION.replace('[models]', '[native]\nlayers = 2.5\n[models]'),
+                          "[native] layers = 2.5: an integer >= 1"),
+                         (COMPRESSION.replace('[models]', '[native]\nsolver = "cg"\n[models]'),
+                          "[native] solver = 'cg'")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        p = simulate(bad, "--out", tmp_path / "o")
+        assert p.returncode == 2 and needle in p.stderr, p.stderr
+    par = (ROOT / "scenes" / "paraboloid_plate.toml").read_text()
+    for old, new, needle in (("diameters = [0.01, 0.02, 0.04]", 'diameters = [0.01, "2 cm"]',
+                              "[geometry] diameters = '2 cm'"),
+                             ("elements_across = 12", "elements_across = 12.5",
+                              "elements_across = 12.5: an integer >= 2"),
+                             ('moment = "models/plate-moment"', 'moment = "models/nope"',
+                              "models/nope")):
+        bad = tmp_path / "badp.toml"
+        bad.write_text(par.replace(old, new))
+        p = simulate(bad, "--out", tmp_path / "o")
+        assert p.returncode == 2 and needle in p.stderr, p.stderr

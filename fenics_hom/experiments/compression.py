@@ -64,6 +64,7 @@ def load(path):
     if bad:
         raise ConfigError(f"{path}: [native] unknown key(s) {sorted(bad)}; allowed "
                           f"{sorted(NATIVE_KEYS)}")
+    _check_native(path, native)
     widths = d.pop("widths", {}).get("values")
     if widths is not None and (not isinstance(widths, list) or not widths or any(
             not isinstance(w, (int, float)) or w <= 0 for w in widths)):
@@ -79,6 +80,28 @@ def load(path):
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
     return scene, models, native, widths
+
+
+def _check_native(path, native: dict) -> None:
+    """[native] values: mesh_size > 0 (m), layers an integer >= 1, solver one of the native
+    solvers, frozen a boolean."""
+    from ..macro.native import SOLVERS
+
+    def fail(key, valid):
+        raise ConfigError(f"{path}: [native] {key} = {native[key]!r}: {valid}")
+
+    if "mesh_size" in native:
+        v = native["mesh_size"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+            fail("mesh_size", "a length > 0 (m)")
+    if "layers" in native:
+        v = native["layers"]
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            fail("layers", "an integer >= 1")
+    if "solver" in native and native["solver"] not in SOLVERS:
+        fail("solver", f"one of {sorted(SOLVERS)}")
+    if "frozen" in native and not isinstance(native["frozen"], bool):
+        fail("frozen", "true or false")
 
 
 def build(scene, model, native, comm):

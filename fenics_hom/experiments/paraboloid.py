@@ -42,19 +42,45 @@ def load(path):
         if sec not in d:
             raise ConfigError(f"{path}: [{sec}] section is required")
     g, m = d["geometry"], d["material"]
+
+    def number(sec, key, value, lo=None, hi=None, what="a number"):
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            (lo is None or value > lo) and (hi is None or value < hi)
+        if not ok:
+            rng = f" in ({lo}, {hi})" if lo is not None and hi is not None else \
+                f" > {lo}" if lo is not None else ""
+            raise ConfigError(f"{path}: [{sec}] {key} = {value!r}: {what}{rng}")
+        return float(value)
+
     diam = g.get("diameters")
-    if not isinstance(diam, list) or not diam or any(not (x > 0) for x in diam):
+    if not isinstance(diam, list) or not diam:
         raise ConfigError(f"{path}: [geometry] diameters = {diam!r}: positive lengths (m)")
+    diam = [number("geometry", "diameters", x, 0.0, what="lengths (m)") for x in diam]
+    n_across = g.get("elements_across", 12)
+    if not isinstance(n_across, int) or isinstance(n_across, bool) or n_across < 2:
+        raise ConfigError(f"{path}: [geometry] elements_across = {n_across!r}: an integer >= 2")
     A = d["paraboloid"].get("A")
     if not isinstance(A, list) or not A:
         raise ConfigError(f"{path}: [paraboloid] A = {A!r}: a list of curvatures (1/m)")
-    nu = m.get("poisson_ratio", 0.0)
-    if not -1 < nu < 0.5:
-        raise ConfigError(f"{path}: [material] poisson_ratio = {nu!r}: must be in (-1, 0.5)")
-    mat = SheetMaterial(float(m["thickness"]), float(m["youngs_modulus"]), float(nu))
+    A = [number("paraboloid", "A", a, what="curvatures (1/m)") for a in A]
+    nu = number("material", "poisson_ratio", m.get("poisson_ratio", 0.0), -1.0, 0.5)
+    for key in ("thickness", "youngs_modulus"):
+        if key not in m:
+            raise ConfigError(f"{path}: [material] {key} is required")
+    mat = SheetMaterial(number("material", "thickness", m["thickness"], 0.0, what="m"),
+                        number("material", "youngs_modulus", m["youngs_modulus"], 0.0,
+                               what="Pa"), nu)
+    models = d["models"]
+    if not isinstance(models, dict) or not models:
+        raise ConfigError(f"{path}: [models] must name at least one model (LABEL = DIR or "
+                          "\"closed-form\")")
+    for label, model in models.items():
+        if model != "closed-form" and not (Path(str(model)) / "model.json").exists():
+            raise ConfigError(f"{path}: [models] {label} = {model!r}: not \"closed-form\" and "
+                              "not a model directory (no model.json)")
     return {"name": d.get("scene", {}).get("name", path.stem), "diameters": diam,
-            "elements_across": int(g.get("elements_across", 12)), "material": mat,
-            "A": [float(a) for a in A], "models": dict(d["models"]), "source": str(path)}
+            "elements_across": n_across, "material": mat,
+            "A": A, "models": dict(models), "source": str(path)}
 
 
 def run(scene_path, out, log=None):
