@@ -6,9 +6,10 @@ summary is typed by hand (docs/summary.md; docs/results.md and the README point 
                                                  docs/paraboloid/paraboloid.json)
 
 Per compression experiment and model: the largest relative error of kappa1 and kappa2 against
-each native model of the scene over all load steps and widths, and the speed-up (native wall
-time over the model's, per width; Table 2).  Per paraboloid model: the largest relative error
-of B against the native sheet at A >= 5 1/m (the criterion of issue #11) on every disk.
+each native model of the scene over all load steps and widths, and the speed-up (native solve
+time over the model's, per width, setup and JIT compilation excluded; Table 2).  Per paraboloid
+model: the largest relative error of B against the native sheet at A >= 5 1/m (the criterion
+of issue #11) on every disk.
 """
 from __future__ import annotations
 
@@ -17,6 +18,12 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def solve_time(t: dict) -> float:
+    """As fenics_hom.experiments.compression_output.solve_time (this script runs without the
+    package's dependencies): wall time minus setup (mesh, forms, JIT compilation)."""
+    return t["wall_time_s"] - t.get("setup_time_s", 0.0)
 
 
 def compression(path: Path) -> list[str]:
@@ -51,7 +58,7 @@ def _against(path, rows, timing, models, ref) -> list[str]:
                 continue
             nat = [u for u in timing.values() if u["model"] == ref and u["width"] == t["width"]]
             if nat:
-                speed.append(nat[0]["wall_time_s"] / t["wall_time_s"])
+                speed.append(solve_time(nat[0]) / solve_time(t))
         sp = (f"{min(speed):.1f}-{max(speed):.1f}x" if len(speed) > 1 else
               f"{speed[0]:.1f}x" if speed else "-")
         out.append(f"| {path.parent.name} | {m} (vs {ref}) | {100 * e1:.2f} % | "

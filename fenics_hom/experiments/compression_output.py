@@ -21,6 +21,12 @@ def write(rows, timing, models, out, widths):
     (out / "compression.md").write_text(tables(rows, timing, models))
 
 
+def solve_time(t: dict) -> float:
+    """A case's time without its setup (JIT compilation is a one-time cost of the code, not of
+    the model: a warm cache makes it vanish)."""
+    return t["wall_time_s"] - t.get("setup_time_s", 0.0)
+
+
 def tables(rows, timing, models) -> str:
     """Markdown: kappa1 / kappa2 per model and load step, errors against the first native
     model (or the first model), and the timing table (Table 2) with speed-ups."""
@@ -49,16 +55,18 @@ def tables(rows, timing, models) -> str:
                                 if r else "-")
             out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
         out.append("")
-    out += ["Timings (Table 2; wall time includes setup and form compilation when not "
-            "cached)\n", "| case | ranks | nodes | unknowns | load steps | Newton iterations "
-            "| factorizations | wall (s) | speed-up vs native |", "|---" * 9 + "|"]
+    out += ["Timings (Table 2).  wall: the whole case, setup (mesh, forms, networks; the forms' "
+            "JIT compilation when the cache is cold) included; solve: wall minus setup, what "
+            "the speed-up compares\n", "| case | ranks | nodes | unknowns | load steps | "
+            "Newton iterations | factorizations | wall (s) | solve (s) | speed-up vs native |",
+            "|---" * 10 + "|"]
     for key, t in timing.items():
         nat = next((v for k, v in timing.items() if v["width"] == t["width"]
                     and str(models.get(v["model"], "")).startswith("native")), None)
-        sp = f"{nat['wall_time_s'] / t['wall_time_s']:.1f}x" if nat else "-"
+        sp = f"{solve_time(nat) / solve_time(t):.1f}x" if nat else "-"
         out.append(f"| {key} | {t['ranks']} | {t['nodes']} | {t['unknowns']} | {t['steps']} | "
                    f"{t['newton_iterations']} | {t['factorizations']} | "
-                   f"{t['wall_time_s']:.1f} | {sp} |")
+                   f"{t['wall_time_s']:.1f} | {solve_time(t):.1f} | {sp} |")
     return "\n".join(out) + "\n"
 
 
