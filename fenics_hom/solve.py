@@ -71,7 +71,10 @@ class LUSolver:
                              "ksp_max_it": max_krylov, "ksp_gmres_restart": max_krylov})
         else:
             defaults["ksp_type"] = "preonly"
-        for key, val in {**defaults, **(options or {})}.items():
+        merged = {**defaults, **(options or {})}
+        if merged.get("pc_type") not in ("cholesky", "lu"):   # no factorization to configure
+            merged.pop("pc_factor_mat_solver_type", None)
+        for key, val in merged.items():
             opts[prefix + key] = val
         self.ksp = PETSc.KSP().create(PETSc.COMM_SELF if comm is None else comm)
         self.ksp.setOptionsPrefix(prefix)
