@@ -175,10 +175,17 @@ class PeriodicBarrier:
         """Reduced unknowns the barrier can couple (its Hessian's pattern is within them)."""
         return np.unique(self.W.indices)
 
-    def dB_dk(self) -> float:
+    def _mapped_gradient(self):
+        """(k, theta, flat positions w, mapped x, dx/dk, collisions, dB/dx) of the state."""
         k, th = self._load()
-        x, J, H, dxdk = cylinder_map(self.flat_positions(), k, th, second=True)
-        gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
+        w = self.flat_positions()
+        x, _, _, dxdk = cylinder_map(w, k, th, second=True)
+        col = self._collisions(x)
+        return k, th, w, x, dxdk, col, self.barrier.gradient(col, self.mesh,
+                                                               np.asfortranarray(x))
+
+    def dB_dk(self) -> float:
+        *_, dxdk, _, gx = self._mapped_gradient()
         return float(gx @ dxdk.ravel())
 
     def map_theta_derivative(self, w: np.ndarray, k: float, th: float) -> np.ndarray:
@@ -198,14 +205,10 @@ class PeriodicBarrier:
         frame (our sign: kappa > 0 bends towards -z), so its share is sum_v g_v . R_c dx_v.
         The model's error is first order in k s (tests/test_contact.py checks it against the
         exact uniaxial components)."""
-        k, th = self._load()
-        w = self.flat_positions()
-        x, _, _, dxdk = cylinder_map(w, k, th, second=True)
-        col = self._collisions(x)
+        k, th, w, x, dxdk, col, gx = self._mapped_gradient()
         c, s = math.cos(th), math.sin(th)
         d, e = np.array([c, s]), np.array([-s, c])
         transverse = 0.0
-        xf = np.asfortranarray(x)
         for i in range(len(col)):
             if col[i].weight == 0.0:
                 continue
@@ -217,7 +220,6 @@ class PeriodicBarrier:
             off = (w[ids, :2] - centre[:2]) @ e             # offset along d'
             z = w[ids, 2]
             transverse += float((z * off * (gl[:, :2] @ e) - 0.5 * off**2 * gl[:, 2]).sum())
-        gx = self.barrier.gradient(col, self.mesh, xf)
         along = float(gx @ dxdk.ravel())
         across = float(gx @ self.map_theta_derivative(w, k, th).ravel()) / k if k else 0.0
         # m . voigt(T) = m11 T11 + m22 T22 + 2 m12 T12 for the three basis tensors

@@ -226,9 +226,8 @@ class CellWriter:
         self.fluct.x.array[:] = full[:, :3].ravel()
         for f in self.extra:
             f.x.array[:] = full[:, 3:6].ravel()
-        X = self.V1.tabulate_dof_coordinates()
-        u = full[:, :3]
-        x = mapped_positions(X, u, result.curvature_magnitude, result.angle)
+        X = self.points                              # the P1 dofs' coordinates
+        x = mapped_positions(X, full[:, :3], result.curvature_magnitude, result.angle)
         self.disp.x.array[:] = (x - X).ravel()
         for f, form in self.fields:
             vals = fem.assemble_vector(form).array.reshape(len(self.vol), -1)

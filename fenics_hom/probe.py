@@ -296,11 +296,14 @@ class Probe:
         tot = vec.array.reshape(-1, len(QUANTITIES)).sum(axis=0) / self.cell.area
         vec.destroy()
         q = dict(zip(QUANTITIES, tot.tolist()))
-        for e in self.extras:      # the barrier's energy and its derivative along the ray
+        c, s = self.forms.cs.value
+        along = np.array([c * c, s * s, 2 * c * s])     # dkappa/dk in Voigt form
+        for e in self.extras:      # the barrier's energy and its share of the moments
             q["energy"] += e.energy() / self.cell.area
-            q["dW_dk"] += e.dB_dk() / self.cell.area
-            for key, val in zip(("c11", "c22", "c12"), e.moment_conjugate()):
-                q[key] += val / self.cell.area
+            m = e.moment_conjugate() / self.cell.area
+            q["dW_dk"] += float(m @ along)              # exact: the ray's component is dB/dk
+            for key, val in zip(("c11", "c22", "c12"), m):
+                q[key] += val
         return q
 
     def macro_F(self) -> np.ndarray:

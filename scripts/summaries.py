@@ -17,13 +17,9 @@ import json
 import sys
 from pathlib import Path
 
+from fenics_hom.experiments.compression_output import solve_time
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def solve_time(t: dict) -> float:
-    """As fenics_hom.experiments.compression_output.solve_time (this script runs without the
-    package's dependencies): wall time minus setup (mesh, forms, JIT compilation)."""
-    return t["wall_time_s"] - t.get("setup_time_s", 0.0)
 
 
 def compression(path: Path) -> list[str]:

@@ -16,6 +16,8 @@ residual problem, where Gauss-Newton converges fast and first-order methods craw
 """
 from __future__ import annotations
 
+import math
+
 import torch
 
 
@@ -31,6 +33,8 @@ def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
     p = p0.detach().clone()
     r = residual(p).detach()
     f = float(r @ r)
+    if not math.isfinite(f):
+        raise FloatingPointError("training loss is not finite at the start of the LM polish")
     lam, nu = lam0, 2.0
     best = [f]
     it = 0
@@ -55,7 +59,7 @@ def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
             f_new = float(r_new @ r_new)
             pred = f - float(((r - J @ step) ** 2).sum())
             rho = (f - f_new) / pred if pred > 0 else -1.0
-            if rho > 0 and f_new == f_new:  # accepted (and not NaN)
+            if rho > 0 and math.isfinite(f_new):  # accepted (a NaN loss never is)
                 p, r, f = p - step, r_new, f_new
                 lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
                 nu = 2.0

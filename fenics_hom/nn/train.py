@@ -342,7 +342,7 @@ def train(data: BendingData, settings: TrainSettings, log=None, threads: int = 1
     if s.polish_iterations > 0:
         run = polish_lm if s.polish == "lm" else polish
         every = max(1, s.log_every // 10) if s.polish == "lm" else s.log_every
-        extra = {"threads": threads} if s.polish == "lm" else {}
+        extra = {"threads": threads, "every": every} if s.polish == "lm" else {}
         its, parts = run(model, objective, tr, s, gen,
                          lambda it, parts: record(s.polish, it, parts)
                          if it % every == 0 else None, **extra)
@@ -410,9 +410,12 @@ class _Residuals(torch.nn.Module):
         return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
 
 
-def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1):
+def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1,
+              every: int = 1):
     """Levenberg-Marquardt (lm.py) on the training samples and a fixed set of regularization
-    points: per-sample Jacobian rows by torch.func (vmap of reverse mode over samples)."""
+    points: per-sample Jacobian rows by torch.func (vmap of reverse mode over samples).
+    callback(it, loss parts) every `every` Jacobians (the parts cost a loss evaluation)."""
+    from torch.nn.utils import parameters_to_vector, vector_to_parameters
     from torch.func import functional_call, jacrev, vmap
 
     from .lm import levenberg_marquardt
@@ -458,17 +461,14 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
             _, parts = objective(idx, third)
         return [p.item() for p in parts]
 
-    flat0 = torch.cat([p.detach().reshape(-1) for p in res.parameters()])
+    flat0 = parameters_to_vector(res.parameters()).detach()
 
     def set_params(flat):
         with torch.no_grad():
-            for p, v in zip(res.parameters(), unflat(flat).values()):
-                p.copy_(v)
+            vector_to_parameters(flat, res.parameters())
 
     def step_done(it, flat, loss):
-        if not math.isfinite(loss):
-            raise FloatingPointError("training loss is not finite in the LM polish")
-        if callback is not None:
+        if callback is not None and it % every == 0:
             set_params(flat)
             callback(it, parts_now())
 
