@@ -23,7 +23,7 @@ def main(argv=None):
     from fenics_hom.config import load
     from fenics_hom.macro.native import native_cell_sample
     from fenics_hom.macro.scene import parse
-    from fenics_hom.solve import LUSolver
+    from fenics_hom.solve import LinearSolver
 
     from fenics_hom.io import machine
 
@@ -47,7 +47,7 @@ def main(argv=None):
         if ksp is not None:
             from fenics_hom.macro.native import SOLVERS
 
-            s.lu = LUSolver(prefix=f"bench_{name}_", options={**SOLVERS["gamg"],
+            s.lu = LinearSolver(prefix=f"bench_{name}_", options={**SOLVERS["gamg"],
                                                                "ksp_type": ksp}, comm=s.comm)
         s.update(np.zeros(len(s.free)))
         b = np.random.default_rng(0).standard_normal(len(s.free))

@@ -115,40 +115,46 @@ def plan(quick: bool):
     struct = {"kind": "file", "name": "structured_bending.h5"}
     jobs = []
 
-    # the rows measured before the Levenberg-Marquardt polish became the default keep their
-    # L-BFGS polish (the table's "polish" column says which)
-    lbfgs = {"polish": "lbfgs", "polish_iterations": 3000}
+    # rows measured before the Levenberg-Marquardt polish became the default (Adam 300 +
+    # L-BFGS 3000) keep those settings, named in their labels and the "polish" column; every
+    # other row runs the default as it ships (Adam 100 + LM 120) with one factor changed
+    before_lm = {"polish": "lbfgs", "polish_iterations": 3000, "epochs": 300}
 
-    def add(section, label, data, preset="default", **settings):
+    def add(section, label, data, preset="default", lbfgs=False, **settings):
         if preset == "default":
-            settings = {**lbfgs, **settings} if settings.pop("measured_with_lbfgs", True) \
-                else {"polish": "lm", "polish_iterations": 120, **settings}
+            settings = {**(before_lm if lbfgs else
+                           {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
+                        **settings}
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
                      "settings": settings})
 
-    # the paper's preset on a plate: models/plate-moment-paper (docs/table1.md, paraboloid)
     for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("board 3 mm, 10 GPa", BOARD)):
         add("scale", f"{name}, default", {"kind": "synthetic", "plate": p})
+        add("scale", f"{name}, Adam 300 + L-BFGS 3000", {"kind": "synthetic", "plate": p},
+            lbfgs=True)
     for w, terms in ((0.0, "transverse"), (1e-4, "all")):
-        add("regularization", f"linear plate, w3 = {w:g}, {terms}", lin, weight_third=w,
-            third_terms=terms)
+        add("regularization", f"linear plate, w3 = {w:g}, {terms}", lin, lbfgs=True,
+            weight_third=w, third_terms=terms)
     for w, terms in ((0.0, "transverse"), (1e-7, "transverse"), (1e-4, "transverse"),
                      (1e-4, "all")):
-        add("regularization", f"nonlinear plate, w3 = {w:g}, {terms}", nonlin, weight_third=w,
-            third_terms=terms)
+        add("regularization", f"nonlinear plate, w3 = {w:g}, {terms}", nonlin, lbfgs=True,
+            weight_third=w, third_terms=terms)
+    for w in (0.0, 1e-8, 1e-4):
+        add("regularization", f"structured, w3 = {w:g}, transverse", struct, weight_third=w)
     for n in (13, 49):
-        add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n})
+        # against the regularization section's nonlinear w3 = 1e-7 row (25 directions)
+        add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n}, lbfgs=True)
     add("architecture", "linear plate, no quadratic term", lin, quadratic=False)
-    add("regularization", "structured, w3 = 1e-4, transverse", struct, weight_third=1e-4)
     add("architecture", "structured, width 64", struct, width=64)
     add("architecture", "structured, softplus output, no rest terms, no quadratic term", struct,
         output="softplus", rest=False, quadratic=False)
     add("architecture", "structured, convexity weight 1e-2", struct, weight_convex=1e-2)
     for it in (0, 1000, 3000):
-        add("optimizer", f"Adam 300 + L-BFGS {it}", struct, polish_iterations=it)
+        add("optimizer", f"Adam 300 + L-BFGS {it}", struct, lbfgs=True, polish_iterations=it)
+    add("optimizer", "Adam 300 + LM 120", struct, epochs=300)
     for it in (40, 120, 300):
-        add("optimizer", f"Adam 300 + LM {it}" + (" (default)" if it == 120 else ""), struct,
-            measured_with_lbfgs=False, polish_iterations=it)
+        add("optimizer", f"Adam 100 + LM {it}" + (" (default)" if it == 120 else ""), struct,
+            polish_iterations=it)
     add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
     if quick:
         for j in jobs:

@@ -44,9 +44,9 @@ def one_ray(probe, theta=0.3, steps=15, kmax=150.0):
 
 
 def factorization_time(probe, n=5):
-    from fenics_hom.solve import LUSolver
+    from fenics_hom.solve import LinearSolver
 
-    lu = LUSolver(prefix="bench_factor_")
+    lu = LinearSolver(prefix="bench_factor_")
     A = probe.hessian()
     b = np.ones(A.getSize()[0])
     times = []

@@ -264,7 +264,11 @@ class CellConfig:
 
 
 # --------------------------------------------------------------------------- validation helpers
-class _Ctx:
+class TableChecks:
+    """Checks of one input file's TOML tables: each refusal a ConfigError naming the file
+    (`source`), the section, the key, the value and the valid range.  Used by the cell
+    files here and by the scene files (macro/scene.py, experiments/)."""
+
     def __init__(self, source: str):
         self.source = source
 
@@ -296,10 +300,13 @@ class _Ctx:
     def integer(self, section, table, key, default, *, lo=None, hi=None):
         """An int (a float such as 2.5 is refused, not truncated)."""
         v = table.get(key, default)
+        valid = ("must be an integer" + (f" in [{lo}, {hi}]" if lo is not None and hi is not None
+                                         else f" >= {lo}" if lo is not None
+                                         else f" <= {hi}" if hi is not None else ""))
         if isinstance(v, bool) or not isinstance(v, int):
-            self.fail(section, key, v, "must be an integer")
+            self.fail(section, key, v, valid)
         if (lo is not None and v < lo) or (hi is not None and v > hi):
-            self.fail(section, key, v, f"must be in [{lo}, {hi}]")
+            self.fail(section, key, v, valid)
         return v
 
     def boolean(self, section, table, key, default):
@@ -335,7 +342,7 @@ def _triple(ctx, section, t, key, required=True):
     return tuple(float(x) for x in v)
 
 
-def _orthotropic(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
+def _orthotropic(ctx: TableChecks, name: str, section: str, t: dict) -> Material:
     ctx.keys(section, t, {"model", "youngs_moduli", "poisson_ratios", "shear_moduli", "angle"})
     Es = _triple(ctx, section, t, "youngs_moduli")
     if min(Es) <= 0:
@@ -362,7 +369,7 @@ def _orthotropic(ctx: _Ctx, name: str, section: str, t: dict) -> Material:
                     shear_moduli=tuple(Gs), angle=angle)
 
 
-def _material(ctx: _Ctx, name: str, section: str, t: dict, rods: bool = False) -> Material:
+def _material(ctx: TableChecks, name: str, section: str, t: dict, rods: bool = False) -> Material:
     if not isinstance(t, dict):
         raise ConfigError(f"{ctx.source}: [{section}] must be a table, got {t!r}")
     model = ctx.choice(section, t, "model", MATERIAL_MODELS, "linear" if rods else "neo-hookean")
@@ -389,96 +396,130 @@ def _pair(ctx, section, key, v):
 
 
 def parse(data: dict, source: str = "<memory>") -> CellConfig:
-    ctx = _Ctx(source)
+    """A cell file's tables -> CellConfig; every bad value a ConfigError naming the file, the
+    field and its valid range."""
+    ctx = TableChecks(source)
     ctx.keys("top level", data, {"cell", "material", "materials", "mesh", "solver", "contact"})
     if "cell" not in data:
         raise ConfigError(f"{source}: [cell] section is required")
     c = ctx.table("cell", data, "cell")
-    rods = c.get("type") == "rods"
+    materials = _materials(ctx, data, rods=c.get("type") == "rods")
+    cell = _cell(ctx, c, materials)
+    mesh = _mesh(ctx, ctx.table("mesh", data, "mesh"), cell, materials)
+    solver = _solver(ctx, ctx.table("solver", data, "solver"))
+    contact = _contact(ctx, data.get("contact"), cell, materials)
+    return CellConfig(cell, materials, mesh, solver, source, contact)
 
-    # materials
+
+def _materials(ctx: TableChecks, data: dict, rods: bool) -> dict[str, Material]:
     materials: dict[str, Material] = {}
     if "material" in data:
         materials["default"] = _material(ctx, "default", "material", data["material"], rods)
     for name, t in ctx.table("materials", data, "materials").items():
         materials[name] = _material(ctx, name, f"materials.{name}", t, rods)
     if not materials:
-        raise ConfigError(f"{source}: no [material] or [materials.NAME] section")
+        raise ConfigError(f"{ctx.source}: no [material] or [materials.NAME] section")
+    return materials
 
+
+# [cell] keys besides type and base, per cell type ("tiled": the isohedral tilings)
+_CELL_KEYS = {
+    "layered": {"size", "lattice", "layers"},
+    "rods": {"size", "lattice", "rods", "cross_section"},
+    "scaled": {"size", "lattice", "substrate_thickness", "scale_size", "scale_height",
+               "scale_material"},
+    "plate": {"size", "lattice", "thickness", "regions"},
+    "shell": {"size", "lattice", "thickness", "regions"},
+    "tiled": {"tiling", "tiling_parameters", "area", "wall_width", "height", "regions"},
+}
+
+
+def _cell(ctx: TableChecks, c: dict, materials: dict) -> Cell:
     ctype = ctx.choice("cell", c, "type", CELL_TYPES)
-    common = {"type", "base"}
-    if ctype in ("plate", "layered", "shell", "rods", "scaled"):
-        allowed = {"size", "lattice", "layers"} if ctype == "layered" else \
-            {"size", "lattice", "rods", "cross_section"} if ctype == "rods" else \
-            {"size", "lattice", "substrate_thickness", "scale_size", "scale_height",
-             "scale_material"} if ctype == "scaled" else \
-            {"size", "lattice", "thickness", "regions"}
-        ctx.keys("cell", c, common | allowed)
-        if ("size" in c) == ("lattice" in c):
-            raise ConfigError(f"{source}: [cell] give exactly one of size = [Lx, Ly] or lattice")
-        if "size" in c:
-            lx, ly = _pair(ctx, "cell", "size", c["size"])
-            if lx <= 0 or ly <= 0:
-                ctx.fail("cell", "size", c["size"], "both lengths must be > 0 (m)")
-            lattice = ((lx, 0.0), (0.0, ly))
-        else:
-            lat = c["lattice"]
-            if not isinstance(lat, list) or len(lat) != 2:
-                ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
-            lattice = (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
-        extra = {}
+    ctx.keys("cell", c, {"type", "base"} | _CELL_KEYS.get(ctype, _CELL_KEYS["tiled"]))
+    if ctype not in _CELL_KEYS:
+        lattice, thickness, extra = _tiled(ctx, c)
+    else:
+        lattice = _lattice(ctx, c)
         if ctype == "rods":
             extra = _rods(ctx, c, materials, lattice)
             thickness = 2.0 * extra["section"].semi_axes[1]
         elif ctype == "scaled":
             extra = {"scales": _scales(ctx, c, materials, lattice)}
             thickness = extra["scales"].substrate_thickness + extra["scales"].height
-        elif ctype != "layered":
-            thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
-        else:
-            plies = []
-            layers = c.get("layers")
-            if not isinstance(layers, list) or not layers:
-                raise ConfigError(f"{source}: [cell] a layered cell needs [[cell.layers]] tables "
-                                  "(bottom to top) with thickness and material")
-            for i, ply in enumerate(layers):
-                sec = f"cell.layers[{i}]"
-                ctx.keys(sec, ply, {"thickness", "material"})
-                t = ctx.number(sec, ply, "thickness", lo=0.0, required=True)
-                if ply.get("material") not in materials:
-                    ctx.fail(sec, "material", ply.get("material"),
-                             f"must name a material: {sorted(materials)}")
-                plies.append(Ply(t, ply["material"]))
+        elif ctype == "layered":
+            plies = _plies(ctx, c, materials)
             thickness = sum(p.thickness for p in plies)
-            extra = {"plies": tuple(plies)}
+            extra = {"plies": plies}
             c = {**c, "base": c.get("base", plies[0].material)}
-    else:
-        ctx.keys("cell", c, common | {"tiling", "tiling_parameters", "area", "wall_width",
-                                      "height", "regions"})
-        tiling = ctx.integer("cell", c, "tiling", 16, lo=1, hi=93)
-        params = c.get("tiling_parameters", [0.11])
-        if not isinstance(params, list):
-            ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
-        area = ctx.number("cell", c, "area", 1.0e-4, lo=0.0)
-        wall = ctx.number("cell", c, "wall_width", 1.0e-3, lo=0.0)
-        thickness = ctx.number("cell", c, "height", 4.0e-3, lo=0.0)
-        from .meshes.tiling import tiling_lattice  # light: tactile only
-        if not all(isinstance(p, (int, float)) and not isinstance(p, bool) for p in params):
-            ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
-        try:
-            lattice = tiling_lattice(tiling, tuple(float(p) for p in params), area)
-        except (ValueError, IndexError) as exc:
-            ctx.fail("cell", "tiling_parameters", params,
-                     f"not valid for isohedral tiling {tiling} ({exc})")
-        if wall >= 0.5 * math.sqrt(area):
-            ctx.fail("cell", "wall_width", wall, f"must be < {0.5 * math.sqrt(area):g} m "
-                     "(half the cell's length scale)")
-        extra = dict(tiling=tiling, tiling_parameters=tuple(float(p) for p in params),
-                     wall_width=wall)
-
+        else:
+            thickness = ctx.number("cell", c, "thickness", lo=0.0, required=True)
+            extra = {}
     base = c.get("base", "default")
     if base not in materials:
         ctx.fail("cell", "base", base, f"must name a material: {sorted(materials)}")
+    cell = Cell(type=ctype, lattice=lattice, thickness=thickness, base=base,
+                regions=_regions(ctx, c, materials), **extra)
+    if cell.area <= 0:
+        ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
+    return cell
+
+
+def _lattice(ctx: TableChecks, c: dict):
+    if ("size" in c) == ("lattice" in c):
+        raise ConfigError(f"{ctx.source}: [cell] give exactly one of size = [Lx, Ly] or lattice")
+    if "size" in c:
+        lx, ly = _pair(ctx, "cell", "size", c["size"])
+        if lx <= 0 or ly <= 0:
+            ctx.fail("cell", "size", c["size"], "both lengths must be > 0 (m)")
+        return ((lx, 0.0), (0.0, ly))
+    lat = c["lattice"]
+    if not isinstance(lat, list) or len(lat) != 2:
+        ctx.fail("cell", "lattice", lat, "must be [[t1x, t1y], [t2x, t2y]] (m)")
+    return (_pair(ctx, "cell", "lattice", lat[0]), _pair(ctx, "cell", "lattice", lat[1]))
+
+
+def _plies(ctx: TableChecks, c: dict, materials: dict) -> tuple[Ply, ...]:
+    layers = c.get("layers")
+    if not isinstance(layers, list) or not layers:
+        raise ConfigError(f"{ctx.source}: [cell] a layered cell needs [[cell.layers]] tables "
+                          "(bottom to top) with thickness and material")
+    plies = []
+    for i, ply in enumerate(layers):
+        sec = f"cell.layers[{i}]"
+        ctx.keys(sec, ply, {"thickness", "material"})
+        t = ctx.number(sec, ply, "thickness", lo=0.0, required=True)
+        if ply.get("material") not in materials:
+            ctx.fail(sec, "material", ply.get("material"),
+                     f"must name a material: {sorted(materials)}")
+        plies.append(Ply(t, ply["material"]))
+    return tuple(plies)
+
+
+def _tiled(ctx: TableChecks, c: dict):
+    """(lattice, height, extra Cell fields) of a structured sheet on an isohedral tiling."""
+    tiling = ctx.integer("cell", c, "tiling", 16, lo=1, hi=93)
+    params = c.get("tiling_parameters", [0.11])
+    if not isinstance(params, list) or not all(
+            isinstance(p, (int, float)) and not isinstance(p, bool) for p in params):
+        ctx.fail("cell", "tiling_parameters", params, "must be a list of numbers")
+    area = ctx.number("cell", c, "area", 1.0e-4, lo=0.0)
+    wall = ctx.number("cell", c, "wall_width", 1.0e-3, lo=0.0)
+    height = ctx.number("cell", c, "height", 4.0e-3, lo=0.0)
+    from .meshes.tiling import tiling_lattice  # light: tactile only
+    try:
+        lattice = tiling_lattice(tiling, tuple(float(p) for p in params), area)
+    except (ValueError, IndexError) as exc:
+        ctx.fail("cell", "tiling_parameters", params,
+                 f"not valid for isohedral tiling {tiling} ({exc})")
+    if wall >= 0.5 * math.sqrt(area):
+        ctx.fail("cell", "wall_width", wall, f"must be < {0.5 * math.sqrt(area):g} m "
+                 "(half the cell's length scale)")
+    return lattice, height, dict(tiling=tiling, tiling_parameters=tuple(float(p) for p in params),
+                                 wall_width=wall)
+
+
+def _regions(ctx: TableChecks, c: dict, materials: dict) -> tuple[Region, ...]:
     regions = []
     for i, r in enumerate(c.get("regions", [])):
         sec = f"cell.regions[{i}]"
@@ -490,15 +531,13 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
         if not isinstance(poly, list) or len(poly) < 3:
             ctx.fail(sec, "polygon", poly, "must list at least 3 [x, y] points (m)")
         regions.append(Region(r["material"], tuple(_pair(ctx, sec, "polygon", p) for p in poly)))
+    return tuple(regions)
 
-    cell = Cell(type=ctype, lattice=lattice, thickness=thickness, base=base,
-                regions=tuple(regions), **extra)
-    if cell.area <= 0:
-        ctx.fail("cell", "lattice", lattice, "lattice vectors must span a non-zero area")
 
-    m = ctx.table("mesh", data, "mesh")
+def _mesh(ctx: TableChecks, m: dict, cell: Cell, materials: dict) -> Mesh:
     ctx.keys("mesh", m, {"element", "size", "layers", "quadrature_degree", "layers_per_ply",
                          "penalty"})
+    ctype = cell.type
     element = ctx.choice("mesh", m, "element", tuple(ELEMENTS),
                          {"shell": "kirchhoff", "rods": "rod"}.get(ctype, "tet10"))
     for kind, elem in (("shell", "kirchhoff"), ("rods", "rod")):
@@ -525,19 +564,18 @@ def parse(data: dict, source: str = "<memory>") -> CellConfig:
     if isinstance(lpp, bool) or not isinstance(lpp, int) or lpp < 1:
         ctx.fail("mesh", "layers_per_ply", lpp, "must be an integer >= 1")
     penalty = ctx.number("mesh", m, "penalty", 10.0, lo=0.0)
-    mesh = Mesh(element, size, layers, qd, lpp, penalty)
+    return Mesh(element, size, layers, qd, lpp, penalty)
 
-    s = ctx.table("solver", data, "solver")
+
+def _solver(ctx: TableChecks, s: dict) -> Solver:
     ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})
-    solver = Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
-                    max_iterations=ctx.integer("solver", s, "max_iterations", 30, lo=1),
-                    verbose=ctx.boolean("solver", s, "verbose", False),
-                    linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
-    contact = _contact(ctx, data.get("contact"), cell, materials)
-    return CellConfig(cell, materials, mesh, solver, source, contact)
+    return Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
+                  max_iterations=ctx.integer("solver", s, "max_iterations", 30, lo=1),
+                  verbose=ctx.boolean("solver", s, "verbose", False),
+                  linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
 
 
-def _rods(ctx: _Ctx, c: dict, materials: dict, lattice) -> dict:
+def _rods(ctx: TableChecks, c: dict, materials: dict, lattice) -> dict:
     """[[cell.rods]] and [cell.cross_section] of a rod cell (geometry checked when meshed)."""
     table = c.get("rods")
     if not isinstance(table, list) or not table:
@@ -584,7 +622,7 @@ def _rods(ctx: _Ctx, c: dict, materials: dict, lattice) -> dict:
     return {"rods": tuple(rods), "section": CrossSection(axes, shear)}
 
 
-def _scales(ctx: _Ctx, c: dict, materials: dict, lattice) -> Scales:
+def _scales(ctx: TableChecks, c: dict, materials: dict, lattice) -> Scales:
     t = ctx.number("cell", c, "substrate_thickness", lo=0.0, required=True)
     h = ctx.number("cell", c, "scale_height", lo=0.0, required=True)
     if "scale_size" not in c:
@@ -603,7 +641,7 @@ def _scales(ctx: _Ctx, c: dict, materials: dict, lattice) -> Scales:
     return Scales(t, (ax, ay), h, mat)
 
 
-def _contact(ctx: _Ctx, t, cell: Cell, materials: dict) -> Contact | None:
+def _contact(ctx: TableChecks, t, cell: Cell, materials: dict) -> Contact | None:
     """[contact] (declared effect): defaults scaled to the geometry, dhat a tenth of the
     smallest gap between scales, stiffness E_substrate / dhat (Pa/m: IPC's barrier is in
     squared distances, m^4).  Measured on tests/test_contact.py's cell: with it the closing ray

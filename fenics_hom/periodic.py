@@ -117,7 +117,7 @@ class MeanFreeNormal:
 class MeanFreeSolver:
     """Linear solves with K' = P'^T K P' = Kr - r a^T - a r^T + beta r r^T (a = P_free^T K s,
     beta = s^T K s), by Woodbury on the sparse Kr's factorization; two extra back-substitutions
-    a factorization.  Same interface as solve.LUSolver for newton()."""
+    a factorization.  Same interface as solve.LinearSolver for newton()."""
 
     def __init__(self, linear, constraint: MeanFreeNormal, probe):
         self.linear, self.c, self.probe = linear, constraint, probe

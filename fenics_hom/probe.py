@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .config import CellConfig
-from .solve import LUSolver, newton
+from .solve import LinearSolver, newton
 
 
 @dataclass
@@ -86,7 +86,7 @@ class Probe:
 
         self.mean_free = MeanFreeNormal(_assemble(self.forms.u3_weights).array,
                                         self.prolongation.P, self.forms.block)
-        self.lu = LUSolver(prefix=f"fenics_hom_probe_{id(self)}_",
+        self.lu = LinearSolver(prefix=f"fenics_hom_probe_{id(self)}_",
                            reuse=config.solver.linear == "reuse",
                            frozen=config.solver.linear == "frozen")
         self.linear = MeanFreeSolver(self.lu, self.mean_free, self)

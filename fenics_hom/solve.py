@@ -47,8 +47,10 @@ class NewtonResult:
     timings: dict = field(default_factory=dict)
 
 
-class LUSolver:
-    """Direct solve with MUMPS (PETSc options under a unique prefix).
+class LinearSolver:
+    """The Newton step's linear solve through a PETSc KSP (options under a unique prefix):
+    by default a MUMPS Cholesky factorization (preonly), or GMRES preconditioned by the last
+    factorization (``reuse``), or whatever KSP/PC the options name (e.g. GAMG).
 
     ``frozen=True`` (modified Newton): ``solve(None, b)`` reuses the current factorization and
     ``solve(A, b)`` refactors; newton() refactors only when the residual contracts slowly, so a
@@ -162,7 +164,7 @@ class LUSolver:
 
 
 def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,
-           linear: LUSolver, verbose: bool = False, label: str = "",
+           linear: LinearSolver, verbose: bool = False, label: str = "",
            minimize: bool = False) -> NewtonResult:
     """minimize=True (macro scenes, which seek stable equilibria): where the factorization
     shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its

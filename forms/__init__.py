@@ -1,5 +1,5 @@
 """UFL forms of the cell models.  Every model module has ``build_cell(cell_mesh, config)``
-returning a ``solid.SolidForms`` (energy, residual, Hessian, moments, output): the probe
+returning a ``solid.CellForms`` (energy, residual, Hessian, moments, output): the probe
 drives any of them the same way."""
 
 MODELS = {"plate": "solid", "structured": "solid", "layered": "solid", "shell": "shell",

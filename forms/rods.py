@@ -40,7 +40,7 @@ import math
 
 import ufl
 
-from .solid import QUANTITIES, SolidForms
+from .solid import QUANTITIES, CellForms
 
 COWPER = "cowper"
 
@@ -116,7 +116,7 @@ def section_fields(mesh, cell_material, materials, names, section):
     return fields
 
 
-def build_cell(cell_mesh, config) -> SolidForms:
+def build_cell(cell_mesh, config) -> CellForms:
     import basix.ufl
     import numpy as np
     from dolfinx import default_scalar_type, fem
@@ -167,7 +167,7 @@ def build_cell(cell_mesh, config) -> SolidForms:
 
     R = ufl.derivative(Pi, U, v)
     J = ufl.derivative(R, U, dU)
-    forms = SolidForms(V, U, k_c, cs, S, fem.form(Pi), fem.form(R), fem.form(J),
+    forms = CellForms(V, U, k_c, cs, S, fem.form(Pi), fem.form(R), fem.form(J),
                        fem.form(q_terms), Qs, dx, block=6)
     forms.u3_weights = fem.form(v[2] * dx)
     forms.output_fields = (("axial_force", ufl.diff(W, Gamma)[2]),

@@ -40,7 +40,7 @@ from __future__ import annotations
 import ufl
 
 from .elastic import interior_penalty, plane_stress_lame, plate_law
-from .solid import QUANTITIES, SolidForms
+from .solid import QUANTITIES, CellForms
 
 
 def mapped_surface(u, K, H):
@@ -79,7 +79,7 @@ def mapped_surface(u, K, H):
     return eps, kappa, n
 
 
-def build_cell(cell_mesh, config) -> SolidForms:
+def build_cell(cell_mesh, config) -> CellForms:
     forms = build(cell_mesh, config.materials, config.mesh.degree,
                   config.mesh.quadrature_degree, config.mesh.penalty)
     forms.wrap = True
@@ -87,7 +87,7 @@ def build_cell(cell_mesh, config) -> SolidForms:
 
 
 def build(cell_mesh, materials, degree: int, quadrature_degree: int,
-          penalty: float = 10.0) -> SolidForms:
+          penalty: float = 10.0) -> CellForms:
     import basix.ufl
     import numpy as np
     from dolfinx import default_scalar_type, fem
@@ -156,7 +156,7 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)
     N3 = ufl.as_matrix([[N[0, 0], N[0, 1], 0.0], [N[1, 0], N[1, 1], 0.0], [0.0, 0.0, 0.0]])
-    forms = SolidForms(V, u, k_c, cs, {"lambda_s": lam_s, "mu": mu, "penalty": alpha,
+    forms = CellForms(V, u, k_c, cs, {"lambda_s": lam_s, "mu": mu, "penalty": alpha,
                                           "thickness": h},
                        fem.form(Pi), fem.form(R), fem.form(J), fem.form(q_terms), Qs, dx)
     forms.stress_terms = ((dxc, N3),)

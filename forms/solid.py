@@ -35,7 +35,9 @@ QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", 
 
 
 @dataclass
-class SolidForms:
+class CellForms:
+    """A cell's compiled forms and the spaces and constants the probe drives them with; built
+    by every cell model (solids here, shells in shell.py, rods in rods.py)."""
     V: object
     u: object
     k: object           # fem.Constant: curvature magnitude (1/m)
@@ -56,12 +58,12 @@ class SolidForms:
     output_fields: tuple = ()  # (name, UFL cell quantity) for XDMF, else the stress S
 
 
-def build_cell(cell_mesh, config) -> SolidForms:
+def build_cell(cell_mesh, config) -> CellForms:
     """The forms of a volumetric cell (the probe's entry point, as every cell model's)."""
     return build(cell_mesh, config.materials, config.mesh.degree, config.mesh.quadrature_degree)
 
 
-def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidForms:
+def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> CellForms:
     import basix.ufl
     import numpy as np
     from dolfinx import default_scalar_type, fem
@@ -110,12 +112,12 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> SolidFor
 
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)
-    return SolidForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
+    return CellForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
                       fem.form(q_terms), Qs, dx, E, tuple(densities),
                       u3_weights=fem.form(v[2] * dx))
 
 
-def stress_form(forms: SolidForms, q):
+def stress_form(forms: CellForms, q):
     """int S : q dx, for cell averages of the second Piola-Kirchhoff stress (output only;
     shells: the membrane stress resultant h C:eps)."""
     if forms.stress_terms:

@@ -96,7 +96,7 @@ def test_failed_load_step_is_cut_and_retried():
 def test_paraboloid_disk_closed_form_trend():
     """Closed-form plate sheet: a small disk bends membrane-free, B = -nu A (D11 B + D12 A = 0);
     a 4x larger one cannot afford the Gaussian curvature and |B/A| drops well below nu."""
-    from fenics_hom.macro.paraboloid import ParaboloidDisk
+    from fenics_hom.macro.paraboloid_disk import ParaboloidDisk
     from fenics_hom.macro.scene import SheetMaterial
 
     mat = SheetMaterial(1e-3, 1e6, 0.3)
@@ -120,7 +120,7 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     from dataclasses import replace
     from pathlib import Path
 
-    from fenics_hom.macro.paraboloid import ParaboloidDisk
+    from fenics_hom.macro.paraboloid_disk import ParaboloidDisk
     from fenics_hom.macro.scene import SheetMaterial
 
     models = Path(__file__).parents[1] / "models"

@@ -92,12 +92,12 @@ class _DoubleWell:
 
 
 def test_minimizing_newton_leaves_the_saddle_plain_newton_finds():
-    from fenics_hom.solve import LUSolver, newton
+    from fenics_hom.solve import LinearSolver, newton
 
     x0 = np.array([0.05, 0.3])
-    plain = newton(_DoubleWell(), x0, 1.0, rtol=1e-12, linear=LUSolver(prefix="dw_plain_"))
+    plain = newton(_DoubleWell(), x0, 1.0, rtol=1e-12, linear=LinearSolver(prefix="dw_plain_"))
     assert abs(plain.x[0]) < 1e-8                 # converged onto the saddle
-    mini = newton(_DoubleWell(), x0, 1.0, rtol=1e-12, linear=LUSolver(prefix="dw_min_"),
+    mini = newton(_DoubleWell(), x0, 1.0, rtol=1e-12, linear=LinearSolver(prefix="dw_min_"),
                   minimize=True)
     assert abs(abs(mini.x[0]) - 1) < 1e-10 and abs(mini.x[1]) < 1e-10
     # quadratic at the end, where the Hessian is positive definite again

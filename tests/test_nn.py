@@ -79,6 +79,33 @@ def test_batched_hessian_matches_autograd(arch):
     assert np.allclose(H, np.transpose(H, (0, 2, 1)), rtol=1e-12, atol=1e-16)
 
 
+@pytest.mark.parametrize("variant", ["moment", "nhylc"])
+def test_lm_jacobian_matches_finite_differences(tmp_path, variant):
+    """The LM polish's per-sample Jacobian (vmap of reverse mode, rows reassembled from the
+    parameters' blocks) against central differences of its own residual vector, all rows
+    (energy, moments or ray slopes, third-order points): a wrong row or column order shows as
+    an O(1) error."""
+    from fenics_hom.nn.train import _Objective, build_model, lm_problem, split
+
+    data = _data(tmp_path, "jac", isotropic_D(1e6, 0.4, 4e-3))
+    s = preset("default", variant=variant, polish_points=5)
+    torch.manual_seed(0)
+    model = build_model(data, s)
+    tr, _ = split(len(data), s.validation, s.seed)
+    residual, jacobian, flat, _ = lm_problem(model, _Objective(model, data, s), tr[:7], s,
+                                             torch.Generator().manual_seed(1))
+    J = jacobian(flat)
+    rng = np.random.default_rng(0)
+    cols = rng.choice(flat.numel(), 12, replace=False)
+    h = 1e-6
+    for c in cols:
+        e = torch.zeros_like(flat)
+        e[c] = h
+        fd = (residual(flat + e) - residual(flat - e)) / (2 * h)
+        assert torch.allclose(J[:, c], fd, rtol=1e-5, atol=1e-7 * J.abs().max().item()), c
+    assert J.shape == (len(residual(flat)), flat.numel())
+
+
 def test_fd_slopes_exact_for_quadratic():
     k = np.array([10.0, 20.0, 30.0, -10.0, -20.0, -30.0])
     ray = np.array([0, 0, 0, 1, 1, 1])

@@ -129,7 +129,7 @@ def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
     """[native] and [paraboloid] values are checked with the field and its valid range named
     (before: a float layers count or a string diameter went through to a traceback, exit 1)."""
     for text, needle in ((COMPRESSION.replace('[models]', '[native]\nlayers = 2.5\n[models]'),
-                          "[native] layers = 2.5: an integer >= 1"),
+                          "[native] layers = 2.5: must be an integer >= 1"),
                          (COMPRESSION.replace('[models]', '[native]\nsolver = "cg"\n[models]'),
                           "[native] solver = 'cg'")):
         bad = tmp_path / "bad.toml"

@@ -42,13 +42,13 @@ def test_minimizing_newton_leaves_a_maximum_with_any_linear_solver(options):
     iterative solver, as the native sheet's GAMG): indefiniteness is then detected by the
     step's curvature.  Before, only MUMPS's negative-pivot count was asked, so an iterative
     solver never shifted and Newton converged to the maximum."""
-    from fenics_hom.solve import LUSolver, newton
+    from fenics_hom.solve import LinearSolver, newton
 
     p = DoubleWell()
-    lin = LUSolver(prefix=f"test_dw_{len(options)}_", options=options)
+    lin = LinearSolver(prefix=f"test_dw_{len(options)}_", options=options)
     res = newton(p, np.full(4, 0.1), 1.0, rtol=1e-10, max_iterations=60, linear=lin,
                  minimize=True)
     assert np.allclose(np.abs(res.x), 1.0, atol=1e-8)
     plain = newton(DoubleWell(), np.full(4, 0.1), 1.0, rtol=1e-10, max_iterations=60,
-                   linear=LUSolver(prefix=f"test_dw_plain_{len(options)}_", options=options))
+                   linear=LinearSolver(prefix=f"test_dw_plain_{len(options)}_", options=options))
     assert np.allclose(plain.x, 0.0, atol=1e-8)      # the maximum: why minimize exists

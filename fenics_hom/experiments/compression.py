@@ -85,23 +85,17 @@ def load(path):
 def _check_native(path, native: dict) -> None:
     """[native] values: mesh_size > 0 (m), layers an integer >= 1, solver one of the native
     solvers, frozen a boolean."""
+    from ..config import TableChecks
     from ..macro.native import SOLVERS
 
-    def fail(key, valid):
-        raise ConfigError(f"{path}: [native] {key} = {native[key]!r}: {valid}")
-
-    if "mesh_size" in native:
-        v = native["mesh_size"]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
-            fail("mesh_size", "a length > 0 (m)")
+    check = TableChecks(str(path))
+    check.number("native", native, "mesh_size", lo=0.0)
     if "layers" in native:
-        v = native["layers"]
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            fail("layers", "an integer >= 1")
-    if "solver" in native and native["solver"] not in SOLVERS:
-        fail("solver", f"one of {sorted(SOLVERS)}")
-    if "frozen" in native and not isinstance(native["frozen"], bool):
-        fail("frozen", "true or false")
+        check.integer("native", native, "layers", None, lo=1)
+    if "solver" in native:
+        check.choice("native", native, "solver", sorted(SOLVERS))
+    if "frozen" in native:
+        check.boolean("native", native, "frozen", None)
 
 
 def build(scene, model, native, comm):

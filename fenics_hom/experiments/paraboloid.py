@@ -84,7 +84,7 @@ def load(path):
 
 
 def run(scene_path, out, log=None):
-    from ..macro.paraboloid import ParaboloidDisk
+    from ..macro.paraboloid_disk import ParaboloidDisk
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     sc = load(scene_path)

@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from ..solve import LUSolver
+from ..solve import LinearSolver
 from .sheet import DirichletProblem
 
 SOLVERS = {
@@ -121,7 +121,7 @@ class NativeSolid(DirichletProblem):
         self._set_free(fixed)
         self.mid_mask = mid
         # frozen: modified Newton (refactor only when the residual contracts slowly)
-        self.lu = LUSolver(prefix=f"fenics_hom_native_{id(self)}_", options=SOLVERS[solver],
+        self.lu = LinearSolver(prefix=f"fenics_hom_native_{id(self)}_", options=SOLVERS[solver],
                            comm=comm, frozen=frozen)
         self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(3).size_local)),
                       "nodes": int(V.dofmap.index_map.size_global),
@@ -244,7 +244,7 @@ class NativeRods(DirichletProblem):
         if not comm.allreduce(int(fixed.sum())):
             raise ValueError("native rod sample: no rod reaches a pinned edge, it floats")
         self._set_free(fixed)
-        self.lu = LUSolver(prefix=f"fenics_hom_native_rods_{id(self)}_", comm=comm,
+        self.lu = LinearSolver(prefix=f"fenics_hom_native_rods_{id(self)}_", comm=comm,
                            frozen=frozen)
         self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(1).size_local)),
                       "nodes": int(V.dofmap.index_map.size_global),

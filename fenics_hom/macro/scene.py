@@ -40,7 +40,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import ConfigError, _Ctx
+from ..config import ConfigError, TableChecks
 
 EFFECTS = ("membrane", "bending", "gravity")
 EDGES = ("left", "right", "bottom", "top")
@@ -76,11 +76,11 @@ class Scene:
 
 
 def _keys(src, sec, t, allowed):
-    _Ctx(src).keys(sec, t, set(allowed))
+    TableChecks(src).keys(sec, t, set(allowed))
 
 
 def _num(src, sec, t, key, default=None, lo=None, hi=None, required=False):
-    return _Ctx(src).number(sec, t, key, default, lo=lo, hi=hi, required=required)
+    return TableChecks(src).number(sec, t, key, default, lo=lo, hi=hi, required=required)
 
 
 def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -> Scene:

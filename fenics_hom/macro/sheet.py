@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from ..solve import ConvergenceError, LUSolver, newton
+from ..solve import ConvergenceError, LinearSolver, newton
 from .energy import SheetEnergy
 
 
@@ -183,7 +183,7 @@ class Sheet(DirichletProblem):
         self.forms = [fem.form(f) for f in (Pi, R, J)]
         self._free_dofs(eff)
         self.setup_time = time.perf_counter() - tic
-        self.lu = LUSolver(prefix=f"fenics_hom_sheet_{id(self)}_", comm=comm)
+        self.lu = LinearSolver(prefix=f"fenics_hom_sheet_{id(self)}_", comm=comm)
 
     # --------------------------------------------------------------- dofs and constraints
     def _free_dofs(self, eff):

@@ -47,7 +47,7 @@ VARIANTS = ("moment", "energy-only", "no-third-order", "nhylc")
 class TrainSettings:
     preset: str = "default"
     variant: str = "moment"
-    epochs: int = 300               # Adam at lr
+    epochs: int = 100               # Adam at lr
     epochs_fine: int = 0            # Adam at lr_fine
     lr: float = 1e-3
     lr_fine: float = 1e-4
@@ -410,15 +410,15 @@ class _Residuals(torch.nn.Module):
         return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
 
 
-def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1,
-              every: int = 1):
-    """Levenberg-Marquardt (lm.py) on the training samples and a fixed set of regularization
-    points: per-sample Jacobian rows by torch.func (vmap of reverse mode over samples).
-    callback(it, loss parts) every `every` Jacobians (the parts cost a loss evaluation)."""
-    from torch.nn.utils import parameters_to_vector, vector_to_parameters
+def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
+    """The polish's least-squares problem on the training samples `tr` and a fixed set of
+    regularization points: (residual(flat), jacobian(flat), flat0, names), flat the model's
+    parameters as one vector (torch's parameters order).  Jacobian rows per sample by
+    torch.func (vmap of reverse mode over samples), in residual's row order."""
     from torch.func import functional_call, jacrev, vmap
+    from torch.nn.utils import parameters_to_vector
 
-    from .lm import levenberg_marquardt
+    from .model import blas_threads
 
     idx = torch.as_tensor(tr)
     data = [t[idx] for t in (objective.kap, objective.m, objective.psi, objective.u,
@@ -435,44 +435,64 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
             i += sh.numel()
         return out
 
-    def part(flat, name, *t):
-        return functional_call(res, unflat(flat), (name, *t))
+    def residual(flat):
+        out = [functional_call(res, unflat(flat), ("data", *data))]
+        if third is not None:
+            out.append(functional_call(res, unflat(flat), ("reg", *third)))
+        return torch.cat(out)
 
     def one(name):
-        return lambda flat, *t: part(flat, name, *(x[None] for x in t))
+        # parameters as a dict, not slices of one vector: reverse mode into slices of a flat
+        # vector costs a full-length scatter per parameter tensor (3.5x the Jacobian's time)
+        return lambda params, *t: functional_call(res, params, (name, *(x[None] for x in t)))
 
-    def residual(flat):
-        out = [part(flat, "data", *data)]
-        if third is not None:
-            out.append(part(flat, "reg", *third))
-        return torch.cat(out)
+    def rows(jac):
+        """{name: (n, rows per item, *shape)} -> (n * rows per item, parameters)"""
+        blocks = [jac[n].reshape(jac[n].shape[0], jac[n].shape[1], -1) for n in names]
+        return torch.cat(blocks, dim=2).reshape(-1, sum(b.shape[2] for b in blocks))
 
     def jacobian(flat):
-        n = len(data)
-        out = [vmap(jacrev(one("data")), in_dims=(None,) + (0,) * n)(flat, *data)
-               .reshape(-1, flat.numel())]
-        if third is not None:
-            out.append(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(flat, *third)
-                       .reshape(-1, flat.numel()))
+        params = unflat(flat)
+        # the per-sample Jacobians are many small products: one BLAS thread is faster there
+        blas_threads(1)
+        try:
+            out = [rows(vmap(jacrev(one("data")), in_dims=(None,) + (0,) * len(data))(
+                params, *data))]
+            if third is not None:
+                out.append(rows(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(
+                    params, *third)))
+        finally:
+            blas_threads(threads)
         return torch.cat(out)
+
+    return residual, jacobian, parameters_to_vector(res.parameters()).detach(), third
+
+
+def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1,
+              every: int = 1):
+    """Levenberg-Marquardt (lm.py) on lm_problem.  callback(it, loss parts) every `every`
+    Jacobians (the parts cost a loss evaluation)."""
+    from torch.nn.utils import vector_to_parameters
+
+    from .lm import levenberg_marquardt
+    from .model import blas_threads
+
+    idx = torch.as_tensor(tr)
+    residual, jacobian, flat0, third = lm_problem(model, objective, tr, s, gen, threads)
 
     def parts_now():
         with torch.no_grad():
             _, parts = objective(idx, third)
         return [p.item() for p in parts]
 
-    flat0 = parameters_to_vector(res.parameters()).detach()
-
     def set_params(flat):
         with torch.no_grad():
-            vector_to_parameters(flat, res.parameters())
+            vector_to_parameters(flat, model.parameters())
 
     def step_done(it, flat, loss):
         if callback is not None and it % every == 0:
             set_params(flat)
             callback(it, parts_now())
-
-    from .model import blas_threads
 
     # the polish's dense J J^T and Cholesky are the only large matrices of a training: they
     # get `threads` BLAS threads, everything else stays single-threaded

@@ -17,7 +17,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from ..solve import LUSolver, newton
+from ..solve import LinearSolver, newton
 from .energy import SheetEnergy
 
 
@@ -74,7 +74,7 @@ class ParaboloidDisk:
             Pc.indptr.astype(PETSc.IntType), Pc.indices.astype(PETSc.IntType), Pc.data),
             comm=PETSc.COMM_SELF)
         self.K = self.Kr = None
-        self.lu = LUSolver(prefix=f"fenics_hom_paraboloid_{id(self)}_")
+        self.lu = LinearSolver(prefix=f"fenics_hom_paraboloid_{id(self)}_")
         self.setup_time = time.perf_counter() - tic
 
     def _prolongation(self, diameter):
