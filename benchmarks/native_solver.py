@@ -21,11 +21,10 @@ def main(argv=None):
     from mpi4py import MPI
 
     from fenics_hom.config import load
+    from fenics_hom.io import machine
     from fenics_hom.macro.native import native_cell_sample
     from fenics_hom.macro.scene import parse
     from fenics_hom.solve import LinearSolver
-
-    from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--periods", type=int, default=3)
@@ -47,8 +46,8 @@ def main(argv=None):
         if ksp is not None:
             from fenics_hom.macro.native import SOLVERS
 
-            s.lu = LinearSolver(prefix=f"bench_{name}_", options={**SOLVERS["gamg"],
-                                                               "ksp_type": ksp}, comm=s.comm)
+            s.lu = LinearSolver(prefix=f"bench_{name}_",
+                                options={**SOLVERS["gamg"], "ksp_type": ksp}, comm=s.comm)
         s.update(np.zeros(len(s.free)))
         b = np.random.default_rng(0).standard_normal(len(s.free))
         A = s.hessian()

@@ -79,10 +79,11 @@ def _snap(xy: np.ndarray, lattice: np.ndarray, rel: float = 1e-7) -> np.ndarray:
 
 def build_cell_mesh(config: CellConfig, comm=None, *, verbose: bool = False) -> CellMesh:
     """Periodic tet mesh of the cell; mid-surface at z = 0 (a node layer)."""
+    from mpi4py import MPI
+
     import basix.ufl
     import dolfinx.mesh
     import ufl
-    from mpi4py import MPI
 
     from .meshes.planar import mesh_pieces
 

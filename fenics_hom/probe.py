@@ -87,8 +87,8 @@ class Probe:
         self.mean_free = MeanFreeNormal(_assemble(self.forms.u3_weights).array,
                                         self.prolongation.P, self.forms.block)
         self.lu = LinearSolver(prefix=f"fenics_hom_probe_{id(self)}_",
-                           reuse=config.solver.linear == "reuse",
-                           frozen=config.solver.linear == "frozen")
+                               reuse=config.solver.linear == "reuse",
+                               frozen=config.solver.linear == "frozen")
         self.linear = MeanFreeSolver(self.lu, self.mean_free, self)
         # declared effects beyond the cell's forms: contact ([contact] in the cell file)
         self.extras = []

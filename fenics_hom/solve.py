@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 MAX_SHIFTED = 60      # shifted (indefinite-Hessian) iterations per Newton solve, at most
 
 

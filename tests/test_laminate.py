@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 
 from fenics_hom.config import parse
-from fenics_hom.probe import Probe
-
 from fenics_hom.laminate import probe_stiffness
+from fenics_hom.probe import Probe
 
 from .clt import laminate, q_material
 

@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 from fenics_hom.config import ConfigError, parse
-from fenics_hom.probe import Probe
-
 from fenics_hom.laminate import bending_stiffness, probe_stiffness
+from fenics_hom.probe import Probe
 
 from .clt import laminate, q_material, q_rotated, reduced
 

@@ -66,7 +66,7 @@ def test_sheet_scene_writes_json_and_one_time_stamp_per_step(tmp_path):
     assert [r["load_factor"] for r in summary["steps"]] == [1 / 3, 2 / 3, 1.0]
     xdmf = (tmp_path / "out" / "sheet.xdmf").read_text()
     assert len(re.findall(r"<Time Value=", xdmf)) == 3
-    import meshio      # readable by meshio too (one function: one temporal collection)
+    import meshio  # readable by meshio too (one function: one temporal collection)
 
     with meshio.xdmf.TimeSeriesReader(tmp_path / "out" / "sheet.xdmf") as rd:
         points, cells = rd.read_points_cells()

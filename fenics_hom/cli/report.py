@@ -12,10 +12,9 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..nn.data import load_bending
+    from ..nn.model import one_thread
     from ..nn.report import write_report
     from ..nn.train import load_model
-
-    from ..nn.model import one_thread
 
     one_thread()
     model, meta = load_model(args.model)

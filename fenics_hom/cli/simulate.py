@@ -23,10 +23,8 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..config import ConfigError
-    from ..macro.scene import load
+    from ..macro.scene import load, read_toml
     from ..solve import ConvergenceError
-
-    from ..macro.scene import read_toml
 
     kind = read_toml(args.scene).get("scene", {}).get("experiment")
     out = Path(args.out)

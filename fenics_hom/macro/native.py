@@ -70,11 +70,12 @@ class NativeSolid(DirichletProblem):
     def __init__(self, scene, pts2, tris, z_levels, *, youngs_modulus, poisson_ratio,
                  model="neo-hookean", solver="mumps", verbose=False, comm=None,
                  quadrature_degree=2, frozen=False):
+        from mpi4py import MPI
+
         import basix.ufl
         import dolfinx.mesh
         import ufl
         from dolfinx import default_scalar_type, fem
-        from mpi4py import MPI
 
         from ..forms.elastic import lame
         from ..forms.materials import ENERGIES
@@ -121,8 +122,8 @@ class NativeSolid(DirichletProblem):
         self._set_free(fixed)
         self.mid_mask = mid
         # frozen: modified Newton (refactor only when the residual contracts slowly)
-        self.lu = LinearSolver(prefix=f"fenics_hom_native_{id(self)}_", options=SOLVERS[solver],
-                           comm=comm, frozen=frozen)
+        self.lu = LinearSolver(prefix=f"fenics_hom_native_{id(self)}_",
+                               options=SOLVERS[solver], comm=comm, frozen=frozen)
         self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(3).size_local)),
                       "nodes": int(V.dofmap.index_map.size_global),
                       "unknowns": self.n_unknowns(), "ranks": comm.size,
@@ -182,11 +183,12 @@ class NativeRods(DirichletProblem):
 
     def __init__(self, scene, cell_config, *, mesh_size=None, solver="mumps", verbose=False,
                  comm=None, frozen=False, quadrature_degree=None):
+        from mpi4py import MPI
+
         import basix.ufl
         import dolfinx.mesh
         import ufl
         from dolfinx import default_scalar_type, fem
-        from mpi4py import MPI
 
         from ..forms.rods import rest_frame, rod_energy, rod_strains, section_fields
         from ..meshes.rods import tile_network
@@ -245,7 +247,7 @@ class NativeRods(DirichletProblem):
             raise ValueError("native rod sample: no rod reaches a pinned edge, it floats")
         self._set_free(fixed)
         self.lu = LinearSolver(prefix=f"fenics_hom_native_rods_{id(self)}_", comm=comm,
-                           frozen=frozen)
+                               frozen=frozen)
         self.stats = {"cells": int(comm.allreduce(mesh.topology.index_map(1).size_local)),
                       "nodes": int(V.dofmap.index_map.size_global),
                       "unknowns": self.n_unknowns(), "ranks": comm.size, "solver": solver,

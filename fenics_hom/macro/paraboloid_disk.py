@@ -22,9 +22,10 @@ from .energy import SheetEnergy
 
 
 def disk_mesh(diameter: float, mesh_size: float, comm=None):
+    from mpi4py import MPI
+
     import gmsh
     from dolfinx.io import gmshio
-    from mpi4py import MPI
 
     comm = MPI.COMM_SELF if comm is None else comm
     gmsh.initialize(["-noenv"])

@@ -93,8 +93,9 @@ class DirichletProblem:
         return float(self.comm.allreduce(fem.assemble_scalar(self.forms[0])))
 
     def gradient(self):
-        from dolfinx.fem.petsc import assemble_vector
         from petsc4py import PETSc
+
+        from dolfinx.fem.petsc import assemble_vector
 
         b = assemble_vector(self.forms[1])
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
@@ -103,8 +104,9 @@ class DirichletProblem:
         return g
 
     def hessian(self):
-        from dolfinx.fem.petsc import assemble_matrix
         from petsc4py import PETSc
+
+        from dolfinx.fem.petsc import assemble_matrix
 
         self._before_hessian()
         A = assemble_matrix(self.forms[2])
@@ -158,10 +160,11 @@ class Sheet(DirichletProblem):
     """Build once per scene; ``solve()`` runs load steps with cutting."""
 
     def __init__(self, scene, *, verbose: bool = False, comm=None):
+        from mpi4py import MPI
+
         import dolfinx.mesh
         import ufl
         from dolfinx import default_scalar_type, fem
-        from mpi4py import MPI
 
         tic = time.perf_counter()
         self.scene, self.verbose = scene, verbose
