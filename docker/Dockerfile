@@ -21,6 +21,10 @@ RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
 # ruff: the lint run by .ci/run before the tests (rules in pyproject.toml).
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
     pip install --break-system-packages --no-deps ruff==0.17.7
+# mypy: the type check of the library run by .ci/run (settings in pyproject.toml); a layer of
+# its own so that adding it did not rebuild the FEniCSx layer.
+RUN apt-get update && apt-get install -y --no-install-recommends python3-mypy \
+ && rm -rf /var/lib/apt/lists/*
 # Editable install pointing at /src, where docker/run mounts the checkout: code edits need no rebuild.
 COPY pyproject.toml README.md /src/
 COPY fenics_hom /src/fenics_hom

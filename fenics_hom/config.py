@@ -80,6 +80,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 
@@ -124,7 +125,9 @@ class Material:
         axes: the inverse of the orthotropic compliance; the isotropic one for other models."""
         if not self.orthotropic:
             E, nu = self.youngs_modulus, self.poisson_ratio
-            Es, nus, G = (E, E, E), (nu, nu, nu), (E / (2 * (1 + nu)),) * 3
+            Es: tuple[float, ...] = (E, E, E)
+            nus: tuple[float, ...] = (nu, nu, nu)
+            G: tuple[float, ...] = (E / (2 * (1 + nu)),) * 3
         else:
             Es, nus, G = self.youngs_moduli, self.poisson_ratios, self.shear_moduli
         return orthotropic_stiffness(Es, nus, G)
@@ -147,7 +150,7 @@ def orthotropic_stiffness(Es, nus, Gs) -> np.ndarray:
     return C
 
 
-def huber_shear_moduli(Es, nus) -> tuple[float, float, float]:
+def huber_shear_moduli(Es, nus) -> tuple[float, ...]:
     """Huber's estimate G_ij = sqrt(E_i E_j) / (2 (1 + sqrt(nu_ij nu_ji))), nu_ji = nu_ij E_j/E_i;
     exact for an isotropic material.  Order (G12, G13, G23)."""
     out = []
@@ -272,7 +275,7 @@ class TableChecks:
     def __init__(self, source: str):
         self.source = source
 
-    def fail(self, section: str, key: str, value, rule: str):
+    def fail(self, section: str, key: str, value, rule: str) -> NoReturn:
         raise ConfigError(f"{self.source}: [{section}] {key} = {value!r}: {rule}")
 
     def keys(self, section: str, table: dict, allowed: set[str]):
@@ -591,13 +594,13 @@ def _rods(ctx: TableChecks, c: dict, materials: dict, lattice) -> dict:
         pts = r.get("points")
         if not isinstance(pts, list) or len(pts) < 2:
             ctx.fail(sec, "points", pts, "must list at least 2 [x, y] points (m)")
-        pts = tuple(_pair(ctx, sec, "points", p) for p in pts)
-        if not all(math.isfinite(x) for p in pts for x in p):
-            ctx.fail(sec, "points", list(pts), "must be finite")
+        points = tuple(_pair(ctx, sec, "points", p) for p in pts)
+        if not all(math.isfinite(x) for p in points for x in p):
+            ctx.fail(sec, "points", list(points), "must be finite")
         mat = r.get("material", base)
         if mat not in materials:
             ctx.fail(sec, "material", mat, f"must name a material: {sorted(materials)}")
-        rods.append(Rod(pts, mat))
+        rods.append(Rod(points, mat))
     cs = c.get("cross_section")
     if not isinstance(cs, dict):
         raise ConfigError(f"{ctx.source}: [cell.cross_section] is required for rod cells: "
@@ -636,7 +639,7 @@ def _scales(ctx: TableChecks, c: dict, materials: dict, lattice) -> Scales:
         ctx.fail("cell", "scale_size", [ax, ay], f"must satisfy 0 < ax < {l1x:g} and "
                  f"0 < ay < {l2y:g} m (a gap to the neighbouring scales)")
     mat = c.get("scale_material")
-    if mat not in materials:
+    if not isinstance(mat, str) or mat not in materials:
         ctx.fail("cell", "scale_material", mat, f"must name a material: {sorted(materials)}")
     return Scales(t, (ax, ay), h, mat)
 

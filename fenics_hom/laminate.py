@@ -31,8 +31,8 @@ def rotate(Q: np.ndarray, angle: float) -> np.ndarray:
     for a, (i, j) in enumerate(_VOIGT):
         for b, (k, l) in enumerate(_VOIGT):
             for (p, q) in {(i, j), (j, i)}:
-                for (r, s) in {(k, l), (l, k)}:
-                    T4[p, q, r, s] = Q[a, b]
+                for (r, t) in {(k, l), (l, k)}:
+                    T4[p, q, r, t] = Q[a, b]
     c, s = math.cos(angle), math.sin(angle)
     R = np.array([[c, -s], [s, c]])
     T4 = np.einsum("ip,jq,kr,ls,pqrs->ijkl", R, R, R, R, T4)

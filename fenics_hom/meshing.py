@@ -219,6 +219,8 @@ def build_rod_mesh(config: CellConfig, comm) -> CellMesh:
     from .meshes.rods import NetworkError, build_network
 
     cell = config.cell
+    if cell.section is None:
+        raise ValueError(f"{config.source}: a rod cell without its cross-section")
     lattice = np.array(cell.lattice, float)
     tol = 1e-6 * math.sqrt(cell.area)
     try:
@@ -256,6 +258,8 @@ def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cel
     from .meshes.planar import mesh_pieces
 
     cell, msh, sc = config.cell, config.mesh, config.cell.scales
+    if sc is None:
+        raise ValueError(f"{config.source}: a scaled cell without its scales")
     lattice = np.array(cell.lattice, float)
     Lx, Ly = lattice[0, 0], lattice[1, 1]
     names = list(config.materials)

@@ -86,9 +86,9 @@ def build_prolongation(coords: np.ndarray, lattice: np.ndarray, tol: float, *,
     D = shift @ lattice                       # in-plane offsets to the master
     slave = np.flatnonzero(shift.any(axis=1))
     # u0 += h0 D0 + h1 D1 ; u1 += h1 D0 + h2 D1
-    for comp, col, dd in ((0, 0, D[slave, 0]), (0, 1, D[slave, 1]),
-                          (1, 1, D[slave, 0]), (1, 2, D[slave, 1])):
-        rows.append(block * slave + comp)
+    for c, col, dd in ((0, 0, D[slave, 0]), (0, 1, D[slave, 1]),
+                       (1, 1, D[slave, 0]), (1, 2, D[slave, 1])):
+        rows.append(block * slave + c)
         cols.append(np.full(len(slave), nm + col))
         vals.append(dd)
     P = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
@@ -121,7 +121,10 @@ class MeanFreeSolver:
 
     def __init__(self, linear, constraint: MeanFreeNormal, probe):
         self.linear, self.c, self.probe = linear, constraint, probe
-        self.U = self.Y = self.Cinv = None
+        # the rank-2 correction's factors (Woodbury), set at each refactorization
+        self.U: np.ndarray = np.zeros((0, 2))
+        self.Cinv: np.ndarray = np.zeros((2, 2))
+        self.Y: np.ndarray | None = None
 
     @property
     def frozen(self):
@@ -158,10 +161,13 @@ class MeanFreeSolver:
             self.Y = np.stack([self.linear.resolve(self.U[:, j]) for j in (0, 1)], axis=1)
         else:
             y = self.linear.solve(None, b)
+        Y = self.Y
+        if Y is None:           # has_factor is False until a first solve(A, b)
+            raise RuntimeError("MeanFreeSolver.solve(None, b) before any factorization")
         # a singular Hessian (a mechanism) gives non-finite values here: newton() reports it
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            S = self.Cinv + self.U.T @ self.Y
+            S = self.Cinv + self.U.T @ Y
             try:
-                return y - self.Y @ np.linalg.solve(S, self.U.T @ y)
+                return y - Y @ np.linalg.solve(S, self.U.T @ y)
             except np.linalg.LinAlgError:
                 return np.full_like(y, np.nan)

@@ -98,7 +98,8 @@ class Probe:
             self.extras.append(PeriodicBarrier(self, config.contact))
         self._Ar_total = None
         self.setup_time = time.perf_counter() - tic
-        self.timers = collections.defaultdict(float)   # profile of the Newton steps (s)
+        # profile of the Newton steps (s)
+        self.timers: dict[str, float] = collections.defaultdict(float)
         self._output_forms = None   # stress form for XDMF output, compiled on first use
 
     # ----------------------------------------------------------------- problem protocol
@@ -199,6 +200,8 @@ class Probe:
         H = np.array([[h[0], h[1]], [h[1], h[2]]])
         x = np.zeros(self.n_free)
         col = self.prolongation.column
+        if col is None:
+            raise RuntimeError("prolongation without its column map (build_prolongation sets it)")
         nodes = np.flatnonzero(col[:, 0] >= 0)        # free masters
         uv = self.prolongation.coords[nodes, :2] @ H.T
         x[col[nodes, 0]] = uv[:, 0]
@@ -319,12 +322,13 @@ class Probe:
         Em = 0.5 * (F.T @ F - np.eye(2))
         return ProbeResult(
             mode=mode, curvature_magnitude=float(k), angle=float(theta),
-            curvature=voigt_curvature(k, theta).tolist(), energy_density=q["energy"],
+            curvature=[float(x) for x in voigt_curvature(k, theta)], energy_density=q["energy"],
             moment=[q["m11"], q["m22"], q["m12"]],
             moment_conjugate=[q["c11"], q["c22"], q["c12"]],
             membrane_stress=[q["n11"], q["n22"], q["n12"]],
             membrane_force=[q["p11"], q["p22"], q["p12"]], dpsi_dk=q["dW_dk"],
-            macro_F=F.tolist(), green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
+            macro_F=[[float(x) for x in row] for row in F],
+            green_strain=[Em[0, 0], Em[1, 1], 2 * Em[0, 1]],
             newton_iterations=res.iterations, residual_norm=res.residual_norm,
             relative_residual=res.relative_residual, dofs=int(self.prolongation.P.shape[0]),
             reduced_dofs=int(self.n_free), wall_time_s=wall, residual_history=res.history,

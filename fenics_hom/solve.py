@@ -24,6 +24,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -46,6 +47,17 @@ class NewtonResult:
     timings: dict = field(default_factory=dict)
 
 
+class Linear(Protocol):
+    """What newton() needs of a linear solver (LinearSolver; periodic.MeanFreeSolver)."""
+
+    def solve(self, A, b: np.ndarray) -> np.ndarray: ...
+
+    def negative_pivots(self) -> int | None: ...
+
+    @property
+    def has_factor(self) -> bool: ...
+
+
 class LinearSolver:
     """The Newton step's linear solve through a PETSc KSP (options under a unique prefix):
     by default a MUMPS Cholesky factorization (preonly), or GMRES preconditioned by the last
@@ -66,7 +78,8 @@ class LinearSolver:
 
         opts = PETSc.Options()
         # Cholesky (LDL^T with pivoting) suits the symmetric, possibly indefinite, Hessian.
-        defaults = {"pc_type": "cholesky", "pc_factor_mat_solver_type": "mumps"}
+        defaults: dict[str, object] = {"pc_type": "cholesky",
+                                       "pc_factor_mat_solver_type": "mumps"}
         if reuse:
             defaults.update({"ksp_type": "gmres", "ksp_rtol": 1e-11, "ksp_atol": 0.0,
                              "ksp_max_it": max_krylov, "ksp_gmres_restart": max_krylov})
@@ -82,7 +95,9 @@ class LinearSolver:
         self.ksp.setFromOptions()
         self.reuse = reuse
         self.frozen = frozen     # modified Newton: the caller decides when to refactor
-        self._x = self._b = self._M = None
+        self._x: Any = None     # PETSc Vec, Vec, Mat once a solve has run
+        self._b: Any = None
+        self._M: Any = None
         self.factorizations = 0
         self.krylov_iterations = 0
 
@@ -163,7 +178,7 @@ class LinearSolver:
 
 
 def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,
-           linear: LinearSolver, verbose: bool = False, label: str = "",
+           linear: Linear, verbose: bool = False, label: str = "",
            minimize: bool = False) -> NewtonResult:
     """minimize=True (macro scenes, which seek stable equilibria): where the factorization
     shows negative pivots (an indefinite Hessian: e.g. the flat state of a sheet past its

@@ -43,7 +43,7 @@ def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15
     if angles < 1 or steps < 1 or not max_curvature > 0:
         raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0 "
                           f"(got {angles}, {steps}, {max_curvature})")
-    rays = []
+    rays: list[Ray] = []
     for i in range(angles):
         theta = i * math.pi / angles
         for sign in (1, -1):
@@ -66,7 +66,7 @@ def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
     (default -4, 0, 4, 8 steps: -0.04 ... 0.08 at the default step), warm-started along it."""
     if biaxial_values is None:
         biaxial_values = tuple(m * step for m in (-4.0, 0.0, 4.0, 8.0))
-    rays = []
+    rays: list[Ray] = []
     for i in range(angles):
         theta = i * math.pi / angles
         for sign, n in ((1, tension_steps), (-1, compression_steps)):
@@ -130,7 +130,7 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
     from .solve import ConvergenceError
 
     records, failures = [], []
-    hist: list[tuple[float, np.ndarray]] = []
+    hist: list[tuple[float | np.ndarray, np.ndarray]] = []     # (load, state)
     writer = None
     for step, load in ray.loads:
         if (ray.index, step) in done:
@@ -206,10 +206,12 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
     t0 = time.perf_counter()
     settings = {"mode": plan.mode, "plan": plan.settings, "fix_macro": bool(fix_macro)}
 
-    records, failures, error = [], [], None
+    records: list[dict] = []
+    failures: list[dict] = []
+    error = None
     if rank == 0 and Path(out).exists():
-        cols, attrs, failures = read_dataset(out)
-        if attrs.get("sweep") != settings or attrs.get("config") != _jsonable(config.as_dict()):
+        cols, old, failures = read_dataset(out)
+        if old.get("sweep") != settings or old.get("config") != _jsonable(config.as_dict()):
             error = (f"{out}: exists but was made with a different cell or sweep settings; "
                      "remove it or choose another --out")
         records = _records_from(cols)

@@ -13,7 +13,7 @@ def add_args(p):
 def environment() -> dict:
     import importlib.metadata as md
 
-    out = {"fenics-hom": _version(), "python": platform.python_version(),
+    out: dict[str, object] = {"fenics-hom": _version(), "python": platform.python_version(),
            "machine": platform.machine(), "system": platform.platform()}
     for name in ("dolfinx", "ufl", "basix", "ffcx", "petsc4py", "mpi4py", "numpy", "scipy",
                  "h5py", "torch", "gmsh", "shapely", "tactile", "ipctk", "meshio"):

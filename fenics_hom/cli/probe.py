@@ -30,6 +30,7 @@ def run(args) -> int:
         from ..probe import Probe
 
         probe = Probe(cfg, fix_macro=args.fix_macro, verbose=args.verbose)
+        err: str | None
         try:
             res = probe.bend(args.curvature, args.angle)
         except ConvergenceError as exc:

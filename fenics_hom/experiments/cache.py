@@ -34,7 +34,7 @@ def code_hash() -> str:
     h = hashlib.sha256()
     for name in CODE:
         mod = importlib.import_module(name)
-        path = Path(mod.__file__)
+        path = Path(str(mod.__file__))
         files = sorted(path.parent.glob("*.py")) if path.name == "__init__.py" else [path]
         for f in files:
             h.update(f.name.encode())

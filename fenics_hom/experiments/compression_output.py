@@ -52,7 +52,7 @@ def tables(rows, timing, models) -> str:
                 if ref and l != ref:
                     errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
                                 f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
-                                if r else "-")
+                                if r and r0 else "-")
             out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
         out.append("")
     out += ["Timings (Table 2).  wall: the whole case, setup (mesh, forms, networks; the forms' "

@@ -143,7 +143,11 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
     if comp > 0 and not {"left", "right"} <= set(pinned):
         raise ConfigError(f"{source}: [load] compression needs [boundary] pinned to include "
                           "'left' and 'right' (the edges that move)")
-    grav = tuple(float(x) for x in ld.get("gravity", [0.0, 0.0, -9.81]))
+    g = ld.get("gravity", [0.0, 0.0, -9.81])
+    if not (isinstance(g, list) and len(g) == 3 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)):
+        raise ConfigError(f"{source}: [load] gravity = {g!r}: must be [gx, gy, gz] (m/s^2)")
+    grav = (float(g[0]), float(g[1]), float(g[2]))
     steps = int(_num(source, "load", ld, "steps", 1, lo=0.0))
     sv = d.get("solver", {})
     _keys(source, "solver", sv, {"rtol", "max_iterations", "min_step"})

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -30,6 +31,8 @@ class DirichletProblem:
     are summed over the ranks, the Hessian is the distributed submatrix of the free dofs."""
 
     _IS = _A = None
+    scene: Any                  # set by the subclass
+    X: np.ndarray               # dof coordinates (n, 3)
     mid_mask = slice(None)
     block = 3          # unknowns per node, the displacement first (rods: 6)
 

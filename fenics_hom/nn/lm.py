@@ -51,10 +51,10 @@ def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
             if int(info) != 0:              # not numerically SPD: damp more
                 lam, nu = lam * nu, 2 * nu
                 continue
+            rhs = r if g is None else g
+            step = torch.cholesky_solve(rhs[:, None], L)[:, 0]
             if dual:
-                step = J.T @ torch.cholesky_solve(r[:, None], L)[:, 0]
-            else:
-                step = torch.cholesky_solve(g[:, None], L)[:, 0]
+                step = J.T @ step
             r_new = residual(p - step).detach()
             f_new = float(r_new @ r_new)
             pred = f - float(((r - J @ step) ** 2).sum())

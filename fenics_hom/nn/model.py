@@ -64,6 +64,8 @@ class EnergyMLP(nn.Module):
                                                           dtype=torch.float64))
         self.width, self.depth, self.output, self.rest = width, depth, output, rest
         self.quadratic = quadratic
+        self.input_scale: torch.Tensor      # the buffers above (typed for the checker)
+        self.energy_scale: torch.Tensor
         if quadratic:   # upper triangle of A: (A11, A12, A13, A22, A23, A33)
             self.quad = nn.Parameter(torch.zeros(6, dtype=torch.float64))
 
@@ -122,7 +124,5 @@ def evaluate(model: EnergyMLP, kappa, hessian: bool = True, batch: int = 65536):
             out_h.append(torch.stack(cols, dim=2).detach())
         out_phi.append(phi.detach())
         out_m.append(m.detach())
-    phi = torch.cat(out_phi).numpy()
-    m = torch.cat(out_m).numpy()
-    H = torch.cat(out_h).numpy() if hessian else None
-    return phi, m, H
+    return (torch.cat(out_phi).numpy(), torch.cat(out_m).numpy(),
+            torch.cat(out_h).numpy() if hessian else None)

@@ -50,14 +50,14 @@ def ray_convexity(data: BendingData) -> dict:
     m . u along each ray, relative to its largest value."""
     c, s = np.cos(data.angle), np.sin(data.angle)
     slope = (data.moment * np.stack([c * c, s * s, 2 * c * s], 1)).sum(1)
-    d2 = []
+    d2: list[np.ndarray] = []
     for r in np.unique(data.ray):
         i = np.flatnonzero(data.ray == r)
         o = i[np.argsort(data.k[i])]
         if len(o) > 2:
             d2.append(np.gradient(slope[o], data.k[o]))
-    d2 = np.concatenate(d2)
-    rel = float(d2.min() / np.abs(d2).max())
+    d2_all = np.concatenate(d2)
+    rel = float(d2_all.min() / np.abs(d2_all).max())
     return {"min_second_derivative_relative": rel, "convex_along_rays": bool(rel > -1e-3)}
 
 
@@ -189,7 +189,7 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
     same = meta["data"]["sha256"] == data.sha256
     val = np.array(meta["validation_indices"]) if same else np.arange(len(data))
     ctype = cell_type(data.path)
-    paper = PAPER_TABLE1.get(ctype)
+    paper = PAPER_TABLE1.get(ctype) if ctype else None
     kmax = meta["training_range"]["max_principal_curvature"]
     rep = {"model_variant": meta["variant"], "preset": meta.get("preset", "paper-era"),
            "data": data.path, "moment_key": data.moment_key, "cell_type": ctype,
