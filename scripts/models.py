@@ -88,7 +88,6 @@ def table1(names):
                      "non_psd": {k: v["non_psd_fraction"] for k, v in rep["stability"].items()},
                      "data_convex_along_rays": rep["data_convexity"]["convex_along_rays"],
                      "paper_material": paper[0] if paper else None})
-    (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
     md = ["# Table 1: validation errors of the committed networks", "",
           "Written by `docker/run python3 scripts/models.py` from the models' reports.  Ours: "
           "max over the validation split of |Phi - psi|/psi and |dPhi/dk - m|/|m|; the "
@@ -106,7 +105,55 @@ def table1(names):
                   f"{100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % | "
                   f"{r['non_psd']['training_range']:.3f} / {r['non_psd']['beyond']:.3f} | "
                   f"{r['train_time_s']:.0f} |")
+    mem = membranes(names)
+    md += ["", "## Membrane networks", "",
+           "Max relative errors of energy and stress (the conjugate stress d psi/dE) over the "
+           "training and validation splits, whether the stretch data are convex along their "
+           "rays, and the fraction of a grid over the training strains' box (and its E11 <= 0 "
+           "half, where a compressed strip lives) where the network's Hessian is indefinite.",
+           "", "| model | train energy | train stress | val energy | val stress | data convex "
+           "along rays | non-PSD (box / E11 <= 0) | min eigenvalue / max (box) | train (s) |",
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in mem:
+        t, v, st = r["train"], r["validation"], r["stability"]
+        md.append(f"| {r['model']} | {100 * t['energy_max']:.2f} % | {100 * t['moment_max']:.2f} % "
+                  f"| {100 * v['energy_max']:.2f} % | {100 * v['moment_max']:.2f} % | "
+                  f"{'yes' if r['data_convex_along_rays'] else 'no'} "
+                  f"({r['data_min_second_derivative_relative']:+.3f}) | "
+                  f"{st['strain_box']['non_psd_fraction']:.3f} / "
+                  f"{st['compressive']['non_psd_fraction']:.3f} | "
+                  f"{st['strain_box']['hessian_min_eig_relative']:+.3f} | "
+                  f"{r['train_time_s']:.0f} |")
+    (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
+    (ROOT / "docs" / "table1_membrane.json").write_text(json.dumps(mem, indent=1))
     (ROOT / "docs" / "table1.md").write_text("\n".join(md) + "\n")
+
+
+def membranes(names):
+    """Errors and Hessian definiteness of the membrane networks (no report directory)."""
+    from fenics_hom.nn.data import load_membrane
+    from fenics_hom.nn.report import membrane_stability, ray_convexity
+    from fenics_hom.nn.train import load_model
+
+    rows = []
+    for name in names:
+        data_path, _, report = MODELS[name]
+        meta_path = ROOT / "models" / name / "model.json"
+        if report or not meta_path.exists():
+            continue
+        model, meta = load_model(ROOT / "models" / name)
+        if meta.get("kind") != "membrane":
+            continue
+        data = load_membrane(ROOT / data_path)
+        conv = ray_convexity(data)
+        rows.append({"model": name, "train": meta["errors"]["train"],
+                     "validation": meta["errors"]["validation"],
+                     "train_time_s": meta["train_time_s"],
+                     "data_convex_along_rays": conv["convex_along_rays"],
+                     "data_min_second_derivative_relative":
+                         conv["min_second_derivative_relative"],
+                     "stability": membrane_stability(model, data.curvature)})
+    return rows
 
 
 def main(argv=None):

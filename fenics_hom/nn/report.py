@@ -80,6 +80,26 @@ def stability(model, max_curvature: float, beyond: float = 0.2) -> dict:
     return res
 
 
+def membrane_stability(model, strains: np.ndarray, n: int = 11) -> dict:
+    """Hessian PSD of a membrane energy over the box of the training strains (E11, E22, 2 E12)
+    and over its compressive half (E11 <= 0: a strip compressed along x): a network more
+    indefinite than its data costs the macro sheet's Newton Hessian shifts."""
+    lo, hi = strains.min(axis=0), strains.max(axis=0)
+    axes = [np.linspace(a, b, n) for a, b in zip(lo, hi)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    _, _, H = evaluate(model, grid)
+    eig = np.linalg.eigvalsh(H)
+    scale = np.abs(eig).max()
+    res = {}
+    for name, sel in (("strain_box", np.ones(len(grid), bool)),
+                      ("compressive", grid[:, 0] <= 0.0)):
+        e = eig[sel]
+        res[name] = {"points": int(sel.sum()),
+                     "hessian_min_eig_relative": float(e.min() / scale),
+                     "non_psd_fraction": float(np.mean(e.min(axis=1) < -1e-8 * scale))}
+    return res
+
+
 def _orth(m, theta):
     c, s = np.cos(theta), np.sin(theta)
     return m[:, 0] * s * s + m[:, 1] * c * c - 2 * m[:, 2] * c * s
