@@ -358,3 +358,27 @@ def test_training_range_is_judged_by_principal_curvature():
     assert np.allclose(principal_curvatures_max(kap), ref, rtol=1e-12)
     assert principal_curvatures_max([0.0, 0.0, 2 * 90.0]) == pytest.approx(90.0)
     assert principal_curvatures_max([-120.0, 30.0, 0.0]) == pytest.approx(120.0)
+
+
+def test_membrane_stability_sees_indefinite_compression():
+    """A convex energy is PSD everywhere on the strain box; psi = E11^4 - a E11^2 (a double
+    well: in-plane buckling) is indefinite exactly where |E11| < sqrt(a/6), which the
+    compressive half's fraction counts."""
+    from fenics_hom.nn.report import membrane_stability
+
+    class Energy(torch.nn.Module):
+        def __init__(self, a):
+            super().__init__()
+            self.a = a
+
+        def forward(self, e):
+            return e[:, 0]**4 - self.a * e[:, 0]**2 + e[:, 1]**2 + e[:, 2]**2
+
+    box = np.array([[-0.1, -0.05, -0.05], [0.1, 0.05, 0.05]])
+    assert membrane_stability(Energy(-1.0), box)["strain_box"]["non_psd_fraction"] == 0.0
+    a = 6 * 0.05**2                       # indefinite for |E11| < 0.05
+    st = membrane_stability(Energy(a), box, n=11)
+    # E11 on 11 points in [-0.1, 0.1]: -0.04 ... 0.04 (5 of 11) indefinite; of the E11 <= 0
+    # half (6 points) 3: -0.04, -0.02, 0.0
+    assert st["strain_box"]["non_psd_fraction"] == pytest.approx(5 / 11)
+    assert st["compressive"]["non_psd_fraction"] == pytest.approx(3 / 6)
