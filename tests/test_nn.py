@@ -134,6 +134,27 @@ def test_levenberg_marquardt_on_a_zero_residual_problem():
     assert len(calls) == its - 1 and its == 6
 
 
+def test_levenberg_marquardt_on_a_zero_residual_problem():
+    """lm.py on an exponential fit with exact data converges to the parameters (zero-residual
+    Gauss-Newton: quadratic convergence, the loss floor reached in a few Jacobians)."""
+    from fenics_hom.nn.lm import levenberg_marquardt
+
+    t = torch.linspace(0, 1, 20, dtype=torch.float64)
+    y = 2.0 * torch.exp(-1.5 * t)
+
+    def residual(p):
+        return p[0] * torch.exp(p[1] * t) - y
+
+    def jacobian(p):
+        e = torch.exp(p[1] * t)
+        return torch.stack([e, p[0] * t * e], dim=1)
+
+    p, f, its = levenberg_marquardt(residual, jacobian, torch.tensor([1.0, 0.0],
+                                                                     dtype=torch.float64), 50)
+    assert torch.allclose(p, torch.tensor([2.0, -1.5], dtype=torch.float64), atol=1e-8)
+    assert f < 1e-16 and its < 20
+
+
 def test_fd_slopes_exact_for_quadratic():
     k = np.array([10.0, 20.0, 30.0, -10.0, -20.0, -30.0])
     ray = np.array([0, 0, 0, 1, 1, 1])
