@@ -92,7 +92,7 @@ def test_lm_jacobian_matches_finite_differences(tmp_path, variant):
     torch.manual_seed(0)
     model = build_model(data, s)
     tr, _ = split(len(data), s.validation, s.seed)
-    residual, jacobian, flat, _, _ = lm_problem(model, _Objective(model, data, s), tr[:7], s,
+    residual, jacobian, flat, _ = lm_problem(model, _Objective(model, data, s), tr[:7], s,
                                              torch.Generator().manual_seed(1))
     J = jacobian(flat)
     rng = np.random.default_rng(0)
@@ -104,34 +104,6 @@ def test_lm_jacobian_matches_finite_differences(tmp_path, variant):
         fd = (residual(flat + e) - residual(flat - e)) / (2 * h)
         assert torch.allclose(J[:, c], fd, rtol=1e-5, atol=1e-7 * J.abs().max().item()), c
     assert J.shape == (len(residual(flat)), flat.numel())
-
-
-def test_levenberg_marquardt_on_a_zero_residual_problem():
-    """lm.py on an exponential fit with exact data converges to the parameters (zero-residual
-    Gauss-Newton: quadratic convergence, the loss floor reached in a few Jacobians); with
-    `resample` the objective may change between Jacobians (called before each one after the
-    first) and every accepted step lowers the loss of its own objective."""
-    from fenics_hom.nn.lm import levenberg_marquardt
-
-    t = torch.linspace(0, 1, 20, dtype=torch.float64)
-    y = 2.0 * torch.exp(-1.5 * t)
-
-    def residual(p):
-        return p[0] * torch.exp(p[1] * t) - y
-
-    def jacobian(p):
-        e = torch.exp(p[1] * t)
-        return torch.stack([e, p[0] * t * e], dim=1)
-
-    p, f, its = levenberg_marquardt(residual, jacobian, torch.tensor([1.0, 0.0],
-                                                                     dtype=torch.float64), 50)
-    assert torch.allclose(p, torch.tensor([2.0, -1.5], dtype=torch.float64), atol=1e-8)
-    assert f < 1e-16 and its < 20
-    calls = []
-    p, f, its = levenberg_marquardt(residual, jacobian, torch.tensor([1.0, 0.0],
-                                                                     dtype=torch.float64), 6,
-                                    floor=0.0, resample=lambda: calls.append(1))
-    assert len(calls) == its - 1 and its == 6
 
 
 def test_levenberg_marquardt_on_a_zero_residual_problem():

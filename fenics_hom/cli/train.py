@@ -2,8 +2,6 @@
 neural energy density.  Every flag left out keeps the preset's value (fenics_hom/nn/train.py)."""
 from __future__ import annotations
 
-import argparse
-
 # flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
 _OVERRIDES = {
     "epochs": (int, "Adam epochs at --lr"),
@@ -13,7 +11,7 @@ _OVERRIDES = {
     "batch-size": (int, "Adam mini-batch size"),
     "polish-iterations": (int, "full-batch polish after Adam: Jacobians (lm) or loss "
                           "evaluations (lbfgs); 0: none"),
-    "polish-points": (int, "regularization points of the polish"),
+    "polish-points": (int, "fixed regularization points of the polish"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
     "weight-moment": (float, "weight of the moment loss"),
@@ -45,8 +43,6 @@ def add_args(p):
     p.add_argument("--third-units", choices=("reference", "dimensionless"))
     p.add_argument("--polish", choices=("lm", "lbfgs"),
                    help="polish method: Levenberg-Marquardt (default) or L-BFGS")
-    p.add_argument("--polish-resample", action=argparse.BooleanOptionalAction, default=None,
-                   help="LM: fresh regularization points at every Jacobian")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of the polish's dense algebra (J J^T, Cholesky); the rest "
                    "runs on one (small nets: one is fastest).  2 on an idle two-core machine")
@@ -85,7 +81,7 @@ def run(args) -> int:
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
-               polish=args.polish, polish_resample=args.polish_resample, **overrides)
+               polish=args.polish, **overrides)
     _check(s, args.data)
     try:
         data, kind = load_any(args.data, args.moment_key)

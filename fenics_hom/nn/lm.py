@@ -23,16 +23,13 @@ import torch
 
 def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
                         callback=None, lam0: float = 1e-3, rtol: float = 1e-4,
-                        patience: int = 20, floor: float = 1e-16, resample=None):
+                        patience: int = 20, floor: float = 1e-16):
     """Minimize |residual(p)|^2 from p0.  jacobian(p) -> (rows, len(p)).  Stops after
     `iterations` Jacobians, or when the loss fell by less than rtol over `patience` of them,
     or below `floor` (the residuals are relative errors: 1e-16 is an RMS error of 1e-8, far
     below any sweep's accuracy; data an exact quadratic fits, such as a linear plate's, get
     there), or when the damping has grown past any useful step.  callback(it, p, loss)
-    after each step.  resample(): called before each Jacobian after the first, it changes the
-    objective (fresh regularization points, so that over the iterations the penalty sees the
-    whole domain rather than a fixed set the fit could wiggle between); each step is accepted
-    or rejected on one objective.  Returns (p, loss, iterations)."""
+    after each step.  Returns (p, loss, iterations)."""
     p = p0.detach().clone()
     r = residual(p).detach()
     f = float(r @ r)
@@ -42,10 +39,6 @@ def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
     best = [f]
     it = 0
     for it in range(1, iterations + 1):
-        if resample is not None and it > 1:
-            resample()
-            r = residual(p).detach()
-            f = float(r @ r)
         J = jacobian(p).detach()
         dual = J.shape[0] < J.shape[1]
         G = J @ J.T if dual else J.T @ J

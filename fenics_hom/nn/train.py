@@ -56,8 +56,7 @@ class TrainSettings:
     # are Jacobians for "lm", loss evaluations for "lbfgs" (0: no polish)
     polish: str = "lm"
     polish_iterations: int = 120
-    polish_points: int = 128        # third-order / convexity points during the polish
-    polish_resample: bool = False   # LM: fresh points at every Jacobian (else fixed)
+    polish_points: int = 128        # fixed third-order / convexity points during the polish
     validation: float = 0.05
     weight_moment: float = 1.0
     weight_third: float = 1e-7
@@ -424,8 +423,7 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
     idx = torch.as_tensor(tr)
     data = [t[idx] for t in (objective.kap, objective.m, objective.psi, objective.u,
                              objective.slope)]
-    pts = {"third": objective.points(s.polish_points, gen)}
-    third = pts["third"]
+    third = objective.points(s.polish_points, gen)
     res = _Residuals(model, objective, len(idx), 0 if third is None else len(third[0]))
     names = [n for n, _ in res.named_parameters()]
     shapes = [p.shape for _, p in res.named_parameters()]
@@ -439,8 +437,8 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
 
     def residual(flat):
         out = [functional_call(res, unflat(flat), ("data", *data))]
-        if pts["third"] is not None:
-            out.append(functional_call(res, unflat(flat), ("reg", *pts["third"])))
+        if third is not None:
+            out.append(functional_call(res, unflat(flat), ("reg", *third)))
         return torch.cat(out)
 
     def one(name):
@@ -460,17 +458,14 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
         try:
             out = [rows(vmap(jacrev(one("data")), in_dims=(None,) + (0,) * len(data))(
                 params, *data))]
-            if pts["third"] is not None:
+            if third is not None:
                 out.append(rows(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(
-                    params, *pts["third"])))
+                    params, *third)))
         finally:
             blas_threads(threads)
         return torch.cat(out)
 
-    def resample():
-        pts["third"] = objective.points(s.polish_points, gen)
-
-    return residual, jacobian, parameters_to_vector(res.parameters()).detach(), pts, resample
+    return residual, jacobian, parameters_to_vector(res.parameters()).detach(), third
 
 
 def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1,
@@ -483,12 +478,11 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
     from .model import blas_threads
 
     idx = torch.as_tensor(tr)
-    residual, jacobian, flat0, pts, resample = lm_problem(model, objective, tr, s, gen,
-                                                          threads)
+    residual, jacobian, flat0, third = lm_problem(model, objective, tr, s, gen, threads)
 
     def parts_now():
         with torch.no_grad():
-            _, parts = objective(idx, pts["third"])
+            _, parts = objective(idx, third)
         return [p.item() for p in parts]
 
     def set_params(flat):
@@ -504,9 +498,8 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
     # get `threads` BLAS threads, everything else stays single-threaded
     blas_threads(threads)
     try:
-        flat, _, its = levenberg_marquardt(
-            residual, jacobian, flat0, s.polish_iterations, step_done,
-            resample=resample if s.polish_resample and pts["third"] is not None else None)
+        flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
+                                           step_done)
     finally:
         blas_threads(1)
     set_params(flat)
