@@ -89,12 +89,14 @@ def one(job):
         path, truth, D = dataset(job["data"], tmp)
         data = load_bending(path)
         s = preset(job.get("preset", "default"), log_every=10**9, **job.get("settings", {}))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model, _, summary = train(data, s, log=lambda m: None)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     v, a = summary["validation"], summary["all_samples"]
     st = stability(model, data.max_curvature)
-    res = {"train_s": wall, "val_energy_max": v["energy_max"], "val_moment_max": v["moment_max"],
+    # cpu / wall of a one-thread training: below ~0.9 it shared a core (a contended time)
+    res = {"train_s": wall, "cpu_s": cpu, "val_energy_max": v["energy_max"],
+           "val_moment_max": v["moment_max"],
            "val_energy_mean": v["energy_mean"], "val_moment_mean": v["moment_mean"],
            "signed_energy_max_all": a["signed_energy_max"],
            "signed_moment_max_all": a["signed_moment_max"],
@@ -175,15 +177,17 @@ def write(results, machine, quick):
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
           f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  "
-          "One training per row (one core); errors are max relative "
+          "One training per row on one thread, two at a time on the two cores; "
+          "cpu / wall is the training's CPU time over its wall time (near 1: it had a core to "
+          "itself; '-': measured before it was recorded).  Errors are max relative "
           "errors on the 5 % validation split unless named otherwise.  "
           "Regenerate: `docker/run python3 benchmarks/nn_fidelity.py`.", ""]
     sections = list(dict.fromkeys(r["section"] for r in results))
     for sec in sections:
         rows = [r for r in results if r["section"] == sec]
-        md += [f"## {sec}", "", "| run | polish | train (s) | val energy | val moment | "
-               "biaxial energy | D12/D11 error | non-PSD (range / +20 %) |",
-               "|---|---|---|---|---|---|---|---|"]
+        md += [f"## {sec}", "", "| run | polish | train (s) | cpu / wall | val energy | "
+               "val moment | biaxial energy | D12/D11 error | non-PSD (range / +20 %) |",
+               "|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             x = r["result"]
             bi = f"{100 * x['biaxial_energy_max']:.3g} %" if "biaxial_energy_max" in x else ""
@@ -192,7 +196,8 @@ def write(results, machine, quick):
             pol = ("none" if r["preset"] == "paper" or not st.get("polish_iterations", 1)
                    else f"{'L-BFGS' if st.get('polish') == 'lbfgs' else 'LM'} "
                         f"{st.get('polish_iterations')}")
-            md.append(f"| {r['label']} | {pol} | {x['train_s']:.0f} | "
+            load = f"{x['cpu_s'] / x['train_s']:.2f}" if "cpu_s" in x else "-"
+            md.append(f"| {r['label']} | {pol} | {x['train_s']:.0f} | {load} | "
                       f"{100 * x['val_energy_max']:.3g} % "
                       f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
                       f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
