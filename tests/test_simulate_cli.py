@@ -147,3 +147,15 @@ def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
         bad.write_text(par.replace(old, new))
         p = simulate(bad, "--out", tmp_path / "o")
         assert p.returncode == 2 and needle in p.stderr, p.stderr
+
+
+def test_paraboloid_refuses_mpirun(tmp_path):
+    """The paraboloid experiment is serial (small disks): under mpirun every rank would run
+    it and write the same files, so it is refused before any work, exit 2."""
+    p = subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fenics_hom", "simulate",
+                        str(ROOT / "scenes" / "paraboloid_plate.toml"), "--out",
+                        str(tmp_path / "o")], capture_output=True, text=True, cwd=ROOT,
+                       timeout=300)
+    assert p.returncode == 2, p.stderr
+    assert "runs on one rank" in p.stderr
+    assert not (tmp_path / "o" / "paraboloid.json").exists()

@@ -84,10 +84,17 @@ def load(path):
 
 
 def run(scene_path, out, log=None):
+    from mpi4py import MPI
+
     from ..macro.paraboloid_disk import ParaboloidDisk
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     sc = load(scene_path)
+    if MPI.COMM_WORLD.size > 1:
+        # the disks are small serial problems (one rank each); under mpirun every rank would
+        # run the whole experiment and write the same files
+        raise ConfigError(f"{scene_path}: [scene] experiment = 'paraboloid' runs on one rank; "
+                          f"run it without mpirun (got {MPI.COMM_WORLD.size} ranks)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
