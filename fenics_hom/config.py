@@ -25,7 +25,8 @@ Schema (keys not listed here are refused)::
     # saint-venant-kirchhoff materials (plane stress)
 
     # layered only: plies bottom to top (thickness m, material name); size or lattice as plate
-    [[cell.layers]]
+    # ([[cell.layers]], the earlier name, is still read; [mesh] layers are element layers)
+    [[cell.plies]]
     thickness = 0.0003
     material = "face"
 
@@ -427,7 +428,7 @@ def _materials(ctx: TableChecks, data: dict, rods: bool) -> dict[str, Material]:
 
 # [cell] keys besides type and base, per cell type ("tiled": the isohedral tilings)
 _CELL_KEYS = {
-    "layered": {"size", "lattice", "layers"},
+    "layered": {"size", "lattice", "plies", "layers"},
     "rods": {"size", "lattice", "rods", "cross_section"},
     "scaled": {"size", "lattice", "substrate_thickness", "scale_size", "scale_height",
                "scale_material"},
@@ -483,13 +484,17 @@ def _lattice(ctx: TableChecks, c: dict):
 
 
 def _plies(ctx: TableChecks, c: dict, materials: dict) -> tuple[Ply, ...]:
-    layers = c.get("layers")
-    if not isinstance(layers, list) or not layers:
-        raise ConfigError(f"{ctx.source}: [cell] a layered cell needs [[cell.layers]] tables "
+    if "plies" in c and "layers" in c:
+        raise ConfigError(f"{ctx.source}: [cell] give the plies once, as [[cell.plies]] "
+                          "([[cell.layers]] is the earlier name of the same tables)")
+    key = "layers" if "layers" in c else "plies"
+    tables = c.get(key)
+    if not isinstance(tables, list) or not tables:
+        raise ConfigError(f"{ctx.source}: [cell] a layered cell needs [[cell.plies]] tables "
                           "(bottom to top) with thickness and material")
     plies = []
-    for i, ply in enumerate(layers):
-        sec = f"cell.layers[{i}]"
+    for i, ply in enumerate(tables):
+        sec = f"cell.{key}[{i}]"
         ctx.keys(sec, ply, {"thickness", "material"})
         t = ctx.number(sec, ply, "thickness", lo=0.0, required=True)
         if ply.get("material") not in materials:

@@ -53,10 +53,20 @@ def test_unsymmetric_laminate_fixed_macro_gives_D(config):
 def test_layered_schema_errors():
     from fenics_hom.config import ConfigError
 
-    with pytest.raises(ConfigError, match=r"cell.layers\[0\]\] material"):
-        parse({"cell": {"type": "layered", "size": [0.004, 0.004],
-                        "layers": [{"thickness": 1e-3, "material": "nope"}]},
+    for key in ("plies", "layers"):         # the name, and the earlier one still read
+        with pytest.raises(ConfigError, match=rf"cell.{key}\[0\]\] material"):
+            parse({"cell": {"type": "layered", "size": [0.004, 0.004],
+                            key: [{"thickness": 1e-3, "material": "nope"}]},
+                   "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}}, "lam.toml")
+    ply = {"thickness": 1e-3, "material": "default"}
+    with pytest.raises(ConfigError, match="once"):
+        parse({"cell": {"type": "layered", "size": [0.004, 0.004], "plies": [ply],
+                        "layers": [ply]},
                "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}}, "lam.toml")
+    same = [parse({"cell": {"type": "layered", "size": [0.004, 0.004], key: [ply, ply]},
+                   "material": {"youngs_modulus": 1e6, "poisson_ratio": 0.3}}).cell
+            for key in ("plies", "layers")]
+    assert same[0] == same[1] and len(same[0].plies) == 2
     with pytest.raises(ConfigError, match="thickness"):
         parse({"cell": {"type": "layered", "size": [0.004, 0.004],
                         "layers": [{"thickness": -1e-3, "material": "default"}]},
