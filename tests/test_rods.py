@@ -366,3 +366,36 @@ def test_stretch_sweep_is_single_valued(tmp_path):
     assert pairs
     for i, j in pairs:
         assert d.energy[i] == pytest.approx(d.energy[j], rel=1e-6)
+
+
+def test_macro_rod_output_is_readable_by_meshio(tmp_path):
+    """A rod network's per-step XDMF (macro/output.py, as the compression experiment writes
+    it): meshio reads its line cells and one displacement per time stamp."""
+    from types import SimpleNamespace
+
+    from mpi4py import MPI
+
+    import basix.ufl
+    import dolfinx.mesh
+    import meshio
+    import ufl
+    from dolfinx import fem
+
+    from fenics_hom.macro.output import StepWriter
+
+    pts = np.array([[0.0, 0, 0], [1e-3, 0, 0], [2e-3, 1e-3, 0]])
+    cells = np.array([[0, 1], [1, 2]], dtype=np.int64)
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", "interval", 1, shape=(3,)))
+    mesh = dolfinx.mesh.create_mesh(MPI.COMM_SELF, cells, pts, domain)
+    u = fem.Function(fem.functionspace(mesh, ("Lagrange", 2, (6,))))
+    with StepWriter(SimpleNamespace(mesh=mesh, u=u, block=6), tmp_path / "rods.xdmf") as w:
+        for t in (0.5, 1.0):
+            u.interpolate(lambda x: np.vstack([t * x[0], 0 * x[0], x[1]] + [0 * x[0]] * 3))
+            w.write(t)
+    with meshio.xdmf.TimeSeriesReader(tmp_path / "rods.xdmf") as rd:
+        points, cells_read = rd.read_points_cells()
+        assert [c.type for c in cells_read] == ["line"] and len(cells_read[0].data) == 2
+        steps = [rd.read_data(k) for k in range(rd.num_steps)]
+    assert [t for t, _, _ in steps] == [0.5, 1.0]
+    u_last = steps[-1][1]["u"]
+    assert np.allclose(u_last[:, 0], points[:, 0]) and np.allclose(u_last[:, 2], points[:, 1])
