@@ -255,34 +255,9 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         refresh = not frozen
         if not np.isfinite(dot(dx, dx)):
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
-        slope = dot(g, dx)
         tic = time.perf_counter()
-        alpha, accepted = 1.0, False
-        # contact: continuous collision detection bounds the step, so no iterate penetrates
-        bound = getattr(problem, "max_step", None)
-        if bound is not None:
-            frac = bound(x, dx)
-            if frac < 1.0:
-                if frac <= 1e-12:
-                    fail(f"no collision-free step at iteration {it} (contact)")
-                alpha = 0.9 * frac
-                log(f"step bounded by collision detection to {alpha:.3g}")
-        descent = slope < 0
-        for _ in range(12):
-            xn = x + alpha * dx
-            problem.update(xn)
-            en = problem.energy()
-            if np.isfinite(en):
-                roundoff = abs(slope) * alpha <= 1e-12 * max(abs(e), abs(en), 1e-300)
-                if descent and (en <= e + 1e-4 * alpha * slope or roundoff):
-                    accepted = True
-                    break
-                if not descent:   # indefinite Hessian (e.g. buckling): judge by the residual
-                    gn = problem.gradient()
-                    if norm(gn) < hist[-1]:   # False for NaN
-                        accepted = True
-                        break
-            alpha *= 0.5
+        accepted, xn, en, alpha = _line_search(problem, x, dx, e, dot(g, dx), hist[-1], norm,
+                                               log, fail, it)
         t["line_search"] += time.perf_counter() - tic
         if not accepted and not fresh:       # a stale factorization: refactor and retry
             problem.update(x)
@@ -303,6 +278,38 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
             refresh = True
         log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
+
+
+def _line_search(problem, x, dx, e, slope, residual, norm, log, fail, it):
+    """Backtracking on x + alpha dx from alpha = 1 (or the largest collision-free fraction):
+    a descent direction is accepted on the energy's Armijo condition (or when the change is
+    below round-off), a climbing one (indefinite Hessian: e.g. buckling) when the residual
+    falls.  A non-finite energy (a network or a barrier outside its domain) is never
+    accepted.  Returns (accepted, x_new, e_new, alpha); the problem is left at x_new."""
+    alpha = 1.0
+    # contact: continuous collision detection bounds the step, so no iterate penetrates
+    bound = getattr(problem, "max_step", None)
+    if bound is not None:
+        frac = bound(x, dx)
+        if frac < 1.0:
+            if frac <= 1e-12:
+                fail(f"no collision-free step at iteration {it} (contact)")
+            alpha = 0.9 * frac
+            log(f"step bounded by collision detection to {alpha:.3g}")
+    descent = slope < 0
+    xn, en = x, e
+    for _ in range(12):
+        xn = x + alpha * dx
+        problem.update(xn)
+        en = problem.energy()
+        if np.isfinite(en):
+            roundoff = abs(slope) * alpha <= 1e-12 * max(abs(e), abs(en), 1e-300)
+            if descent and (en <= e + 1e-4 * alpha * slope or roundoff):
+                return True, xn, en, alpha
+            if not descent and norm(problem.gradient()) < residual:   # False for NaN
+                return True, xn, en, alpha
+        alpha *= 0.5
+    return False, xn, en, alpha
 
 
 def _curvature(A, dx: np.ndarray) -> float:
