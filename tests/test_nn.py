@@ -79,16 +79,18 @@ def test_batched_hessian_matches_autograd(arch):
     assert np.allclose(H, np.transpose(H, (0, 2, 1)), rtol=1e-12, atol=1e-16)
 
 
-@pytest.mark.parametrize("variant", ["moment", "nhylc"])
-def test_lm_jacobian_matches_finite_differences(tmp_path, variant):
+@pytest.mark.parametrize("variant, extra", [("moment", {}), ("nhylc", {}),
+                                            ("moment", {"weight_convex": 1e-2})])
+def test_lm_jacobian_matches_finite_differences(tmp_path, variant, extra):
     """The LM polish's per-sample Jacobian (vmap of reverse mode, rows reassembled from the
     parameters' blocks) against central differences of its own residual vector, all rows
-    (energy, moments or ray slopes, third-order points): a wrong row or column order shows as
-    an O(1) error."""
+    (energy, moments or ray slopes, third-order and convexity points): a wrong row or column
+    order shows as an O(1) error.  (The convexity rows once failed under vmap: an in-place
+    Hessian assembly.)"""
     from fenics_hom.nn.train import _Objective, build_model, lm_problem, split
 
     data = _data(tmp_path, "jac", isotropic_D(1e6, 0.4, 4e-3))
-    s = preset("default", variant=variant, polish_points=5)
+    s = preset("default", variant=variant, polish_points=5, **extra)
     torch.manual_seed(0)
     model = build_model(data, s)
     tr, _ = split(len(data), s.validation, s.seed)

@@ -141,13 +141,12 @@ def _hessian_directions():
 
 def _hessians(d2):
     """3x3 Hessians from second derivatives along e1, e2, e3, e1+e2, e1+e3, e2+e3 (rows)."""
-    n = d2.shape[1]
-    H = torch.zeros(n, 3, 3, dtype=d2.dtype)
-    for i in range(3):
-        H[:, i, i] = d2[i]
-    for k, (i, j) in enumerate(_PAIRS):
-        H[:, i, j] = H[:, j, i] = 0.5 * (d2[3 + k] - d2[i] - d2[j])
-    return H
+    # built out of place: the LM polish differentiates it under vmap, which refuses writes
+    # into a tensor made outside the vmapped function
+    off = {(i, j): 0.5 * (d2[3 + k] - d2[i] - d2[j]) for k, (i, j) in enumerate(_PAIRS)}
+    rows = [torch.stack([d2[i] if i == j else off[min(i, j), max(i, j)] for j in range(3)],
+                        dim=-1) for i in range(3)]
+    return torch.stack(rows, dim=-2)
 
 
 def residual_terms(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0,
