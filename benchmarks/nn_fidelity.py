@@ -197,10 +197,13 @@ def write(results, machine, quick):
                    else f"{'L-BFGS' if st.get('polish') == 'lbfgs' else 'LM'} "
                         f"{st.get('polish_iterations')}")
             load = f"{x['cpu_s'] / x['train_s']:.2f}" if "cpu_s" in x else "-"
+            load += " *" if x.get("note") else ""
             md.append(f"| {r['label']} | {pol} | {x['train_s']:.0f} | {load} | "
                       f"{100 * x['val_energy_max']:.3g} % "
                       f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
                       f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
+        md += [f"\n\\* {r['label']}: {r['result']['note']}" for r in rows
+               if r["result"].get("note")]
         md.append("")
     atomic_write_text(OUT / "nn_fidelity.md", "\n".join(md))
     plot(results)
@@ -219,13 +222,16 @@ def plot(results):
             x = r["result"]
             err = x.get("biaxial_energy_max", x["val_energy_max"])
             ax.loglog(x["train_s"], max(err, 1e-12), "o", color=f"C{i % 10}", label=r["label"])
+            # hollow: the validation moment error of the same run
+            ax.loglog(x["train_s"], max(x["val_moment_max"], 1e-12), "s", mfc="none",
+                      color=f"C{i % 10}")
         lo, hi = ax.dataLim.y0, ax.dataLim.y1
         if hi < 10 * lo:            # less than a decade: log axes would show no labels
             ax.set_yscale("linear")
             ax.set_xscale("linear")
         ax.minorticks_off()
         ax.set(title=sec, xlabel="training time (s)",
-               ylabel="max energy error (biaxial, or validation)")
+               ylabel="max rel. error: o energy, □ moment")
         ax.legend(fontsize=5)
     fig.tight_layout()
     fig.savefig(OUT / "nn_fidelity.png", dpi=120)
