@@ -90,7 +90,9 @@ def one(job):
         data = load_bending(path)
         s = preset(job.get("preset", "default"), log_every=10**9, **job.get("settings", {}))
         t0, c0 = time.perf_counter(), time.process_time()
-        model, _, summary = train(data, s, log=lambda m: None)
+        # "threads": the LM polish's BLAS threads (fenics-hom train --threads), for the row
+        # that times the default as a user on an idle two-core machine runs it
+        model, _, summary = train(data, s, log=lambda m: None, threads=job.get("threads", 1))
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     v, a = summary["validation"], summary["all_samples"]
     st = stability(model, data.max_curvature)
@@ -122,13 +124,13 @@ def plan(quick: bool):
     # other row runs the default as it ships (Adam 100 + LM 120) with one factor changed
     before_lm = {"polish": "lbfgs", "polish_iterations": 3000, "epochs": 300}
 
-    def add(section, label, data, preset="default", lbfgs=False, **settings):
+    def add(section, label, data, preset="default", lbfgs=False, threads=1, **settings):
         if preset == "default":
             settings = {**(before_lm if lbfgs else
                            {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
                         **settings}
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
-                     "settings": settings})
+                     "settings": settings, **({"threads": threads} if threads > 1 else {})})
 
     for name, p in (("film 0.2 mm, 0.1 MPa", FILM), ("board 3 mm, 10 GPa", BOARD)):
         add("scale", f"{name}, default", {"kind": "synthetic", "plate": p})
@@ -158,6 +160,9 @@ def plan(quick: bool):
         add("optimizer", f"Adam 100 + LM {it}" + (" (default)" if it == 120 else ""), struct,
             polish_iterations=it)
     add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
+    # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
+    add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
+        threads=2)
     if quick:
         for j in jobs:
             j["settings"].update(epochs=20, polish_iterations=50, epochs_fine=0)
@@ -165,8 +170,8 @@ def plan(quick: bool):
 
 
 def key(job):
-    return json.dumps([job["section"], job["label"], job["preset"], job["settings"]],
-                      sort_keys=True)
+    return json.dumps([job["section"], job["label"], job["preset"], job["settings"],
+                       job.get("threads", 1)], sort_keys=True)
 
 
 def write(results, machine, quick):
@@ -177,10 +182,11 @@ def write(results, machine, quick):
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
           f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  "
-          "One training per row on one thread, two at a time on the two cores; "
-          "cpu / wall is the training's CPU time over its wall time (near 1: it had a core to "
-          "itself; '-': measured before it was recorded).  Errors are max relative "
-          "errors on the 5 % validation split unless named otherwise.  "
+          "One training per row on one thread, two at a time on the two cores (the threads "
+          "row: alone, two threads); cpu / wall is the training's CPU time over its wall "
+          "time (near 1: it had a core to itself; '-': measured before it was recorded).  "
+          "Errors are max relative errors on the 5 % validation split unless named otherwise."
+          "  "
           "Regenerate: `docker/run python3 benchmarks/nn_fidelity.py`.", ""]
     sections = list(dict.fromkeys(r["section"] for r in results))
     for sec in sections:
