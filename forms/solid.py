@@ -25,6 +25,7 @@ Curvature k, direction (cos, sin) and Lame parameters are fem.Constants: one JIT
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import ufl
 
@@ -38,24 +39,25 @@ QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", 
 class CellForms:
     """A cell's compiled forms and the spaces and constants the probe drives them with; built
     by every cell model (solids here, shells in shell.py, rods in rods.py)."""
-    V: object
-    u: object
-    k: object           # fem.Constant: curvature magnitude (1/m)
-    cs: object          # fem.Constant: (cos theta, sin theta)
+    V: Any
+    u: Any
+    k: Any           # fem.Constant: curvature magnitude (1/m)
+    cs: Any          # fem.Constant: (cos theta, sin theta)
     lame: dict          # material index -> its fem.Constants ((lambda, mu), or (C, G, cs))
-    energy: object      # compiled forms
-    residual: object
-    jacobian: object
-    quantities: object
-    Q: object           # DG0 space of the quantities
-    dx: object
-    E: object = None    # the Green strain (ufl.variable)
+    energy: Any      # compiled forms
+    residual: Any
+    jacobian: Any
+    quantities: Any
+    Q: Any           # DG0 space of the quantities
+    dx: Any
+    E: Any = None    # the Green strain (ufl.variable)
     densities: tuple = ()  # (tag, W) per material
     stress_terms: tuple = ()   # (measure, 3x3 stress) for output, when not from densities
-    u3_weights: object = None  # compiled form int v3 dV: weights of the mean normal shift
+    u3_weights: Any = None  # compiled form int v3 dV: weights of the mean normal shift
     block: int = 3             # unknowns per node (displacement first)
     wrap: bool = False         # the mesh has a ghost layer beyond the far sides (shells)
     output_fields: tuple = ()  # (name, UFL cell quantity) for XDMF, else the stress S
+    section: Any = None        # rods: the cross-section (config.CrossSection)
 
 
 def build_cell(cell_mesh, config) -> CellForms:

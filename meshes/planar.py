@@ -104,20 +104,21 @@ def mesh_pieces(pieces, lattice, size: float, *, verbose: bool = False):
         node_tags, coords, _ = gmsh.model.mesh.getNodes()
         index = {int(t): i for i, t in enumerate(node_tags)}
         points = coords.reshape(-1, 3)[:, :2].copy()
-        tris, mats = [], []
+        tri_blocks: list[np.ndarray] = []
+        mat_blocks: list[np.ndarray] = []
         for _, s in gmsh.model.getEntities(2):
             etypes, _, enodes = gmsh.model.mesh.getElements(2, s)
             for et, nodes in zip(etypes, enodes):
                 if et != 2:
                     raise MeshingError(f"unexpected gmsh element type {et}")
                 tri = np.array([index[int(n)] for n in nodes]).reshape(-1, 3)
-                tris.append(tri)
-                mats.append(np.full(len(tri), material_of[s]))
+                tri_blocks.append(tri)
+                mat_blocks.append(np.full(len(tri), material_of[s]))
     finally:
         gmsh.finalize()
 
-    tris = np.concatenate(tris)
-    mats = np.concatenate(mats)
+    tris = np.concatenate(tri_blocks)
+    mats = np.concatenate(mat_blocks)
     # drop nodes not used by triangles (geometry points), renumber
     used = np.unique(tris)
     renum = -np.ones(len(points), int)
