@@ -411,8 +411,9 @@ class _Residuals(torch.nn.Module):
 
 def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
     """The polish's least-squares problem on the training samples `tr` and a fixed set of
-    regularization points: (residual(flat), jacobian(flat), flat0, names), flat the model's
-    parameters as one vector (torch's parameters order).  Jacobian rows per sample by
+    regularization points: (residual(flat), jacobian(flat), flat0, third), flat the model's
+    parameters as one vector (torch's parameters order), third the regularization points (or
+    None).  Jacobian rows per sample by
     torch.func (vmap of reverse mode over samples), in residual's row order."""
     from torch.func import functional_call, jacrev, vmap
     from torch.nn.utils import parameters_to_vector
