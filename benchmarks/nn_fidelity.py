@@ -13,6 +13,8 @@ One factor at a time around the default preset, each run a full training:
            structured sheet: biaxial error (where the truth is known), fit, non-PSD fraction.
 - architecture: width, the quadratic term, rest-state normalization and softplus output,
            the convexity term.
+- loss:    Lawson's reweighting towards the minimax fit (the max error Table 1 reports)
+           after the least-squares polish (`--minimax-rounds`).
 - samples: number of bending directions of the nonlinear closed form (25: the
            regularization section's w3 = 1e-7 row).
 Every shipped material with the default: docs/table1.md (scripts/models.py).
@@ -160,6 +162,12 @@ def plan(quick: bool):
         add("optimizer", f"Adam 100 + LM {it}" + (" (default)" if it == 120 else ""), struct,
             polish_iterations=it)
     add("optimizer", "paper protocol (Adam 1000 + 500, batch 16)", struct, "paper")
+    # towards the reported metric (max error) instead of mean squares: Lawson rounds after
+    # the least-squares polish, at more Jacobians and at the default's count
+    add("loss", "structured, LM 120 + Lawson 5 x 20", struct, minimax_rounds=5,
+        minimax_iterations=20)
+    add("loss", "structured, LM 80 + Lawson 4 x 10 (the default's 120 Jacobians)", struct,
+        polish_iterations=80, minimax_rounds=4, minimax_iterations=10)
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)

@@ -256,3 +256,117 @@ class PeriodicBarrier:
         if not math.isfinite(best):
             best = float(cKDTree(x[~self.is_central]).query(x[self.is_central])[0].min())
         return {"min_distance": float(best), "contact_pairs": int(active)}
+
+
+class SampleBarrier:
+    """The IPC barrier between all scales of a native (non-periodic, possibly distributed)
+    sample: positions x = X + u of the scales' exposed vertices, no map.  Every rank holds the
+    whole collision mesh (the scales' surfaces are a small part of the sample) and evaluates
+    the barrier redundantly; each adds the gradient and Hessian rows of the free dofs it owns.
+
+    problem: a DirichletProblem (V, u, free, comm) with a `free_offset` (its first free dof in
+    the global numbering of the free-dof submatrix); surface: (points, triangles) at rest."""
+
+    def __init__(self, problem, surface, contact):
+        from mpi4py import MPI
+
+        import ipctk
+        from scipy.spatial import cKDTree
+
+        self.problem, self.dhat = problem, contact.dhat
+        self.barrier = ipctk.BarrierPotential(contact.dhat, contact.stiffness)
+        pts, tris = surface
+        faces = np.asarray(tris, np.int32)
+        self.edges, self.faces = ipctk.edges(faces), faces
+        self.rest = np.asarray(pts, float)
+        self.mesh = ipctk.CollisionMesh(np.asfortranarray(self.rest), self.edges, faces)
+        V, comm = problem.V, problem.comm
+        X = V.tabulate_dof_coordinates()
+        n_owned = V.dofmap.index_map.size_local
+        d, node = cKDTree(X[:n_owned]).query(self.rest)
+        L = float(np.ptp(self.rest[:, :2], axis=0).max())
+        self.owned = d < 1e-9 * L                  # surface vertices this rank owns
+        if comm.allreduce(self.owned.astype(int)).min() != 1:
+            raise ValueError("contact surface vertices are not owned dof points of the sample")
+        self.node = np.where(self.owned, node, -1)
+        # the free-dof number (global, in the submatrix's numbering) of every vertex component
+        bs = problem.block
+        pos = -np.ones(bs * len(X), np.int64)
+        pos[problem.free] = np.arange(len(problem.free)) + problem.free_offset
+        mine = np.full((len(self.rest), 3), -1, np.int64)
+        idx = (bs * node[self.owned, None] + np.arange(3)).ravel()
+        mine[self.owned] = pos[idx].reshape(-1, 3)
+        comm.Allreduce(MPI.IN_PLACE, mine, op=MPI.MAX)
+        self.gid = mine.ravel()
+        self.local_rows = np.flatnonzero(np.repeat(self.owned, 3) & (self.gid >= 0))
+        # local free position of each owned, free vertex component (for the gradient)
+        self.local_pos = pos[(bs * node[self.owned, None] + np.arange(3)).ravel()] \
+            - problem.free_offset
+
+    def positions(self) -> np.ndarray:
+        pr = self.problem
+        u = np.zeros((len(self.rest), 3))
+        u[self.owned] = pr.u.x.array.reshape(-1, pr.block)[self.node[self.owned], :3]
+        return self.rest + pr.comm.allreduce(u)
+
+    def _collisions(self, x):
+        import ipctk
+
+        col = ipctk.NormalCollisions()
+        col.build(self.mesh, np.asfortranarray(x), self.dhat)
+        return col
+
+    def energy(self) -> float:
+        x = self.positions()
+        return float(self.barrier(self._collisions(x), self.mesh, np.asfortranarray(x)))
+
+    def add_gradient(self, g: np.ndarray) -> None:
+        """g (this rank's free dofs) += dB/du of the owned free vertex components."""
+        x = self.positions()
+        gx = self.barrier.gradient(self._collisions(x), self.mesh, np.asfortranarray(x))
+        own = gx.reshape(-1, 3)[self.owned].ravel()
+        ok = self.local_pos >= 0
+        np.add.at(g, self.local_pos[ok], own[ok])
+
+    def add_hessian(self, A) -> int:
+        """A (the free-dof submatrix, assembled) += the barrier's Hessian rows this rank owns;
+        returns the number of active collisions.  New nonzeros (pairs of scales that touch)
+        are allowed: PETSc redoes the factorization's symbolic phase when the pattern grows."""
+        from petsc4py import PETSc
+
+        x = self.positions()
+        col = self._collisions(x)
+        if len(col) == 0:
+            return 0
+        H = self.barrier.hessian(col, self.mesh, np.asfortranarray(x)).tocsr()
+        A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+        for r in self.local_rows:
+            lo, hi = H.indptr[r], H.indptr[r + 1]
+            cols = self.gid[H.indices[lo:hi]]
+            keep = cols >= 0
+            if keep.any():
+                A.setValues([int(self.gid[r])], cols[keep].astype(PETSc.IntType),
+                            H.data[lo:hi][keep], addv=PETSc.InsertMode.ADD_VALUES)
+        A.assemble()
+        return len(col)
+
+    def max_step(self, x_from: np.ndarray, x_to: np.ndarray) -> float:
+        import ipctk
+
+        return float(ipctk.compute_collision_free_stepsize(
+            self.mesh, np.asfortranarray(x_from), np.asfortranarray(x_to)))
+
+    def report(self) -> dict:
+        """min_distance (m, over vertex pairs of different scales within 10 dhat; else the
+        smallest distance found by a wider search) and active contact_pairs at the state."""
+        import ipctk
+
+        x = np.asfortranarray(self.positions())
+        active = len(self._collisions(x))
+        near = ipctk.NormalCollisions()
+        near.build(self.mesh, x, 10 * self.dhat)
+        dist = [math.sqrt(near[i].compute_distance(
+            x[[j for j in near[i].vertex_ids(self.edges, self.faces) if j >= 0]].ravel()))
+            for i in range(len(near))]
+        return {"min_distance": float(min(dist)) if dist else float("inf"),
+                "contact_pairs": int(active)}

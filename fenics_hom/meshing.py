@@ -250,10 +250,7 @@ def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cel
     """A substrate layer (mid-plane z = 0) over the whole cell and one box-shaped scale on it,
     centred, both extruded from one periodic triangle mesh (the scale's footprint a region of
     it), so substrate and scale share the interface's nodes; tets of the same periodic split."""
-    import basix.ufl
-    import dolfinx.mesh
-    import ufl
-    from shapely.geometry import Polygon, box
+    from shapely.geometry import Polygon
 
     from .meshes.planar import mesh_pieces
 
@@ -264,18 +261,41 @@ def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cel
     Lx, Ly = lattice[0, 0], lattice[1, 1]
     names = list(config.materials)
     sub, top = names.index(cell.base), names.index(sc.material)
-    foot = box(0.5 * (Lx - sc.size[0]), 0.5 * (Ly - sc.size[1]),
-               0.5 * (Lx + sc.size[0]), 0.5 * (Ly + sc.size[1]))
+    foot = scale_footprints(sc.size, (Lx, Ly), 1, 1)
     pieces = [(Polygon([(0, 0), (Lx, 0), (Lx, Ly), (0, Ly)]).difference(foot), sub), (foot, top)]
     pts2, tris, mats = mesh_pieces(pieces, lattice, msh.size, verbose=verbose)
-    L = math.sqrt(cell.area)
-    master, _ = master_of(pts2, lattice, 1e-6 * L)
+    master, _ = master_of(pts2, lattice, 1e-6 * math.sqrt(cell.area))
+    solid = stack_scales(pts2, tris, mats, master, config)
+    return scaled_cell_mesh(solid, config, comm, lattice, cell.area, len(tris), len(pts2))
+
+
+def scale_footprints(scale_size, cell_size, nx: int, ny: int):
+    """The scales' footprints (one centred box per cell) of nx x ny cells from the origin."""
+    from shapely.geometry import MultiPolygon, box
+
+    (a, b), (Lx, Ly) = scale_size, cell_size
+    boxes = [box((i + 0.5) * Lx - 0.5 * a, (j + 0.5) * Ly - 0.5 * b,
+                 (i + 0.5) * Lx + 0.5 * a, (j + 0.5) * Ly + 0.5 * b)
+             for j in range(ny) for i in range(nx)]
+    return boxes[0] if len(boxes) == 1 else MultiPolygon(boxes)
+
+
+def stack_scales(pts2, tris, mats, order_key, config: CellConfig, size=None) -> dict:
+    """Substrate tets through its thickness (mid-plane z = 0) under the whole triangle mesh and
+    the scales' tets on the triangles of the scale material, sharing the interface's nodes.
+    Returns points, tets, tet material, and the scales' exposed faces ("surface", vertex
+    indices into points).  size: element size (default the cell's [mesh] size)."""
+    cell, msh, sc = config.cell, config.mesh, config.cell.scales
+    assert sc is not None, "stack_scales: a scaled cell"
+    h = size or msh.size
+    names = list(config.materials)
+    sub, top = names.index(cell.base), names.index(sc.material)
     t = sc.substrate_thickness
-    n_sub = msh.layers or max(2, 2 * math.ceil(0.5 * t / msh.size))
-    p_sub, tet_sub = extrude_tets(pts2, tris, master, layer_levels(t, n_sub))
-    n_top = max(1, math.ceil(sc.height / msh.size))
+    n_sub = msh.layers or max(2, 2 * math.ceil(0.5 * t / h))
+    p_sub, tet_sub = extrude_tets(pts2, tris, order_key, layer_levels(t, n_sub))
+    n_top = max(1, math.ceil(sc.height / h))
     z_top = 0.5 * t + np.linspace(0.0, sc.height, n_top + 1)
-    p_top, tet_top = extrude_tets(pts2, tris[mats == top], master, z_top)
+    p_top, tet_top = extrude_tets(pts2, tris[mats == top], order_key, z_top)
     # the scale's bottom level is the substrate's top level: share those nodes
     n2 = len(pts2)
     ids = np.arange(len(p_top)) + len(p_sub) - n2
@@ -287,29 +307,44 @@ def build_scaled_mesh(config: CellConfig, comm, *, verbose: bool = False) -> Cel
     renum = -np.ones(len(pts), np.int64)
     renum[used] = np.arange(len(used))
     pts, tets = pts[used], renum[tets]
-    # exposed faces of the scale: faces of scale tets not shared with any other tet
+    # exposed faces of the scales: faces of scale tets not shared with any other tet
     faces = np.sort(np.concatenate([tets[:, [0, 1, 2]], tets[:, [0, 1, 3]], tets[:, [0, 2, 3]],
                                     tets[:, [1, 2, 3]]]), axis=1)
     owner = np.tile(mat, 4)
     _, inv, count = np.unique(faces, axis=0, return_inverse=True, return_counts=True)
     inv = inv.ravel()
-    exposed = (count[inv] == 1) & (owner == top)
-    surf = faces[exposed]
+    surf = faces[(count[inv] == 1) & (owner == top)]
+    return {"points": pts, "tets": tets, "material": mat, "surface": surf,
+            "substrate_layers": int(n_sub), "scale_layers": int(n_top)}
+
+
+def scaled_cell_mesh(solid: dict, config: CellConfig, comm, lattice, area: float,
+                     n_tris: int, n_nodes2: int) -> CellMesh:
+    """The dolfinx mesh of stack_scales' solid, material tags, and the contact surface."""
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+
+    pts, tets, mat, surf = solid["points"], solid["tets"], solid["material"], solid["surface"]
     sv = np.unique(surf)
     local = -np.ones(len(pts), np.int64)
     local[sv] = np.arange(len(sv))
-
     domain = ufl.Mesh(basix.ufl.element("Lagrange", "tetrahedron", 1, shape=(3,)))
-    mesh = dolfinx.mesh.create_mesh(comm, tets.astype(np.int64), pts, domain)
+    if comm.rank == 0:
+        cells_in, pts_in = tets.astype(np.int64), pts
+    else:
+        cells_in, pts_in = np.zeros((0, 4), np.int64), np.zeros((0, 3))
+    mesh = dolfinx.mesh.create_mesh(comm, cells_in, pts_in, domain)
     orig = mesh.topology.original_cell_index
     n_local = mesh.topology.index_map(3).size_local
     cells = np.arange(n_local, dtype=np.int32)
     ctags = dolfinx.mesh.meshtags(mesh, 3, cells, (mat[orig[:n_local]] + 1).astype(np.int32))
-    stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(n2), "cells": int(len(tets)),
+    stats = {"triangles_2d": int(n_tris), "nodes_2d": int(n_nodes2), "cells": int(len(tets)),
              "cell_shape": "tetrahedron", "tetrahedra": int(len(tets)), "vertices": len(pts),
-             "substrate_layers": int(n_sub), "scale_layers": int(n_top),
+             "substrate_layers": solid["substrate_layers"],
+             "scale_layers": solid["scale_layers"],
              "contact_triangles": int(len(surf)), "contact_vertices": int(len(sv))}
-    return CellMesh(mesh, ctags, tuple(config.materials), lattice, cell.thickness, cell.area,
+    return CellMesh(mesh, ctags, tuple(config.materials), lattice, config.cell.thickness, area,
                     stats, contact_surface=(pts[sv], local[surf]))
 
 

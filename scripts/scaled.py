@@ -3,7 +3,9 @@
 between neighbouring scales), end to end: bending sweep (the paper's protocol: 8,000 samples,
 100 directions x 40 steps per sign to +-25 1/m) -> ParaView files (before contact, in full
 contact, and the opening side) -> neural bending energy (batch 128, as the paper) ->
-validation report.
+validation report -> stretch sweep (|s| <= 6.4 %: the gaps stay open in-plane) -> neural
+membrane energy -> the compression of a strip (scenes/compression_scaled.toml, native scaled
+strip with contact vs homogenized).
 Run from the repo root:  docker/run python3 scripts/scaled.py   (--quick: a smoke run)
 
 Every stage is resumable (the sweep picks up where it stopped) and writes under --out.
@@ -14,6 +16,8 @@ from fenics_hom import pipeline
 
 if __name__ == "__main__":
     sys.exit(pipeline.main("cells/scaled.toml", "out/scaled", __doc__, max_curvature=25.0,
+                           membrane=True, scenes=("scenes/compression_scaled.toml",),
+                           stretch_args=("--strain-step", "0.004"),
                            sweep_args=("--angles", "100", "--steps", "40"),
                            train_args=("--batch-size", "128"),
                            xdmf_loads=((0.5, 0.0), (-0.5, 0.0), (-1.0, 0.0),

@@ -53,7 +53,7 @@ def test_structured_sample_mesh_is_one_connected_solid():
 
     cell = load(ROOT / "cells/structured.toml").cell
     Lx, Ly = 0.04, 2 * T1
-    pts, tris = structured_mesh2d(cell, Lx, Ly, 0.002)
+    pts, tris = structured_mesh2d(cell, (Lx, Ly), 0.002)
     n = len(pts)
     e = np.vstack([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
     ncomp, _ = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])),

@@ -12,6 +12,9 @@ _OVERRIDES = {
     "polish-iterations": (int, "full-batch polish after Adam: Jacobians (lm) or loss "
                           "evaluations (lbfgs); 0: none"),
     "polish-points": (int, "fixed regularization points of the polish"),
+    "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
+                       "minimax (max-error) fit; 0: none (default)"),
+    "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
     "weight-moment": (float, "weight of the moment loss"),
@@ -51,12 +54,13 @@ def add_args(p):
 def _check(s, data_path):
     from ..config import ConfigError
 
-    positive = ("batch_size", "width", "depth", "third_points", "polish_points", "log_every")
+    positive = ("batch_size", "width", "depth", "third_points", "polish_points", "log_every",
+                "minimax_iterations")
     for name in positive:
         if getattr(s, name) < 1:
             raise ConfigError(f"{data_path}: --{name.replace('_', '-')} = {getattr(s, name)}: "
                               "must be >= 1")
-    for name in ("epochs", "epochs_fine", "polish_iterations"):
+    for name in ("epochs", "epochs_fine", "polish_iterations", "minimax_rounds"):
         if getattr(s, name) < 0:
             raise ConfigError(f"{data_path}: --{name.replace('_', '-')} must be >= 0")
     if s.epochs + s.epochs_fine + s.polish_iterations == 0:

@@ -173,6 +173,9 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
                 fit = fit_curvatures(problem.mid_surface(), sc.size, dL)
                 row = {"model": label, "width": width, "dL": dL, **fit,
                        "newton_iterations": rec["newton_iterations"]}
+                contact = getattr(problem, "contact_report", None)
+                if contact is not None:        # samples with contact: min_distance, pairs
+                    row.update(contact())
                 rows.append(row)
                 writer.write(dL)
                 log(f"{key:>16s} dL = {dL * 1e3:6.2f} mm  kappa1 = {fit['kappa1']:8.3f}  "

@@ -47,7 +47,7 @@ def plate_mesh2d(Lx: float, Ly: float, h: float):
     return pts, np.array(tris)
 
 
-def structured_mesh2d(cell, Lx: float, Ly: float, h: float):
+def structured_mesh2d(cell, size, h: float):
     """The structured cell's walls over the rectangle (not periodic), meshed with gmsh."""
     from shapely.geometry import MultiPolygon, box
 
@@ -55,7 +55,7 @@ def structured_mesh2d(cell, Lx: float, Ly: float, h: float):
     from ..meshes.tiling import wall_polygons
 
     walls = wall_polygons(cell.tiling, cell.tiling_parameters, cell.area, cell.wall_width,
-                          region=box(0.0, 0.0, Lx, Ly))
+                          region=box(0.0, 0.0, *size))
     polys = walls.geoms if isinstance(walls, MultiPolygon) else [walls]
     # wall pieces cut off by the sample's sides float free (a singular stiffness): keep the
     # connected sheet, the largest piece
@@ -267,24 +267,162 @@ class NativeRods(DirichletProblem):
         return u.ravel()[self.free]
 
 
+class NativeScaled(DirichletProblem):
+    """A scaled cell tiled over the scene's rectangle (whole cells): the substrate under all of
+    it and one scale per cell, 10-node tets, the probe's solid energy (forms/solid.py at zero
+    curvature: the same materials and strain), and the IPC barrier between all scales
+    (contact.SampleBarrier) when the cell declares [contact].  Supported on the substrate's
+    mid-plane along the pinned edges; Newton steps bounded by collision detection."""
+
+    def __init__(self, scene, cell_config, *, mesh_size=None, solver="mumps", verbose=False,
+                 comm=None, frozen=False, quadrature_degree=None):
+        from mpi4py import MPI
+
+        from shapely.geometry import box
+
+        from ..forms.solid import build
+        from ..meshes.planar import mesh_pieces
+        from ..meshing import scale_footprints, scaled_cell_mesh, stack_scales
+
+        if solver != "mumps":
+            raise ValueError("native scaled samples: solver = 'mumps' only")
+        tic = time.perf_counter()
+        comm = MPI.COMM_WORLD if comm is None else comm
+        self.scene, self.verbose, self.solver = scene, verbose, solver
+        cell, msh = cell_config.cell, cell_config.mesh
+        lat = np.array(cell.lattice, float)
+        cx, cy = lat[0, 0], lat[1, 1]
+        Lx, Ly = scene.size
+        nx, ny = round(Lx / cx), round(Ly / cy)
+        if min(nx, ny) < 1 or abs(nx * cx - Lx) > 1e-6 * Lx or abs(ny * cy - Ly) > 1e-6 * Ly:
+            raise ValueError(f"{scene.source}: [geometry] size = [{Lx:g}, {Ly:g}] must be whole "
+                             f"cells of {cell_config.source} ({cx:g} x {cy:g} m)")
+        h = mesh_size or msh.size
+        if comm.rank == 0:
+            names = list(cell_config.materials)
+            feet = scale_footprints(cell.scales.size, (cx, cy), nx, ny)
+            pieces = [(box(0.0, 0.0, Lx, Ly).difference(feet), names.index(cell.base))]
+            pieces += [(g, names.index(cell.scales.material)) for g in feet.geoms] \
+                if hasattr(feet, "geoms") else [(feet, names.index(cell.scales.material))]
+            pts2, tris, mats = mesh_pieces(pieces, None, h)
+            solid = stack_scales(pts2, tris, mats, np.arange(len(pts2)), cell_config, size=h)
+            solid["n2"] = (len(tris), len(pts2))
+        else:
+            solid = None
+        solid = comm.bcast(solid, root=0)
+        cm = scaled_cell_mesh(solid, cell_config, comm, None, Lx * Ly, *solid["n2"])
+        self.mesh = cm.mesh
+        qd = quadrature_degree or msh.quadrature_degree
+        self.cell_forms = f = build(cm, cell_config.materials, msh.degree, qd)
+        self.V, self.u = f.V, f.u
+        if scene.perturbation:
+            raise ValueError(f"{scene.source}: [load] perturbation is not built for native "
+                             "scaled samples (use the imperfection)")
+        self.forms = [f.energy, f.residual, f.jacobian]
+        self.X = X = self.V.tabulate_dof_coordinates()
+        mid = np.abs(X[:, 2]) < 1e-9 * cell.thickness     # the substrate's mid-plane
+        fixed = self._pin_edges(X, mid)
+        if not comm.allreduce(int(fixed.sum())):
+            raise ValueError("native sample: no pinned edge, the solid floats")
+        self._set_free(fixed)
+        self.mid_mask = mid
+        self.barrier, self._had_contact = None, False
+        if cell_config.contact is not None:
+            from ..contact import SampleBarrier
+
+            self.barrier = SampleBarrier(self, cm.contact_surface, cell_config.contact)
+        self.lu = LinearSolver(prefix=f"fenics_hom_native_scaled_{id(self)}_", comm=comm,
+                               frozen=frozen)
+        self.stats = {"cells": int(comm.allreduce(self.mesh.topology.index_map(3).size_local)),
+                      "nodes": int(self.V.dofmap.index_map.size_global),
+                      "unknowns": self.n_unknowns(), "ranks": comm.size, "solver": solver,
+                      "scales": int(nx * ny), "contact": self.barrier is not None}
+        self.setup_time = time.perf_counter() - tic
+
+    # the barrier joins the elastic energy, gradient and Hessian (a declared effect: a cell
+    # without [contact] has no barrier and pays nothing)
+    def energy(self):
+        e = super().energy()
+        return e + self.barrier.energy() if self.barrier is not None else e
+
+    def gradient(self):
+        g = super().gradient()
+        if self.barrier is not None:
+            self.barrier.add_gradient(g)
+        return g
+
+    def hessian(self):
+        A = super().hessian()
+        if self.barrier is not None:
+            pairs = self.barrier.add_hessian(A)
+            # contact adds and drops nonzeros: a factorization whose symbolic phase PETSc
+            # would keep (it compares per-matrix counters, not patterns) must start afresh
+            if pairs or self._had_contact:
+                self.lu.ksp.reset()
+            self._had_contact = pairs > 0
+        return A
+
+    def predictor(self) -> np.ndarray:
+        """No predictor: a load step starts from the last state with only the edges moved.
+        The affine field of the default predictor, and the linear response at rest, both
+        compress the strip in its plane, past the bifurcations of the substrate between the
+        scales (measured: 20-80 negative pivots at the first iterate); the buckled strip
+        takes the shortening by turning its scales."""
+        return np.zeros(len(self.free))
+
+    def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
+        """Largest fraction of the step dx free of intersections between scales."""
+        if self.barrier is None:
+            return 1.0
+        self.update(x)
+        a = self.barrier.positions()
+        self.update(x + dx)
+        b = self.barrier.positions()
+        self.update(x)
+        return self.barrier.max_step(a, b)
+
+    def initial_guess(self):
+        """The scene's sin(pi x / Lx) bump of the mid-plane with the sections rotated to follow
+        it (u1 = -z f'(x)): a bump of u3 alone shears the stiff scales by the bump's slope,
+        an energy Newton spends tens of iterations removing."""
+        Lx = self.scene.size[0]
+        u = np.zeros((len(self.X), self.block))
+        arg = np.pi * self.X[:, 0] / Lx
+        u[:, 2] = self.scene.imperfection * np.sin(arg)
+        u[:, 0] = -self.X[:, 2] * self.scene.imperfection * np.pi / Lx * np.cos(arg)
+        return u.ravel()[self.free]
+
+    def contact_report(self) -> dict:
+        return self.barrier.report() if self.barrier is not None else \
+            {"min_distance": 0.0, "contact_pairs": 0}
+
+
+def _plate_mesh2d(cell, size, h: float):
+    return plate_mesh2d(size[0], size[1], h)
+
+
+# cell type -> how a native sample of it is built: a 2D mesh extruded into one material's
+# solid (NativeSolid), or a sample class of its own
+_SOLID_2D = {"plate": _plate_mesh2d, "structured": structured_mesh2d}
+_SAMPLES = {"rods": NativeRods, "scaled": NativeScaled}
+
+
 def native_cell_sample(scene, cell_config, *, mesh_size=None, layers=None, **kw):
-    """A structured (or plate) cell tiled over the scene's rectangle, its material and mesh
-    settings (overridable: a native sample is often meshed more coarsely than the probe);
-    a rod cell's network tiled over it (NativeRods)."""
+    """A cell tiled over the scene's rectangle, its material and mesh settings (overridable:
+    a native sample is often meshed more coarsely than the probe): plate and structured cells
+    as one isotropic solid (NativeSolid), rod networks (NativeRods), scaled sheets
+    (NativeScaled)."""
     from ..meshes.extrude import layer_levels
 
     cell, msh = cell_config.cell, cell_config.mesh
+    if cell.type in _SAMPLES:
+        return _SAMPLES[cell.type](scene, cell_config, mesh_size=mesh_size, **kw)
+    if cell.type not in _SOLID_2D:
+        raise ValueError(f"{cell_config.source}: native samples of '{cell.type}' cells are not "
+                         f"built ({', '.join(sorted({*_SOLID_2D, *_SAMPLES}))} cells only)")
     h = mesh_size or msh.size
     nl = layers or msh.layers or max(2, 2 * math.ceil(0.5 * cell.thickness / h))
-    if cell.type == "rods":
-        return NativeRods(scene, cell_config, mesh_size=mesh_size, **kw)
-    if cell.type == "structured":
-        pts2, tris = structured_mesh2d(cell, *scene.size, h)
-    elif cell.type == "plate":
-        pts2, tris = plate_mesh2d(*scene.size, h)
-    else:
-        raise ValueError(f"{cell_config.source}: native samples of '{cell.type}' cells are not "
-                         "built (plate, structured and rod cells only)")
+    pts2, tris = _SOLID_2D[cell.type](cell, scene.size, h)
     if len(cell_config.materials) != 1:
         raise ValueError(f"{cell_config.source}: native samples take one material")
     (mat,) = cell_config.materials.values()

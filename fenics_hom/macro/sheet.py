@@ -44,6 +44,8 @@ class DirichletProblem:
         self.free = np.flatnonzero(~fixed.ravel()).astype(np.int32)
         self._global_free = (self.free + self.block * imap.local_range[0]).astype(np.int32)
         self.comm = self.V.mesh.comm
+        # the first free dof of this rank in the free-dof submatrix's numbering
+        self.free_offset = int(self.comm.exscan(len(self.free)) or 0)
 
     def _pin_edges(self, X, support):
         """Fixed dofs (n, block) of the scene's pinned edges at the dof points in `support`

@@ -57,6 +57,11 @@ class TrainSettings:
     polish: str = "lm"
     polish_iterations: int = 120
     polish_points: int = 128        # fixed third-order / convexity points during the polish
+    # LM only: after the least-squares polish, `minimax_rounds` rounds of `minimax_iterations`
+    # Jacobians each on Lawson-reweighted samples (towards the max error, the metric Table 1
+    # reports; 0: plain least squares)
+    minimax_rounds: int = 0
+    minimax_iterations: int = 20
     validation: float = 0.05
     weight_moment: float = 1.0
     weight_third: float = 1e-7
@@ -409,12 +414,14 @@ class _Residuals(torch.nn.Module):
         return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
 
 
-def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
+def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, weights=None):
     """The polish's least-squares problem on the training samples `tr` and a fixed set of
     regularization points: (residual(flat), jacobian(flat), flat0, third), flat the model's
     parameters as one vector (torch's parameters order), third the regularization points (or
     None).  Jacobian rows per sample by
-    torch.func (vmap of reverse mode over samples), in residual's row order."""
+    torch.func (vmap of reverse mode over samples), in residual's row order.  weights: a
+    mutable (n_samples, 1 + moment rows) tensor of per-row factors of the data residuals
+    (read at every call; None: all ones)."""
     from torch.func import functional_call, jacrev, vmap
     from torch.nn.utils import parameters_to_vector
 
@@ -437,6 +444,8 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
 
     def residual(flat):
         out = [functional_call(res, unflat(flat), ("data", *data))]
+        if weights is not None:
+            out[0] = out[0] * weights.reshape(-1)
         if third is not None:
             out.append(functional_call(res, unflat(flat), ("reg", *third)))
         return torch.cat(out)
@@ -458,6 +467,8 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
         try:
             out = [rows(vmap(jacrev(one("data")), in_dims=(None,) + (0,) * len(data))(
                 params, *data))]
+            if weights is not None:
+                out[0] = out[0] * weights.reshape(-1, 1)
             if third is not None:
                 out.append(rows(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(
                     params, *third)))
@@ -466,6 +477,31 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1):
         return torch.cat(out)
 
     return residual, jacobian, parameters_to_vector(res.parameters()).detach(), third
+
+
+def objective_moment_rows(objective) -> int:
+    """Moment residual rows per sample of the objective's variant (3, 1 or 0)."""
+    return {"moment": 3, "no-third-order": 3, "nhylc": 1}.get(objective.s.variant, 0)
+
+
+def lawson_update(weights: torch.Tensor, r: torch.Tensor, rows: int) -> None:
+    """One step of Lawson's algorithm (C. L. Lawson, "Contributions to the theory of linear
+    least maximum approximation", PhD thesis, UCLA 1961; see Rice & Usow, Math. Comp. 22, 1968)
+    towards the minimax fit, per loss term: a sample's squared-residual weight w is multiplied
+    by its current error (energy |r_e|, moment |r_m| over its rows) and the term's weights
+    renormalized to mean 1, so samples at the max gain weight and well-fitted ones lose it.
+    `weights` holds square roots of w (factors of the residual rows); r the weighted data
+    residuals in the same (n, rows) layout, updated in place."""
+    w2 = weights**2
+    err = (r.reshape(-1, rows) / weights).abs()
+    parts = [(slice(0, 1), err[:, :1]), (slice(1, rows), err[:, 1:].norm(dim=1, keepdim=True))]
+    for cols, e in parts:
+        if cols.stop <= cols.start:
+            continue
+        new = w2[:, cols] * e
+        new = new / new.mean().clamp_min(1e-300)
+        # a floor keeps every sample in the fit (Lawson's weights may otherwise vanish)
+        weights[:, cols] = new.clamp_min(1e-3).sqrt()
 
 
 def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, threads: int = 1,
@@ -478,7 +514,10 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
     from .model import blas_threads
 
     idx = torch.as_tensor(tr)
-    residual, jacobian, flat0, third = lm_problem(model, objective, tr, s, gen, threads)
+    rows = 1 + objective_moment_rows(objective)
+    weights = torch.ones(len(idx), rows, dtype=torch.float64)
+    residual, jacobian, flat0, third = lm_problem(model, objective, tr, s, gen, threads,
+                                                  weights)
 
     def parts_now():
         with torch.no_grad():
@@ -500,6 +539,12 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
     try:
         flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
                                            step_done)
+        for _ in range(s.minimax_rounds):
+            lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
+            flat, _, n = levenberg_marquardt(residual, jacobian, flat,
+                                             s.minimax_iterations, None)
+            its += n
+            step_done(its, flat, None)
     finally:
         blas_threads(1)
     set_params(flat)
