@@ -405,3 +405,49 @@ def test_membrane_stability_sees_indefinite_compression():
     # half (6 points) 3: -0.04, -0.02, 0.0
     assert st["strain_box"]["non_psd_fraction"] == pytest.approx(5 / 11)
     assert st["compressive"]["non_psd_fraction"] == pytest.approx(3 / 6)
+
+
+def test_lawson_rounds_approach_the_minimax_fit():
+    """Lawson's reweighting (train.lawson_update, as the LM polish's minimax rounds use it)
+    turns a least-squares fit into the minimax one: the best uniform straight line to x^2 on
+    [0, 1] is x - 1/8 with max error 1/8 (Chebyshev's equioscillation), where least squares
+    gives x - 1/6 (on 201 points: 0.166)."""
+    from fenics_hom.nn.lm import levenberg_marquardt
+    from fenics_hom.nn.train import lawson_update
+
+    x = torch.linspace(0, 1, 201, dtype=torch.float64)
+    w = torch.ones(len(x), 1, dtype=torch.float64)
+    A = torch.stack([torch.ones_like(x), x], 1)
+
+    def residual(p):
+        return w[:, 0] * (A @ p - x**2)
+
+    def jacobian(p):
+        return w * A
+
+    p, _, _ = levenberg_marquardt(residual, jacobian, torch.zeros(2, dtype=torch.float64), 20)
+    assert float((A @ p - x**2).abs().max()) == pytest.approx(1 / 6, rel=0.01)
+    for _ in range(30):
+        lawson_update(w, residual(p).detach(), 1)
+        p, _, _ = levenberg_marquardt(residual, jacobian, p, 20)
+    assert float((A @ p - x**2).abs().max()) == pytest.approx(1 / 8, rel=0.005)
+
+
+def test_polar_magnitudes_from_contact_onset(tmp_path):
+    """report.contact_magnitudes: on the closing side (k < 0 here), the last curvature with
+    no pair on any ray, the first with one, and the range's end; None without contact."""
+    import h5py
+
+    from fenics_hom.nn.report import contact_magnitudes
+
+    k = np.concatenate([np.arange(1, 9), -np.arange(1, 9)] * 2).astype(float)
+    pairs = np.where(k <= -6, 3, 0)
+    pairs[(k == -5)] = [0, 2]          # onset on one ray first
+    path = tmp_path / "s.h5"
+    with h5py.File(path, "w") as f:
+        f["samples/curvature_magnitude"] = k
+        f["samples/contact_pairs"] = pairs
+    assert contact_magnitudes(path) == [-4.0, -5.0, -8.0]
+    with h5py.File(path, "a") as f:
+        f["samples/contact_pairs"][...] = 0
+    assert contact_magnitudes(path) is None

@@ -170,6 +170,26 @@ def plot_polar(path, model, data: BendingData, magnitudes=None):
     plt.close(fig)
 
 
+def contact_magnitudes(path):
+    """Signed curvatures before contact, at its onset and at the range's end on the closing
+    side (paper Fig. 2), from a sweep's contact_pairs; None without contact."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f["samples"]
+        if "contact_pairs" not in g:
+            return None
+        pairs, k = g["contact_pairs"][()], g["curvature_magnitude"][()]
+    if not np.any(pairs > 0):
+        return None
+    closing = np.sign(k[pairs > 0][0])
+    side = np.sign(k) == closing
+    onset = np.abs(k[side & (pairs > 0)]).min()
+    free = np.abs(k[side & (np.abs(k) < onset)])
+    before = free.max() if len(free) else onset
+    return [float(closing * before), float(closing * onset), float(closing * np.abs(k).max())]
+
+
 def plot_indefinite(path, model, max_curvature: float, n: int = 61):
     """Smallest Hessian eigenvalue (relative to the largest) over principal curvatures
     (x1, x2) in +-1.2 max|k| at four directions; uniaxial data lie on the axes."""
@@ -221,7 +241,8 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            "data_convexity": ray_convexity(data),
            "stability": stability(model, kmax)}
     plot_curves(out / "curves.png", model, data)
-    plot_polar(out / "polar.png", model, data)
+    # a cell with contact: before contact, at onset and in full contact (paper Fig. 2)
+    plot_polar(out / "polar.png", model, data, contact_magnitudes(data.path))
     plot_indefinite(out / "indefinite.png", model, kmax)
     (out / "report.json").write_text(json.dumps(rep, indent=1))
     v, a, st = rep["validation"], rep["all_samples"], rep["stability"]
