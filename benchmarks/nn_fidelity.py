@@ -150,6 +150,11 @@ def plan(quick: bool):
     for n in (13, 49):
         # against the regularization section's nonlinear w3 = 1e-7 row (25 directions)
         add("samples", f"nonlinear plate, {n} directions", {**nonlin, "angles": n}, lbfgs=True)
+    # the structured sheet swept in 49 directions (1,470 samples: `fenics-hom sweep
+    # cells/structured.toml --angles 49 --out data/structured_bending_49.h5`), against
+    # the optimizer section's default row (25): is the fit limited by angular sampling?
+    add("samples", "structured, 49 directions (default)",
+        {"kind": "file", "name": "structured_bending_49.h5"})
     add("architecture", "linear plate, no quadratic term", lin, quadratic=False)
     add("architecture", "structured, width 64", struct, width=64)
     add("architecture", "structured, softplus output, no rest terms, no quadratic term", struct,
