@@ -20,6 +20,7 @@ One factor at a time around the default preset, each run a full training:
 Every shipped material with the default: docs/table1.md (scripts/models.py).
 
     docker/run python3 benchmarks/nn_fidelity.py [--quick] [--jobs 2] [--only SECTION]
+                                                 [--match LABEL-TEXT]
 
 writes benchmarks/results/nn_fidelity.{json,md,png}; finished runs are kept in the JSON and
 skipped when the command is rerun (delete the file to start over).
@@ -264,12 +265,14 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="tiny trainings (smoke run)")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--only", help="run one section")
+    p.add_argument("--match", help="run only the rows whose label contains this text")
     args = p.parse_args(argv)
     OUT.mkdir(exist_ok=True)
     path = OUT / "nn_fidelity.json"
     old = json.loads(path.read_text()) if path.exists() else {}
     done = {key(r): r for r in old.get("runs", []) if old.get("quick") == args.quick}
-    jobs = [j for j in plan(args.quick) if args.only in (None, j["section"])]
+    jobs = [j for j in plan(args.quick) if args.only in (None, j["section"])
+            and (args.match is None or args.match in j["label"])]
     todo = [j for j in jobs if key(j) not in done]
     print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already done", file=sys.stderr)
     results = list(done.values())

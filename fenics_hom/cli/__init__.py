@@ -3,7 +3,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Parallelism is by MPI ranks (one cell, or one share of a distributed mesh, per rank).  BLAS
+# and MUMPS threads on top of that oversubscribe the cores as soon as two jobs share a machine
+# (measured on two cores: a structured sweep beside another sweep ran at 43 samples/min with the
+# libraries' default of a thread per core, 225 with one).  Set before numpy and PETSc load;
+# an OMP_NUM_THREADS of the user's wins.  The trainer sets its own threads (--threads).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 SUBCOMMANDS = {
     "probe": "one periodic bending test of a unit cell",
