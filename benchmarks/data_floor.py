@@ -36,9 +36,12 @@ import numpy as np
 
 ROOT = Path(__file__).parent.parent
 OUT = Path(__file__).parent / "results"
-MATERIALS = ("plate", "structured", "sandwich", "bimaterial", "rods")
+# label -> (dataset, default network or None)
+MATERIALS = {name: (f"data/{name}_bending.h5", f"models/{name}-moment")
+             for name in ("plate", "structured", "sandwich", "bimaterial", "rods")}
+MATERIALS["structured, 49 directions"] = ("data/structured_bending_49.h5", None)
 DEGREES = (2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22)
-HARMONICS = (1, 2, 3, 4, 6, 8, 10)
+HARMONICS = (1, 2, 3, 4, 6, 8, 10, 12, 16)
 
 
 def read(path):
@@ -103,14 +106,17 @@ def ray_frame(m, angle):
 
 def angular_fits(d, harmonics):
     """Max relative residuals (energy over psi, moment over |m|) of trigonometric fits of
-    period pi in the angle at each signed curvature magnitude."""
+    period pi in the angle at each signed curvature magnitude; None where the directions are
+    too few for that many harmonics (2 h + 1 coefficients need more than 2 h + 1 of them)."""
     mf = ray_frame(d["m"], d["angle"])
     scale = np.linalg.norm(d["m"], axis=1)
     e_max = m_max = 0.0
+    fitted = False
     for k in np.unique(d["k"]):
         i = np.flatnonzero(d["k"] == k)
         if len(i) <= 2 * harmonics + 1:
             continue
+        fitted = True
         t = d["angle"][i]
         cols = [np.ones_like(t)] + [f(2 * h * t) for h in range(1, harmonics + 1)
                                      for f in (np.cos, np.sin)]
@@ -123,7 +129,7 @@ def angular_fits(d, harmonics):
                 e_max = max(e_max, r)
             else:
                 m_max = max(m_max, r)
-    return {"energy": e_max, "moment": m_max}
+    return {"energy": e_max, "moment": m_max} if fitted else {"energy": None, "moment": None}
 
 
 def network_errors(d, model_dir):
@@ -161,15 +167,16 @@ def reprobe(config, kappa_mag, angle, tighten=1e-4):
 
 
 def study(name, worst_n, probe):
-    d = read(ROOT / "data" / f"{name}_bending.h5")
+    data_path, model_path = MATERIALS[name]
+    d = read(ROOT / data_path)
     res = {"samples": int(len(d["psi"])),
            "dpsi_dk_vs_moment": float(np.max(np.abs(ray_frame(d["m"], d["angle"])[:, 0]
                                                      - d["dpsi_dk"])
                                              / np.linalg.norm(d["m"], axis=1))),
            "ray": {str(g): ray_fits(d, g) for g in DEGREES},
            "angular": {str(h): angular_fits(d, h) for h in HARMONICS}}
-    model_dir = ROOT / "models" / f"{name}-moment"
-    if (model_dir / "model.json").exists():
+    model_dir = ROOT / model_path if model_path else None
+    if model_dir is not None and (model_dir / "model.json").exists():
         e, m = network_errors(d, model_dir)
         res["network"] = {"model": str(model_dir.relative_to(ROOT)),
                           "energy_max": float(e.max()), "moment_max": float(m.max())}
@@ -195,7 +202,7 @@ def study(name, worst_n, probe):
 def write(results, machine):
     OUT.mkdir(exist_ok=True)
     (OUT / "data_floor.json").write_text(json.dumps({"machine": machine, **results}, indent=1))
-    pct = lambda v: f"{100 * v:.2g} %"  # noqa: E731
+    pct = lambda v: "-" if v is None else f"{100 * v:.2g} %"  # noqa: E731
     lines = ["# The bending data's own accuracy floor", "",
              f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  Regenerate: "
              "`docker/run python3 benchmarks/data_floor.py`.  Max relative residuals over all "
@@ -218,7 +225,11 @@ def write(results, machine):
     lines += ["", "Cells: energy / moment residual.  'alone': energy fitted without its "
               f"derivative, dpsi/dk without the energy, degree {top}.", "",
               "## Across the directions: trigonometric polynomials in the angle (harmonics)",
-              "", "| material | " + " | ".join(f"{h}" for h in HARMONICS) + " |",
+              "", "Period pi, harmonics cos/sin(2 h theta) up to h, at each signed |k|.  With "
+              "25 directions a fit of h = 10 has 21 coefficients for 25 points, close to "
+              "interpolation: its residual understates the angular detail (the 49-direction "
+              "sweep of the structured sheet shows the converged values); '-': too few "
+              "directions.", "", "| material | " + " | ".join(f"{h}" for h in HARMONICS) + " |",
               "|---|" + "---|" * len(HARMONICS)]
     for name, r in results["materials"].items():
         lines.append(f"| {name} | " + " | ".join(
@@ -247,7 +258,8 @@ def plot(results):
     for name, r in results["materials"].items():
         line, = a.semilogy(DEGREES, [r["ray"][str(g)]["joint_moment"] for g in DEGREES],
                            "o-", label=name)
-        b.semilogy(HARMONICS, [r["angular"][str(h)]["moment"] for h in HARMONICS], "o-",
+        hs = [h for h in HARMONICS if r["angular"][str(h)]["moment"] is not None]
+        b.semilogy(hs, [r["angular"][str(h)]["moment"] for h in hs], "o-",
                    color=line.get_color(), label=name)
         if "network" in r:
             for ax in (a, b):
@@ -273,8 +285,8 @@ def main(argv=None):
                    help="worst samples listed (and re-probed) per material")
     args = p.parse_args(argv)
     results = {"materials": {}}
-    for name in MATERIALS:
-        if not (ROOT / "data" / f"{name}_bending.h5").exists():
+    for name, (data_path, _) in MATERIALS.items():
+        if not (ROOT / data_path).exists():
             continue
         print(f"{name} ...", file=sys.stderr, flush=True)
         results["materials"][name] = study(name, args.worst, not args.no_reprobe)
