@@ -293,15 +293,14 @@ class SampleBarrier:
         bs = problem.block
         pos = -np.ones(bs * len(X), np.int64)
         pos[problem.free] = np.arange(len(problem.free)) + problem.free_offset
+        own_pos = pos[(bs * node[self.owned, None] + np.arange(3)).ravel()]
         mine = np.full((len(self.rest), 3), -1, np.int64)
-        idx = (bs * node[self.owned, None] + np.arange(3)).ravel()
-        mine[self.owned] = pos[idx].reshape(-1, 3)
+        mine[self.owned] = own_pos.reshape(-1, 3)
         comm.Allreduce(MPI.IN_PLACE, mine, op=MPI.MAX)
         self.gid = mine.ravel()
         self.local_rows = np.flatnonzero(np.repeat(self.owned, 3) & (self.gid >= 0))
-        # local free position of each owned, free vertex component (for the gradient)
-        self.local_pos = pos[(bs * node[self.owned, None] + np.arange(3)).ravel()] \
-            - problem.free_offset
+        # local free position of each owned vertex component (negative: fixed), for the gradient
+        self.local_pos = own_pos - problem.free_offset
 
     def positions(self) -> np.ndarray:
         pr = self.problem
