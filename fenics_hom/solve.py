@@ -172,9 +172,20 @@ class LinearSolver:
                 self.ksp.solve(self._b, self._x)
                 self.krylov_iterations += self.ksp.getIterationNumber()
         if self.ksp.getConvergedReason() < 0:
-            raise ConvergenceError(f"linear solve failed (reason {self.ksp.getConvergedReason()})",
-                                   [])
+            raise ConvergenceError(f"linear solve failed (reason {self.ksp.getConvergedReason()}"
+                                   f"{self._mumps_status()})", [])
         return self._x.array.copy()
+
+    def _mumps_status(self) -> str:
+        """MUMPS's own error code (INFOG(1), INFOG(2): e.g. -9 workspace too small, -10
+        numerically singular), when MUMPS factored."""
+        from petsc4py import PETSc
+
+        try:
+            F = self.ksp.getPC().getFactorMatrix()
+            return f"; MUMPS INFOG(1) = {F.getMumpsInfog(1)}, INFOG(2) = {F.getMumpsInfog(2)}"
+        except PETSc.Error:
+            return ""
 
 
 def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,
@@ -242,6 +253,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
+        was = False
         if minimize and A is not None and shifting:
             dx, was = _stabilized(linear, A, -g, dx, log)
             if was:
@@ -257,7 +269,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
         tic = time.perf_counter()
         accepted, xn, en, alpha = _line_search(problem, x, dx, e, dot(g, dx), hist[-1], norm,
-                                               log, fail, it)
+                                               log, fail, it, expand=was)
         t["line_search"] += time.perf_counter() - tic
         if not accepted and not fresh:       # a stale factorization: refactor and retry
             problem.update(x)
@@ -276,16 +288,19 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         stalled = stalled + 1 if (fresh and hist[-1] > 0.5 * hist[-2]) else 0
         if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
             refresh = True
-        log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g}")
+        log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g} "
+            f"energy {e:.9e}")
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
 
 
-def _line_search(problem, x, dx, e, slope, residual, norm, log, fail, it):
+def _line_search(problem, x, dx, e, slope, residual, norm, log, fail, it, expand=False):
     """Backtracking on x + alpha dx from alpha = 1 (or the largest collision-free fraction):
     a descent direction is accepted on the energy's Armijo condition (or when the change is
     below round-off), a climbing one (indefinite Hessian: e.g. buckling) when the residual
     falls.  A non-finite energy (a network or a barrier outside its domain) is never
-    accepted.  Returns (accepted, x_new, e_new, alpha); the problem is left at x_new."""
+    accepted.  expand (a step of the shifted Hessian): a full step is doubled while the
+    energy keeps falling (see _expanded).  Returns (accepted, x_new, e_new, alpha); the
+    problem is left at x_new."""
     alpha = 1.0
     # contact: continuous collision detection bounds the step, so no iterate penetrates
     bound = getattr(problem, "max_step", None)
@@ -303,13 +318,44 @@ def _line_search(problem, x, dx, e, slope, residual, norm, log, fail, it):
         problem.update(xn)
         en = problem.energy()
         if np.isfinite(en):
-            roundoff = abs(slope) * alpha <= 1e-12 * max(abs(e), abs(en), 1e-300)
+            # below round-off: both the predicted and the actual change (an energy that
+            # rises by more, e.g. a barrier met inside a tiny step, is not round-off)
+            floor = 1e-12 * max(abs(e), abs(en), 1e-300)
+            roundoff = abs(slope) * alpha <= floor and en - e <= 100 * floor
             if descent and (en <= e + 1e-4 * alpha * slope or roundoff):
+                if expand and alpha == 1.0 and not roundoff:
+                    return (True, *_expanded(problem, x, dx, en, bound, log))
                 return True, xn, en, alpha
             if not descent and norm(problem.gradient()) < residual:   # False for NaN
                 return True, xn, en, alpha
         alpha *= 0.5
     return False, xn, en, alpha
+
+
+def _expanded(problem, x, dx, e1, bound, log, max_doublings: int = 6):
+    """The full shifted step, doubled while the energy keeps falling.  Where the Hessian has
+    small negative eigenvalues (a slow instability: e.g. stiff scales turning on a soft
+    substrate) the smallest positive-definite shift makes the step short along them, and
+    the iterate creeps down the valley a fixed distance per factorization (measured: 60
+    iterations, energy 8.2e-5 -> 5.4e-5 J, residual not falling); each doubling costs an
+    energy evaluation, not a factorization.  Newton with a modified Hessian plus the
+    expansion phase of a step-length search (Nocedal & Wright, Numerical Optimization, 2nd
+    ed., Sec. 3.4 and 3.5): the best energy seen is kept, and no doubling leaves the
+    collision-free range."""
+    alpha, e = 1.0, e1
+    for _ in range(max_doublings):
+        if bound is not None and bound(x + alpha * dx, alpha * dx) < 1.0:
+            break       # the doubled step would bring scales into contact range
+        problem.update(x + 2 * alpha * dx)
+        et = problem.energy()
+        if not (np.isfinite(et) and et < e):
+            break
+        alpha, e = 2 * alpha, et
+    if alpha > 1.0:
+        log(f"shifted step expanded to {alpha:g}")
+    xn = x + alpha * dx
+    problem.update(xn)
+    return xn, e, alpha
 
 
 def _curvature(A, dx: np.ndarray) -> float:

@@ -9,6 +9,7 @@ moments tell them apart.  That is the paper's central point, tested as such.
 """
 import json
 import math
+from dataclasses import replace
 import subprocess
 import sys
 
@@ -33,7 +34,11 @@ FILM = (1.0e5, 0.35, 0.2e-3)
 BOARD = (1.0e10, 0.35, 3.0e-3)
 
 
-@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True}])
+EVEN = {"output": "linear", "rest": True, "quadratic": True, "even": True}
+
+
+@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
+                                  EVEN])
 def test_taylor_mode_matches_autograd(arch):
     torch.manual_seed(3)
     m = EnergyMLP(input_scale=150.0, energy_scale=2.0, **arch)
@@ -60,6 +65,26 @@ def test_taylor_mode_matches_autograd(arch):
         assert torch.allclose(r, q, rtol=1e-9, atol=1e-14 * r.abs().max().item())
 
 
+def test_even_network_and_the_data_test_that_selects_it(tmp_path):
+    """An even network is even to round-off at any weights; is_even accepts a plate's data
+    (psi = 1/2 k.D k) and rejects the same data with a small cubic term (a cell that is not
+    symmetric about its mid-plane), and a dataset without mirror rays."""
+    from fenics_hom.nn.data import is_even
+
+    torch.manual_seed(2)
+    m = EnergyMLP(input_scale=50.0, energy_scale=1.0, **EVEN)
+    k = torch.randn(9, 3, dtype=torch.float64) * 40
+    assert torch.allclose(m(k), m(-k), rtol=1e-14, atol=0)
+    make_dataset(tmp_path / "plate.h5", isotropic_D(*BOARD), max_curvature=100.0)
+    d = load_bending(tmp_path / "plate.h5")
+    assert is_even(d)
+    bent = replace(d, energy=d.energy * (1 + 1e-4 * d.curvature[:, 0] / d.max_curvature))
+    assert not is_even(bent)
+    one_side = d.k > 0
+    assert not is_even(replace(d, curvature=d.curvature[one_side], energy=d.energy[one_side],
+                               moment=d.moment[one_side]))
+
+
 def test_rest_model_has_no_energy_or_moment_at_rest():
     torch.manual_seed(0)
     m = EnergyMLP(input_scale=10.0, energy_scale=3.0, output="linear", rest=True)
@@ -67,7 +92,8 @@ def test_rest_model_has_no_energy_or_moment_at_rest():
     assert abs(phi[0]) < 1e-15 and np.abs(mom).max() < 1e-15
 
 
-@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True}])
+@pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
+                                  EVEN])
 def test_batched_hessian_matches_autograd(arch):
     torch.manual_seed(1)
     m = EnergyMLP(input_scale=100.0, energy_scale=1.0, **arch)

@@ -52,3 +52,47 @@ def test_minimizing_newton_leaves_a_maximum_with_any_linear_solver(options):
     plain = newton(DoubleWell(), np.full(4, 0.1), 1.0, rtol=1e-10, max_iterations=60,
                    linear=LinearSolver(prefix=f"test_dw_plain_{len(options)}_", options=options))
     assert np.allclose(plain.x, 0.0, atol=1e-8)      # the maximum: why minimize exists
+
+
+class SlowValley(DoubleWell):
+    """E(x, y) = eps (x^4/4 - x^2/2) + K y^2 / 2 with K >> eps: a stiff dof beside a soft
+    one that is unstable at x = 0 (Hessian -eps there), minima at x = +-1.  The smallest
+    shift that the driver tries (1e-4 of the mean diagonal, ~K/2) is far above eps, so each
+    shifted step moves x by a factor of only ~(1 + 2 eps / (1e-4 K)): the same creep as stiff
+    scales turning on a soft substrate."""
+
+    eps, K = 1.0, 1.0e6
+
+    def __init__(self):
+        super().__init__(n=2)
+
+    def energy(self):
+        x, y = self.x
+        return float(self.eps * (x**4 / 4 - x**2 / 2) + self.K * y**2 / 2)
+
+    def gradient(self):
+        x, y = self.x
+        return np.array([self.eps * (x**3 - x), self.K * y])
+
+    def hessian(self):
+        x, _ = self.x
+        self.A.zeroEntries()
+        self.A.setValue(0, 0, self.eps * (3 * x**2 - 1))
+        self.A.setValue(1, 1, self.K)
+        self.A.assemble()
+        return self.A
+
+
+def test_shifted_steps_are_expanded_along_a_slow_instability():
+    """Shifted Newton creeps down a valley of small negative curvature (~2 % a factorization
+    at the rate above, ~230 iterations from x = 0.01 to 1); doubling the full shifted step
+    while the energy falls reaches the minimum in tens.  Measured without the doubling: the
+    60 shifted steps allowed end near x = 0.03 and plain Newton then converges to the
+    maximum x = 0 (62 iterations)."""
+    from fenics_hom.solve import LinearSolver, newton
+
+    p = SlowValley()
+    res = newton(p, np.array([0.01, 1e-3]), 1.0, rtol=1e-10, max_iterations=30,
+                 linear=LinearSolver(prefix="test_valley_"), minimize=True)
+    assert abs(abs(res.x[0]) - 1.0) < 1e-8 and abs(res.x[1]) < 1e-12
+    assert res.iterations <= 25

@@ -39,7 +39,7 @@ def run(args) -> int:
             if bad:
                 raise ConfigError(f"{args.scene}: --model {bad[0]!r}: use LABEL=DIR")
             extra = {"models": dict(m.split("=", 1) for m in args.model),
-                     "membrane_model": args.membrane_model}
+                     "membrane_model": args.membrane_model, "verbose": args.verbose}
         elif args.model or args.membrane_model:
             raise ConfigError(f"{args.scene}: --model/--membrane-model are for compression "
                               f"scenes (this scene's experiment: {kind})")

@@ -44,6 +44,9 @@ def add_args(p):
     for flag, (typ, text) in _OVERRIDES.items():
         p.add_argument(f"--{flag}", type=typ, help=text)
     p.add_argument("--third-units", choices=("reference", "dimensionless"))
+    p.add_argument("--parity", choices=("auto", "even", "none"),
+                   help="an energy even in the curvature by construction: auto (default: when "
+                   "the data are, a cell symmetric about its mid-plane), even, none")
     p.add_argument("--polish", choices=("lm", "lbfgs"),
                    help="polish method: Levenberg-Marquardt (default) or L-BFGS")
     p.add_argument("--threads", type=int, default=1,
@@ -85,7 +88,7 @@ def run(args) -> int:
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
-               polish=args.polish, **overrides)
+               polish=args.polish, parity=args.parity, **overrides)
     _check(s, args.data)
     try:
         data, kind = load_any(args.data, args.moment_key)

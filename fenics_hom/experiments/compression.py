@@ -124,9 +124,10 @@ def build(scene, model, native, comm):
     return Sheet(sc, comm=comm)
 
 
-def run(scene_path, out, log=None, models=None, membrane_model=None):
+def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=False):
     """models: {label: model} entries that replace or extend the scene's [models];
-    membrane_model: replaces [material] membrane_model (e.g. a pipeline's own training)."""
+    membrane_model: replaces [material] membrane_model (e.g. a pipeline's own training);
+    verbose: Newton's residuals on stderr."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
@@ -167,6 +168,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None):
             n_rows = len(rows)
             tic = time.perf_counter()
             problem = build(sc, model, native, comm)
+            problem.verbose = verbose
 
             def on_step(rec, problem=problem, label=label, sc=sc, width=width):
                 dL = rec["load_factor"] * sc.compression

@@ -46,6 +46,26 @@ def file_hash(path) -> str:
     return h.hexdigest()
 
 
+def is_even(data: BendingData, rtol: float = 1e-6) -> bool:
+    """Whether the data show psi(-kappa) = psi(kappa) and m(-kappa) = -m(kappa): every sample
+    has a mirror sample at -kappa (the sweep's rays come in opposite pairs) with the same
+    energy and the opposite moment to rtol (the probe's Newton tolerance is 1e-9 relative;
+    a cell that is not symmetric about its mid-plane differs at percent level)."""
+    k = np.asarray(data.curvature, float)
+    if len(k) == 0:
+        return False
+    key = {tuple(np.round(row / data.max_curvature, 9)): i for i, row in enumerate(k)}
+    for i, row in enumerate(k):
+        j = key.get(tuple(np.round(-row / data.max_curvature, 9)))
+        if j is None:
+            return False
+        m, n = data.moment[i], data.moment[j]
+        if (abs(data.energy[i] - data.energy[j]) > rtol * abs(data.energy[i])
+                or np.linalg.norm(m + n) > rtol * max(np.linalg.norm(m), 1e-300)):
+            return False
+    return True
+
+
 def ray_slopes(k: np.ndarray, psi: np.ndarray, ray: np.ndarray) -> np.ndarray:
     """dpsi/dk along each ray by finite differences (second order, the ray's own points plus
     psi(0) = 0), as N-HYLC estimates gradients from energy data."""

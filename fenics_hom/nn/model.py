@@ -7,6 +7,14 @@
     Phi(kappa) = energy_scale * (g(z) - g(0) - grad g(0) . z)          rest = True
                (+ energy_scale * 1/2 z . A z with quadratic = True, A symmetric, learned)
 
+With `even` (a cell symmetric about its mid-plane: psi(-kappa) = psi(kappa), e.g. a plate, a
+symmetric laminate, a planar rod network) the network's inputs are the six quadratic monomials
+of z instead of z (the entries of z z^T): Phi is even by construction, with no capacity spent
+on learning the symmetry from the data.  A smooth even function is a smooth function of these
+monomials (G. W. Schwarz, "Smooth functions invariant under the action of a compact Lie
+group", Topology 14, 1975), the way material symmetry enters a hyperelastic network through
+invariants (Linden et al. 2023, Sec. 2).
+
 `out` is softplus (the paper's Sec. 3.3: Phi > 0) or the identity.  With `rest` the energy and
 the moments vanish at kappa = 0 by construction (the normalization of Linden et al. 2023,
 "Neural networks meet hyperelasticity", Sec. 3): the small-curvature response is then set by
@@ -49,11 +57,11 @@ def one_thread() -> None:
 class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
                  energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,
-                 quadratic: bool = False):
+                 quadratic: bool = False, even: bool = False):
         super().__init__()
         if output not in ("softplus", "linear"):
             raise ValueError(f"output {output!r}: 'softplus' or 'linear'")
-        layers, n_in = [], 3
+        layers, n_in = [], 6 if even else 3
         for _ in range(depth):
             layers += [nn.Linear(n_in, width), nn.SiLU()]
             n_in = width
@@ -63,7 +71,7 @@ class EnergyMLP(nn.Module):
         self.register_buffer("energy_scale", torch.tensor(float(energy_scale),
                                                           dtype=torch.float64))
         self.width, self.depth, self.output, self.rest = width, depth, output, rest
-        self.quadratic = quadratic
+        self.quadratic, self.even = quadratic, even
         self.input_scale: torch.Tensor      # the buffers above (typed for the checker)
         self.energy_scale: torch.Tensor
         if quadratic:   # upper triangle of A: (A11, A12, A13, A22, A23, A33)
@@ -75,7 +83,7 @@ class EnergyMLP(nn.Module):
                             torch.stack([a[2], a[4], a[5]])])
 
     def g(self, z: torch.Tensor) -> torch.Tensor:
-        y = self.net(z).squeeze(-1)
+        y = self.net(quadratic_monomials(z) if self.even else z).squeeze(-1)
         return nn.functional.softplus(y) if self.output == "softplus" else y
 
     def rest_terms(self):
@@ -98,6 +106,15 @@ class EnergyMLP(nn.Module):
         if self.quadratic:
             f = f + 0.5 * ((z @ self.quad_matrix()) * z).sum(-1)
         return self.energy_scale * f
+
+
+def quadratic_monomials(z: torch.Tensor) -> torch.Tensor:
+    """(z1^2, z2^2, z3^2, z1 z2, z1 z3, z2 z3) of (n, 3) inputs: the invariants of z -> -z."""
+    i, j = PAIRS
+    return z[..., i] * z[..., j]
+
+
+PAIRS = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])     # lists: advanced indexing
 
 
 def energy_and_moment(model: EnergyMLP, kappa: torch.Tensor, create_graph: bool = False):

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import BendingData, split
+from .data import BendingData, is_even, split
 from .model import EnergyMLP, evaluate
 from .taylor import energy_directional, moments, principal_third_derivatives
 
@@ -82,6 +82,9 @@ class TrainSettings:
     output: str = "linear"          # "softplus" (paper) or "linear"
     rest: bool = True               # energy and moments zero at kappa = 0 by construction
     quadratic: bool = True          # + 1/2 z.A z, A initialized from the smallest curvatures
+    # "auto": an even network (model.py) when the data are even (data.is_even: a cell
+    # symmetric about its mid-plane), "even" / "none": always / never
+    parity: str = "auto"
     # network units: Phi = energy_scale * h(kappa / input_scale)
     energy_scale: str = "max"       # "max" or "min" of the data's psi, or a number (J/m^2)
     input_scale: str = "max"        # "max" (max|k|) or a number (1/m)
@@ -97,6 +100,8 @@ class TrainSettings:
             raise ValueError(f"third_terms {self.third_terms!r}: 'all' or 'transverse'")
         if self.output not in ("softplus", "linear"):
             raise ValueError(f"output {self.output!r}: 'softplus' or 'linear'")
+        if self.parity not in ("auto", "even", "none"):
+            raise ValueError(f"parity {self.parity!r}: 'auto', 'even' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
             raise ValueError(f"polish {self.polish!r}: 'lm' or 'lbfgs'")
 
@@ -107,7 +112,7 @@ PRESETS = {
                            polish_iterations=0, weight_third=100.0, third_units="reference",
                            third_terms="all",
                            output="softplus", rest=False, quadratic=False, energy_scale="0.01",
-                           input_scale="1"),
+                           input_scale="1", parity="none"),
 }
 
 
@@ -230,8 +235,9 @@ def build_model(data: BendingData, s: TrainSettings) -> EnergyMLP:
     psi = np.abs(data.energy)
     es = _scale(s.energy_scale, {"min": psi.min(), "max": psi.max()})
     ks = _scale(s.input_scale, {"max": data.max_curvature})
+    even = s.parity == "even" or (s.parity == "auto" and is_even(data))
     model = EnergyMLP(s.width, s.depth, input_scale=ks, energy_scale=es, output=s.output,
-                      rest=s.rest, quadratic=s.quadratic)
+                      rest=s.rest, quadratic=s.quadratic, even=even)
     if s.quadratic:
         with torch.no_grad():
             model.quad.copy_(torch.as_tensor(initial_stiffness(
@@ -563,7 +569,8 @@ def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData
     meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2",
             "architecture": {"width": model.width, "depth": model.depth, "activation": "SiLU",
                              "output": model.output, "rest": model.rest,
-                             "quadratic": model.quadratic, "dtype": "float64"},
+                             "quadratic": model.quadratic, "even": model.even,
+                             "dtype": "float64"},
             "input_scale": float(model.input_scale), "energy_scale": float(model.energy_scale),
             "preset": settings.preset, "variant": settings.variant, "settings": asdict(settings),
             "data": {"path": data.path, "sha256": data.sha256, "moment_key": data.moment_key,
@@ -618,7 +625,7 @@ def load_model(model_dir):
     arch = meta["architecture"]
     model = EnergyMLP(arch["width"], arch["depth"], meta["input_scale"], meta["energy_scale"],
                       output=arch.get("output", "softplus"), rest=arch.get("rest", False),
-                      quadratic=arch.get("quadratic", False))
+                      quadratic=arch.get("quadratic", False), even=arch.get("even", False))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
     return model, meta
