@@ -15,7 +15,8 @@ collision detection gives (contact: no iterate may interpenetrate), (iii) reuse 
 across iterations and across the samples of a sweep by our own refactor policy (modified
 Newton: about one factorization per sample), (iv) solve with the rank-2 Woodbury correction of
 the zero-mean normal constraint on top of that factorization, and (v) on macro scenes shift an
-indefinite Hessian by its LDL^T inertia (or the step's curvature) to descend to a minimum.
+indefinite Hessian by its LDL^T inertia (or the step's curvature) to descend to a minimum,
+and lengthen a shifted step while the energy keeps falling (slow instabilities).
 Each could be bolted onto SNES through callbacks and shell preconditioners; the loop below is
 shorter than those callbacks together and keeps one place where a failure is explained.
 """

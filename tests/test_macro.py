@@ -80,6 +80,31 @@ def test_newton_converges_quadratically_with_network_energy():
     assert any("beyond the network's training range" in line for line in log)
 
 
+def test_unloaded_sheet_is_stable_with_a_twist_stiff_network():
+    """A flat, unloaded sheet is a stable state: its Hessian is positive definite (no negative
+    pivots).  The scaled sheet's network has a twist stiffness 42x its bending stiffnesses;
+    with an interior penalty sized by the largest diagonal entry of D0 the consistency term
+    dominated and the rest state had 568 negative pivots (the compression strip then ran off
+    into negative energies).  The penalty's stiffness is the largest eigenvalue of D0 on
+    symmetric tensors: an isotropic check of that value too."""
+    from fenics_hom.macro.energy import penalty_stiffness
+    from fenics_hom.solve import LinearSolver
+
+    lam, mu = 2.0, 3.0      # the plate law in Voigt form: spherical mode 2 (lam + mu)
+    D = np.array([[lam + 2 * mu, lam, 0], [lam, lam + 2 * mu, 0], [0, 0, mu]])
+    assert abs(penalty_stiffness(D) - 2 * (lam + mu)) < 1e-12
+    for model in ("models/scaled-moment", "models/structured-moment"):
+        sc = strip(0.004, effects=("bending",), material={"bending_model": model},
+                   geometry={"size": [0.04, 0.02]})
+        s = Sheet(sc)
+        s.set_load(0.0)
+        s.update(np.zeros(len(s.free)))
+        A = s.hessian()
+        lin = LinearSolver(prefix=f"test_rest_{model[7:].replace('-', '_')}_")
+        lin.solve(A, np.ones(A.getSize()[0]))
+        assert lin.negative_pivots() == 0, model
+
+
 def test_failed_load_step_is_cut_and_retried():
     """A deflection of many thicknesses in one step with few Newton iterations allowed: the
     step is halved until it converges, then the load goes on to 1 (never skipped)."""

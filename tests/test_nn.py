@@ -9,9 +9,9 @@ moments tell them apart.  That is the paper's central point, tested as such.
 """
 import json
 import math
-from dataclasses import replace
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -61,7 +61,7 @@ def is_even(data: BendingData, rtol: float = 1e-6) -> bool:
             return False
         m, n = data.moment[i], data.moment[j]
         if (abs(data.energy[i] - data.energy[j]) > rtol * abs(data.energy[i])
-                or np.linalg.norm(m + n) > rtol * max(np.linalg.norm(m), 1e-300)):
+                or np.linalg.norm(m + n) > rtol * max(float(np.linalg.norm(m)), 1e-300)):
             return False
     return True
 
