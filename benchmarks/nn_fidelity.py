@@ -17,6 +17,10 @@ One factor at a time around the default preset, each run a full training:
            after the least-squares polish (`--minimax-rounds`).
 - samples: number of bending directions of the nonlinear closed form (25: the
            regularization section's w3 = 1e-7 row).
+- symmetry: the even network (quadratic monomials of z as inputs, `--parity auto`, the
+           default since) against the same training without it, on the structured sheet.
+           Every row of the other sections was measured before the even inputs became the
+           default and runs with parity "none", so that it reproduces its number.
 Every shipped material with the default: docs/table1.md (scripts/models.py).
 
     docker/run python3 benchmarks/nn_fidelity.py [--quick] [--jobs 2] [--only SECTION]
@@ -127,11 +131,12 @@ def plan(quick: bool):
     # other row runs the default as it ships (Adam 100 + LM 120) with one factor changed
     before_lm = {"polish": "lbfgs", "polish_iterations": 3000, "epochs": 300}
 
-    def add(section, label, data, preset="default", lbfgs=False, threads=1, **settings):
+    def add(section, label, data, preset="default", lbfgs=False, threads=1, parity="none",
+            **settings):
         if preset == "default":
             settings = {**(before_lm if lbfgs else
                            {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
-                        **settings}
+                        "parity": parity, **settings}
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
                      "settings": settings, **({"threads": threads} if threads > 1 else {})})
 
@@ -174,6 +179,8 @@ def plan(quick: bool):
         minimax_iterations=20)
     add("loss", "structured, LM 80 + Lawson 4 x 10 (the default's 120 Jacobians)", struct,
         polish_iterations=80, minimax_rounds=4, minimax_iterations=10)
+    add("symmetry", "structured, parity none (the default before)", struct)
+    add("symmetry", "structured, even inputs (parity auto: the default)", struct, parity="auto")
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)
@@ -184,7 +191,9 @@ def plan(quick: bool):
 
 
 def key(job):
-    return json.dumps([job["section"], job["label"], job["preset"], job["settings"],
+    # parity "none" is what every row measured before the setting existed ran with
+    settings = {k: v for k, v in job["settings"].items() if (k, v) != ("parity", "none")}
+    return json.dumps([job["section"], job["label"], job["preset"], settings,
                        job.get("threads", 1)], sort_keys=True)
 
 
