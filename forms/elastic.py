@@ -10,7 +10,7 @@ the C0 interior-penalty form of a Kirchhoff plate with continuous Lagrange eleme
 al. 2002, "Continuous/discontinuous finite element approximations of fourth-order elliptic
 problems"; Brenner & Sung 2005): [theta] the jump of the normal's rotation across the facet,
 <M_nn> the average normal bending moment, penalty = alpha <D> with D = h^3/12 (lambda_s + 2 mu)
-(or the network's stiffness at rest on the macro sheet).
+(or penalty_stiffness of the network's tangent at rest on the macro sheet).
 """
 from __future__ import annotations
 
@@ -30,6 +30,17 @@ def plate_law(lam_s, mu, e):
     import ufl
 
     return lam_s * ufl.tr(e) * ufl.Identity(2) + 2 * mu * e
+
+
+def penalty_stiffness(D) -> float:
+    """The stiffness the interior penalty is scaled by, for a Voigt bending tangent D in
+    (k11, k22, 2 k12): the largest diagonal entry of its Mandel form (the shear entry doubled),
+    i.e. max(D11, D22, 2 D33).  For the isotropic plate law it is lambda_s + 2 mu, the closed
+    form's own value, so network and closed-form sheets are penalized alike; it is within a
+    factor 3 of D's largest eigenvalue on symmetric tensors (the size of the consistency term
+    <M_nn> [theta] the penalty must dominate).  D11 and D22 alone missed a twist stiffness
+    42x the bending ones (the scaled sheet): the unloaded sheet had 568 negative pivots."""
+    return float(max(D[0][0], D[1][1], 2 * D[2][2]))
 
 
 def interior_penalty(M, n, mesh, penalty):

@@ -83,16 +83,17 @@ def test_newton_converges_quadratically_with_network_energy():
 def test_unloaded_sheet_is_stable_with_a_twist_stiff_network():
     """A flat, unloaded sheet is a stable state: its Hessian is positive definite (no negative
     pivots).  The scaled sheet's network has a twist stiffness 42x its bending stiffnesses;
-    with an interior penalty sized by the largest diagonal entry of D0 the consistency term
+    with an interior penalty sized by D0's bending entries alone the consistency term
     dominated and the rest state had 568 negative pivots (the compression strip then ran off
-    into negative energies).  The penalty's stiffness is the largest eigenvalue of D0 on
-    symmetric tensors: an isotropic check of that value too."""
-    from fenics_hom.macro.energy import penalty_stiffness
+    into negative energies).  The penalty's stiffness includes the twist; for the isotropic
+    plate law it is the closed form's lambda_s + 2 mu."""
     from fenics_hom.solve import LinearSolver
+    from fenics_hom.forms.elastic import penalty_stiffness
 
-    lam, mu = 2.0, 3.0      # the plate law in Voigt form: spherical mode 2 (lam + mu)
+    lam, mu = 2.0, 3.0      # the plate law in Voigt form
     D = np.array([[lam + 2 * mu, lam, 0], [lam, lam + 2 * mu, 0], [0, 0, mu]])
-    assert abs(penalty_stiffness(D) - 2 * (lam + mu)) < 1e-12
+    assert penalty_stiffness(D) == lam + 2 * mu
+    assert penalty_stiffness(np.diag([1.0, 1.0, 40.0])) == 80.0
     for model in ("models/scaled-moment", "models/structured-moment"):
         sc = strip(0.004, effects=("bending",), material={"bending_model": model},
                    geometry={"size": [0.04, 0.02]})

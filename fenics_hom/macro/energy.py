@@ -8,7 +8,7 @@ itself, or (w1, w2, A x^2 + B y^2 + C x y) for the paraboloid disk).  Effects:
             + interior facets: {M_nn} theta + alpha D / (2 h_F) theta^2,
               theta = -(n+ - n-) . n_F, M = D0 kappa and D = |D0| for a network
               (D0 = Phi's Hessian at 0: a linearised consistency term, exact for quadratic Phi;
-              |D0| its largest eigenvalue on symmetric tensors, see penalty_stiffness)
+              |D0| = forms.elastic.penalty_stiffness(D0): the twist included)
   gravity   -lambda int rho h g . U                       (lambda the load factor)
 and, for a scene with [load] perturbation = q, -int q sin(pi x / Lx) U3 (not ramped).
 A network is evaluated at the quadrature points (update_network): Phi, m = dPhi/dkappa and
@@ -24,18 +24,6 @@ import numpy as np
 
 QUADRATURE_DEGREE = 4
 PENALTY = 10.0
-
-
-def penalty_stiffness(D0) -> float:
-    """|D0|: the largest eigenvalue of a Voigt bending tangent (k11, k22, 2 k12) as a map on
-    symmetric tensors (Mandel form: the shear row and column scaled by sqrt 2).  The interior
-    penalty must dominate the consistency term {M_nn} theta, whose size is set by the
-    largest stiffness in any direction, twist included (C0 interior penalty for plates:
-    Brenner & Sung, J. Sci. Comput. 22, 2005).  The largest diagonal entry, used before,
-    missed a twist stiffness 42x the bending one (the scaled sheet): the flat, unloaded
-    sheet then had 568 negative pivots."""
-    T = np.diag([1.0, 1.0, np.sqrt(2.0)])
-    return float(np.linalg.eigvalsh(T @ np.asarray(D0, float) @ T).max())
 
 
 def perturbation_load(mesh, q, Lx):
@@ -114,7 +102,8 @@ class SheetEnergy:
         import ufl
         from dolfinx import default_scalar_type, fem
 
-        from ..forms.elastic import interior_penalty, plane_stress_lame, plate_law
+        from ..forms.elastic import (interior_penalty, penalty_stiffness, plane_stress_lame,
+                                     plate_law)
         from ..forms.shell import mapped_surface
 
         qd = QUADRATURE_DEGREE
