@@ -233,7 +233,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     limit = 10 * max_iterations if frozen else max_iterations
     refresh = not frozen or not linear.has_factor
     it = 0
-    shifting, shifted_energies = True, []
+    shifts = _ShiftPolicy() if minimize else None
     stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
     while True:
         if hist[-1] <= rtol * scale:
@@ -255,15 +255,8 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
         was = False
-        if minimize and A is not None and shifting:
-            dx, was = _stabilized(linear, A, -g, dx, log)
-            if was:
-                shifted_energies.append(e)
-                # stop shifting once shifted steps stall (energy down by < 1e-4 over 5 of
-                # them) or after MAX_SHIFTED: plain Newton then finishes
-                stall = (len(shifted_energies) > 5 and shifted_energies[-6] - e
-                         < 1e-4 * max(abs(e), 1e-300))
-                shifting = not stall and len(shifted_energies) < MAX_SHIFTED
+        if shifts is not None and A is not None:
+            dx, was = shifts.step(linear, A, -g, dx, e, log)
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen
         if not np.isfinite(dot(dx, dx)):
@@ -292,6 +285,28 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         log(f"it {it} |r| = {hist[-1]:.3e} (rel {hist[-1] / scale:.2e}) step {alpha:g} "
             f"energy {e:.9e}")
     return NewtonResult(x, it, hist[-1], hist[-1] / scale if scale else 0.0, hist, t)
+
+
+class _ShiftPolicy:
+    """The minimizing Newton's shifts: each fresh Hessian that is indefinite is shifted to
+    positive definite (_stabilized) until shifted steps stall (the energy down by < 1e-4 of
+    |e| over five of them) or MAX_SHIFTED were taken; plain Newton then finishes (see
+    newton's docstring for why)."""
+
+    def __init__(self):
+        self.on, self.energies = True, []
+
+    def step(self, linear, A, b, dx, e, log):
+        """(step, whether it was shifted) for the Hessian A and right-hand side b."""
+        if not self.on:
+            return dx, False
+        dx, shifted = _stabilized(linear, A, b, dx, log)
+        if shifted:
+            self.energies.append(e)
+            stall = (len(self.energies) > 5
+                     and self.energies[-6] - e < 1e-4 * max(abs(e), 1e-300))
+            self.on = not stall and len(self.energies) < MAX_SHIFTED
+        return dx, shifted
 
 
 def _line_search(problem, x, dx, e, slope, residual, norm, log, fail, it, expand=False):

@@ -87,8 +87,8 @@ def test_unloaded_sheet_is_stable_with_a_twist_stiff_network():
     dominated and the rest state had 568 negative pivots (the compression strip then ran off
     into negative energies).  The penalty's stiffness includes the twist; for the isotropic
     plate law it is the closed form's lambda_s + 2 mu."""
-    from fenics_hom.solve import LinearSolver
     from fenics_hom.forms.elastic import penalty_stiffness
+    from fenics_hom.solve import LinearSolver
 
     lam, mu = 2.0, 3.0      # the plate law in Voigt form
     D = np.array([[lam + 2 * mu, lam, 0], [lam, lam + 2 * mu, 0], [0, 0, mu]])

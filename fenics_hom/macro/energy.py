@@ -102,8 +102,12 @@ class SheetEnergy:
         import ufl
         from dolfinx import default_scalar_type, fem
 
-        from ..forms.elastic import (interior_penalty, penalty_stiffness, plane_stress_lame,
-                                     plate_law)
+        from ..forms.elastic import (
+            interior_penalty,
+            penalty_stiffness,
+            plane_stress_lame,
+            plate_law,
+        )
         from ..forms.shell import mapped_surface
 
         qd = QUADRATURE_DEGREE
