@@ -4,8 +4,8 @@ between neighbouring scales), end to end: bending sweep (the paper's protocol: 8
 100 directions x 40 steps per sign to +-25 1/m) -> ParaView files (before contact, in full
 contact, and the opening side) -> neural bending energy (batch 128, as the paper) ->
 validation report -> stretch sweep (|s| <= 6.4 %: the gaps stay open in-plane) -> neural
-membrane energy -> the compression of a strip (scenes/compression_scaled.toml, native scaled
-strip with contact vs homogenized).
+membrane energy -> the compression of strips 2 and 4 cells wide (scenes/compression_scaled.toml,
+native scaled strips with contact vs homogenized).
 Run from the repo root:  docker/run python3 scripts/scaled.py   (--quick: a smoke run)
 
 Every stage is resumable (the sweep picks up where it stopped) and writes under --out.
