@@ -181,6 +181,8 @@ def plan(quick: bool):
         polish_iterations=80, minimax_rounds=4, minimax_iterations=10)
     add("symmetry", "structured, parity none (the default before)", struct)
     add("symmetry", "structured, even inputs (parity auto: the default)", struct, parity="auto")
+    add("symmetry", "structured, even inputs, LM 240", struct, parity="auto",
+        polish_iterations=240)
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)
