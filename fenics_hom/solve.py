@@ -254,16 +254,16 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         t["hessian"] += time.perf_counter() - tic
         tic = time.perf_counter()
         dx = linear.solve(A, -g)
-        was = False
+        shifted = False
         if shifts is not None and A is not None:
-            dx, was = shifts.step(linear, A, -g, dx, e, log)
+            dx, shifted = shifts.step(linear, A, -g, dx, e, log)
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen
         if not np.isfinite(dot(dx, dx)):
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
         tic = time.perf_counter()
         accepted, xn, en, alpha = _line_search(problem, x, dx, e, dot(g, dx), hist[-1], norm,
-                                               log, fail, it, expand=was)
+                                               log, fail, it, expand=shifted)
         t["line_search"] += time.perf_counter() - tic
         if not accepted and not fresh:       # a stale factorization: refactor and retry
             problem.update(x)

@@ -108,13 +108,13 @@ class EnergyMLP(nn.Module):
         return self.energy_scale * f
 
 
+PAIRS = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])     # lists: advanced indexing
+
+
 def quadratic_monomials(z: torch.Tensor) -> torch.Tensor:
     """(z1^2, z2^2, z3^2, z1 z2, z1 z3, z2 z3) of (n, 3) inputs: the invariants of z -> -z."""
     i, j = PAIRS
     return z[..., i] * z[..., j]
-
-
-PAIRS = ([0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2])     # lists: advanced indexing
 
 
 def energy_and_moment(model: EnergyMLP, kappa: torch.Tensor, create_graph: bool = False):

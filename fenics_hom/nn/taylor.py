@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import torch
 
+from .model import PAIRS
+
 
 def _logistic_derivs(z):
     s = torch.sigmoid(z)
@@ -41,20 +43,18 @@ def _activate(kind, z):
 def _monomials(z0, v, order):
     """Derivatives in t of the quadratic monomials q_ij(z0 + t v): q_ij(z0),
     z0_i v_j + v_i z0_j, 2 v_i v_j, 0."""
-    from .model import PAIRS
-
     i, j = PAIRS
-    out = [z0[..., i] * z0[..., j], z0[..., i] * v[..., j] + v[..., i] * z0[..., j],
-           2 * v[..., i] * v[..., j], torch.zeros_like(z0[..., i] * v[..., j])]
+    q = z0[..., i] * z0[..., j]
+    out = [q, z0[..., i] * v[..., j] + v[..., i] * z0[..., j], 2 * v[..., i] * v[..., j],
+           torch.zeros_like(q)]
     return out[:order + 1]
 
 
 def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
     """[g, D g[v], D^2 g[v, v], D^3 g[v, v, v]] (each (n,)) of the network's g(z) =
     out(net(z)) in its scaled input z = kappa / input_scale (no rest-state terms)."""
-    z = [z0, v] + [torch.zeros_like(v)] * (order - 1)
-    if getattr(model, "even", False):
-        z = _monomials(z0, v, order)
+    z = (_monomials(z0, v, order) if getattr(model, "even", False)
+         else [z0, v] + [torch.zeros_like(v)] * (order - 1))
     for layer in model.net:
         if isinstance(layer, torch.nn.Linear):
             # F.linear, not zi @ W.T: Debian's torch 2.6 runs the latter ~10x slower
