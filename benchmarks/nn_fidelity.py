@@ -17,6 +17,10 @@ One factor at a time around the default preset, each run a full training:
            after the least-squares polish (`--minimax-rounds`).
 - samples: number of bending directions of the nonlinear closed form (25: the
            regularization section's w3 = 1e-7 row).
+- convexity: on the scaled sheet (data convex along its rays, yet the default network's
+           Hessian is indefinite on ~18 % of the grid), every fifth ray of its sweep at
+           batch 128: the default, the convexity loss at weight 1, and an input-convex
+           network (`--convex icnn`): non-PSD fraction against accuracy.
 - symmetry: the even network (quadratic monomials of z as inputs, `--parity auto`, the
            default since) against the same training without it, on the structured sheet.
            Every row of the other sections was measured before the even inputs became the
@@ -75,12 +79,32 @@ def dataset(spec, tmp):
 
     if spec["kind"] == "file":
         return str(DATA / spec["name"]), None, None
+    if spec["kind"] == "rays":      # every n-th ray of a committed sweep (a shorter training)
+        path = Path(tmp) / f"{Path(spec['name']).stem}_every{spec['every']}.h5"
+        if not path.exists():
+            every_nth_ray(DATA / spec["name"], path, spec["every"])
+        return str(path), None, None
     D = isotropic_D(*spec["plate"])
     gamma, angles = spec.get("gamma", 0.0), spec.get("angles", 25)
     path = Path(tmp) / f"syn_{spec['plate']}_{gamma}_{angles}.h5"
     if not path.exists():
         make_dataset(path, D, gamma, angles=angles)
     return str(path), closed_form(D, gamma), D
+
+
+def every_nth_ray(src, dst, n: int):
+    """A copy of the sweep `src` with the samples of rays 0, n, 2n, ... only."""
+    import h5py
+
+    with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        keep = f["samples/ray"][()] % n == 0
+        out = g.create_group("samples")
+        for name, d in f["samples"].items():
+            c = out.create_dataset(name, data=d[()][keep])
+            for k, v in d.attrs.items():
+                c.attrs[k] = v
 
 
 def one(job):
@@ -183,6 +207,13 @@ def plan(quick: bool):
     add("symmetry", "structured, even inputs (parity auto: the default)", struct, parity="auto")
     add("symmetry", "structured, even inputs, LM 240", struct, parity="auto",
         polish_iterations=240)
+    scaled5 = {"kind": "rays", "name": "scaled_bending.h5", "every": 5}
+    add("convexity", "scaled, every 5th ray (1,599 samples), default", scaled5,
+        parity="auto", batch_size=128)
+    add("convexity", "scaled, every 5th ray, convexity weight 1", scaled5, parity="auto",
+        batch_size=128, weight_convex=1.0)
+    add("convexity", "scaled, every 5th ray, input-convex network", scaled5, parity="auto",
+        batch_size=128, convex="icnn")
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)

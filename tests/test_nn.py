@@ -35,10 +35,11 @@ BOARD = (1.0e10, 0.35, 3.0e-3)
 
 
 EVEN = {"output": "linear", "rest": True, "quadratic": True, "even": True}
+CONVEX = {"output": "linear", "rest": True, "quadratic": True, "convex": True}
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN])
+                                  EVEN, CONVEX])
 def test_taylor_mode_matches_autograd(arch):
     torch.manual_seed(3)
     m = EnergyMLP(input_scale=150.0, energy_scale=2.0, **arch)
@@ -85,6 +86,26 @@ def test_even_network_and_the_data_test_that_selects_it(tmp_path):
                                moment=d.moment[one_side]))
 
 
+def test_input_convex_network_has_a_psd_hessian_at_any_weights():
+    """Convex by construction (not by training): with every raw parameter drawn at random,
+    large, the Hessian's smallest eigenvalue is >= 0 (to round-off) at curvatures spread
+    over and beyond any training range; the quadratic term set from an indefinite A keeps
+    its positive part."""
+    torch.manual_seed(4)
+    m = EnergyMLP(input_scale=20.0, energy_scale=0.5, **CONVEX)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.copy_(3 * torch.randn_like(p))
+    kap = np.random.default_rng(1).normal(size=(400, 3)) * 40
+    _, _, H = evaluate(m, kap)
+    lam = np.linalg.eigvalsh(H)
+    assert lam.min() >= -1e-12 * np.abs(lam).max()
+    m.set_quadratic([1.0, 2.0, 0.0, 1.0, 0.0, 0.5])          # eigenvalues 3, -1, 0.5
+    assert np.linalg.eigvalsh(m.quad_matrix().detach().numpy()).min() > 0
+    with pytest.raises(ValueError, match="even monomials"):
+        EnergyMLP(even=True, convex=True)
+
+
 def test_rest_model_has_no_energy_or_moment_at_rest():
     torch.manual_seed(0)
     m = EnergyMLP(input_scale=10.0, energy_scale=3.0, output="linear", rest=True)
@@ -93,7 +114,7 @@ def test_rest_model_has_no_energy_or_moment_at_rest():
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN])
+                                  EVEN, CONVEX])
 def test_batched_hessian_matches_autograd(arch):
     torch.manual_seed(1)
     m = EnergyMLP(input_scale=100.0, energy_scale=1.0, **arch)
@@ -106,7 +127,8 @@ def test_batched_hessian_matches_autograd(arch):
 
 
 @pytest.mark.parametrize("variant, extra", [("moment", {}), ("nhylc", {}),
-                                            ("moment", {"weight_convex": 1e-2})])
+                                            ("moment", {"weight_convex": 1e-2}),
+                                            ("moment", {"convex": "icnn"})])
 def test_lm_jacobian_matches_finite_differences(tmp_path, variant, extra):
     """The LM polish's per-sample Jacobian (vmap of reverse mode, rows reassembled from the
     parameters' blocks) against central differences of its own residual vector, all rows

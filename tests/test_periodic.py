@@ -13,16 +13,17 @@ def structured_probe():
 
 
 def test_mesh_is_periodic_with_parallelogram_lattice(structured_probe):
-    pro = structured_probe.prolongation
-    n = len(pro.coords)
-    slaves = np.flatnonzero(pro.master != np.arange(n))
+    prolongation = structured_probe.prolongation
+    n = len(prolongation.coords)
+    slaves = np.flatnonzero(prolongation.master != np.arange(n))
     assert len(slaves) > 0
     # corners and edges: every slave maps to a master in one step, at exactly a lattice offset
     lattice = structured_probe.cell.lattice
-    off = pro.coords[slaves, :2] - pro.coords[pro.master[slaves], :2]
-    assert np.allclose(off, pro.shift[slaves] @ lattice, atol=1e-12)
-    assert np.allclose(pro.coords[slaves, 2], pro.coords[pro.master[slaves], 2], atol=1e-15)
-    assert (pro.shift.sum(axis=1) == 2).any(), "corner nodes (two shifts) must be present"
+    coords, masters = prolongation.coords, prolongation.master[slaves]
+    off = coords[slaves, :2] - coords[masters, :2]
+    assert np.allclose(off, prolongation.shift[slaves] @ lattice, atol=1e-12)
+    assert np.allclose(coords[slaves, 2], coords[masters, 2], atol=1e-15)
+    assert (prolongation.shift.sum(axis=1) == 2).any(), "corner nodes (two shifts) must be present"
 
 
 def test_slaves_equal_master_plus_macro_offset(structured_probe):
@@ -31,12 +32,12 @@ def test_slaves_equal_master_plus_macro_offset(structured_probe):
     u = p.forms.u.x.array.reshape(-1, 3)
     F = p.macro_F()
     assert not np.allclose(F, np.eye(2), atol=1e-6), "the test needs a non-trivial macro F"
-    pro = p.prolongation
-    slaves = np.flatnonzero(pro.master != np.arange(len(pro.coords)))
-    D = pro.shift[slaves] @ p.cell.lattice
-    expect = u[pro.master[slaves], :2] + D @ (F - np.eye(2)).T
+    prolongation = p.prolongation
+    slaves = np.flatnonzero(prolongation.master != np.arange(len(prolongation.coords)))
+    D = prolongation.shift[slaves] @ p.cell.lattice
+    expect = u[prolongation.master[slaves], :2] + D @ (F - np.eye(2)).T
     assert np.allclose(u[slaves, :2], expect, rtol=0, atol=1e-14)
-    assert np.allclose(u[slaves, 2], u[pro.master[slaves], 2], rtol=0, atol=1e-15)
+    assert np.allclose(u[slaves, 2], u[prolongation.master[slaves], 2], rtol=0, atol=1e-15)
 
 
 def test_free_macro_carries_zero_average_membrane_force(structured_probe):

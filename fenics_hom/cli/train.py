@@ -47,6 +47,9 @@ def add_args(p):
     p.add_argument("--parity", choices=("auto", "even", "none"),
                    help="an energy even in the curvature by construction: auto (default: when "
                    "the data are, a cell symmetric about its mid-plane), even, none")
+    p.add_argument("--convex", choices=("icnn", "none"),
+                   help="icnn: an input-convex network, a positive semi-definite Hessian "
+                   "everywhere by construction (not with --parity even); none: the plain MLP")
     p.add_argument("--polish", choices=("lm", "lbfgs"),
                    help="polish method: Levenberg-Marquardt (default) or L-BFGS")
     p.add_argument("--threads", type=int, default=1,
@@ -88,8 +91,11 @@ def run(args) -> int:
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
-               polish=args.polish, parity=args.parity, **overrides)
+               polish=args.polish, parity=args.parity, convex=args.convex, **overrides)
     _check(s, args.data)
+    if s.convex == "icnn" and s.parity == "even":
+        raise ConfigError(f"{args.data}: --convex icnn with --parity even: an input-convex "
+                          "network takes the curvature itself, not its even monomials")
     try:
         data, kind = load_any(args.data, args.moment_key)
     except (OSError, ValueError, KeyError) as exc:

@@ -15,6 +15,13 @@ monomials (G. W. Schwarz, "Smooth functions invariant under the action of a comp
 group", Topology 14, 1975), the way material symmetry enters a hyperelastic network through
 invariants (Linden et al. 2023, Sec. 2).
 
+With `convex` the network is input-convex (Amos, Xu & Kolter, "Input convex neural networks",
+ICML 2017): every hidden layer adds non-negative combinations of the previous layer's
+softplus outputs to an affine map of z, so g is convex in z by construction (softplus is
+convex and non-decreasing), and the quadratic term's A is a Cholesky product L L^T.  Phi's
+Hessian is then positive semi-definite everywhere, not only where the data are (the paper's
+Sec. 5.1 names the lost convexity of fitted energies as a cause of unstable macro solves).
+
 `out` is softplus (the paper's Sec. 3.3: Phi > 0) or the identity.  With `rest` the energy and
 the moments vanish at kappa = 0 by construction (the normalization of Linden et al. 2023,
 "Neural networks meet hyperelasticity", Sec. 3): the small-curvature response is then set by
@@ -54,19 +61,55 @@ def one_thread() -> None:
     blas_threads(1)
 
 
+class ConvexNet(nn.Module):
+    """g(z) = W_d h_d + U_d z + b_d with h_1 = softplus(U_0 z + b_0) and h_(l+1) =
+    softplus(W_l h_l + U_l z + b_l), W_l = softplus(V_l) >= 0 entrywise: convex in z."""
+
+    def __init__(self, n_in: int, width: int, depth: int):
+        super().__init__()
+        self.inputs = nn.ModuleList([nn.Linear(n_in, width) for _ in range(depth)]
+                                    + [nn.Linear(n_in, 1)])
+        # raw weights of the hidden-to-hidden maps, initialized so that softplus(V) is
+        # uniform on (0, 2 / width): each layer's sum over its inputs stays of order one
+        w0 = [torch.rand(width, width) * (2.0 / width) for _ in range(depth - 1)]
+        w0.append(torch.rand(1, width) * (2.0 / width))
+        self.hidden = nn.ParameterList([nn.Parameter(torch.log(torch.expm1(w.clamp_min(1e-6))))
+                                        for w in w0])
+
+    def weights(self) -> list[torch.Tensor]:
+        return [nn.functional.softplus(v) for v in self.hidden]
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        h = nn.functional.softplus(self.inputs[0](z))
+        last = len(self.hidden) - 1
+        for i, (U, W) in enumerate(zip(self.inputs[1:], self.weights())):
+            h = nn.functional.linear(h, W) + U(z)
+            if i < last:
+                h = nn.functional.softplus(h)
+        return h
+
+
 class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
                  energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,
-                 quadratic: bool = False, even: bool = False):
+                 quadratic: bool = False, even: bool = False, convex: bool = False):
         super().__init__()
         if output not in ("softplus", "linear"):
             raise ValueError(f"output {output!r}: 'softplus' or 'linear'")
+        if even and convex:
+            # convex in the monomials z z^T is not convex in z
+            raise ValueError("an input-convex network takes z, not its even monomials")
         layers, n_in = [], 6 if even else 3
-        for _ in range(depth):
-            layers += [nn.Linear(n_in, width), nn.SiLU()]
-            n_in = width
-        layers.append(nn.Linear(n_in, 1))
-        self.net = nn.Sequential(*layers).double()
+        self.net: nn.Module
+        if convex:
+            self.net = ConvexNet(n_in, width, depth).double()
+        else:
+            for _ in range(depth):
+                layers += [nn.Linear(n_in, width), nn.SiLU()]
+                n_in = width
+            layers.append(nn.Linear(n_in, 1))
+            self.net = nn.Sequential(*layers).double()
+        self.convex = convex
         self.register_buffer("input_scale", torch.tensor(float(input_scale), dtype=torch.float64))
         self.register_buffer("energy_scale", torch.tensor(float(energy_scale),
                                                           dtype=torch.float64))
@@ -74,13 +117,34 @@ class EnergyMLP(nn.Module):
         self.quadratic, self.even = quadratic, even
         self.input_scale: torch.Tensor      # the buffers above (typed for the checker)
         self.energy_scale: torch.Tensor
-        if quadratic:   # upper triangle of A: (A11, A12, A13, A22, A23, A33)
+        if quadratic:   # upper triangle of A: (A11, A12, A13, A22, A23, A33); convex: of L^T
             self.quad = nn.Parameter(torch.zeros(6, dtype=torch.float64))
 
     def quad_matrix(self) -> torch.Tensor:
         a = self.quad
+        if self.convex:
+            zero = a[0] * 0.0
+            Lt = torch.stack([torch.stack([a[0], a[1], a[2]]), torch.stack([zero, a[3], a[4]]),
+                              torch.stack([zero, zero, a[5]])])
+            return Lt.T @ Lt
         return torch.stack([torch.stack([a[0], a[1], a[2]]), torch.stack([a[1], a[3], a[4]]),
                             torch.stack([a[2], a[4], a[5]])])
+
+    def set_quadratic(self, upper) -> None:
+        """Set A from its upper triangle (A11, A12, A13, A22, A23, A33); a convex network
+        takes the Cholesky factor of A with its negative eigenvalues raised to a thousandth of
+        the largest (a convex energy cannot hold them)."""
+        import numpy as np
+
+        a = np.asarray(upper, float)
+        if self.convex:
+            A = np.array([[a[0], a[1], a[2]], [a[1], a[3], a[4]], [a[2], a[4], a[5]]])
+            w, Q = np.linalg.eigh(A)
+            w = np.maximum(w, 1e-3 * max(w.max(), 1e-300))
+            Lt = np.linalg.cholesky((Q * w) @ Q.T).T
+            a = Lt[np.triu_indices(3)]
+        with torch.no_grad():
+            self.quad.copy_(torch.as_tensor(a, dtype=torch.float64))
 
     def g(self, z: torch.Tensor) -> torch.Tensor:
         y = self.net(quadratic_monomials(z) if self.even else z).squeeze(-1)

@@ -40,6 +40,22 @@ def _activate(kind, z):
     return out
 
 
+def _linear(layer, z):
+    # F.linear, not zi @ W.T: Debian's torch 2.6 runs the latter ~10x slower
+    return [layer(z[0])] + [torch.nn.functional.linear(zi, layer.weight) for zi in z[1:]]
+
+
+def _convex_net(net, z):
+    """Taylor coefficients through model.ConvexNet: the input's reach every layer."""
+    h = _activate("softplus", _linear(net.inputs[0], z))
+    weights = net.weights()
+    for i, (U, W) in enumerate(zip(net.inputs[1:], weights)):
+        h = [torch.nn.functional.linear(hi, W) + ui for hi, ui in zip(h, _linear(U, z))]
+        if i < len(weights) - 1:
+            h = _activate("softplus", h)
+    return h
+
+
 def _monomials(z0, v, order):
     """Derivatives in t of the quadratic monomials q_ij(z0 + t v): q_ij(z0),
     z0_i v_j + v_i z0_j, 2 v_i v_j, 0."""
@@ -55,12 +71,14 @@ def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
     out(net(z)) in its scaled input z = kappa / input_scale (no rest-state terms)."""
     z = (_monomials(z0, v, order) if getattr(model, "even", False)
          else [z0, v] + [torch.zeros_like(v)] * (order - 1))
-    for layer in model.net:
-        if isinstance(layer, torch.nn.Linear):
-            # F.linear, not zi @ W.T: Debian's torch 2.6 runs the latter ~10x slower
-            z = [layer(z[0])] + [torch.nn.functional.linear(zi, layer.weight) for zi in z[1:]]
-        else:
-            z = _activate("silu", z)
+    if getattr(model, "convex", False):
+        z = _convex_net(model.net, z)
+    else:
+        for layer in model.net:
+            if isinstance(layer, torch.nn.Linear):
+                z = _linear(layer, z)
+            else:
+                z = _activate("silu", z)
     if getattr(model, "output", "softplus") == "linear":
         return [x.squeeze(-1) for x in z]
     return [x.squeeze(-1) for x in _activate("softplus", z)]

@@ -85,6 +85,9 @@ class TrainSettings:
     # "auto": an even network (model.py) when the data are even (data.is_even: a cell
     # symmetric about its mid-plane), "even" / "none": always / never
     parity: str = "auto"
+    # "icnn": an input-convex network (model.py), PSD Hessian everywhere by construction;
+    # "none": the plain MLP
+    convex: str = "none"
     # network units: Phi = energy_scale * h(kappa / input_scale)
     energy_scale: str = "max"       # "max" or "min" of the data's psi, or a number (J/m^2)
     input_scale: str = "max"        # "max" (max|k|) or a number (1/m)
@@ -102,6 +105,8 @@ class TrainSettings:
             raise ValueError(f"output {self.output!r}: 'softplus' or 'linear'")
         if self.parity not in ("auto", "even", "none"):
             raise ValueError(f"parity {self.parity!r}: 'auto', 'even' or 'none'")
+        if self.convex not in ("icnn", "none"):
+            raise ValueError(f"convex {self.convex!r}: 'icnn' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
             raise ValueError(f"polish {self.polish!r}: 'lm' or 'lbfgs'")
 
@@ -235,13 +240,13 @@ def build_model(data: BendingData, s: TrainSettings) -> EnergyMLP:
     psi = np.abs(data.energy)
     es = _scale(s.energy_scale, {"min": psi.min(), "max": psi.max()})
     ks = _scale(s.input_scale, {"max": data.max_curvature})
-    even = s.parity == "even" or (s.parity == "auto" and is_even(data))
+    # an input-convex network takes z itself (convex in z z^T is not convex in z)
+    even = s.parity == "even" or (s.parity == "auto" and s.convex != "icnn" and is_even(data))
     model = EnergyMLP(s.width, s.depth, input_scale=ks, energy_scale=es, output=s.output,
-                      rest=s.rest, quadratic=s.quadratic, even=even)
+                      rest=s.rest, quadratic=s.quadratic, even=even, convex=s.convex == "icnn")
     if s.quadratic:
-        with torch.no_grad():
-            model.quad.copy_(torch.as_tensor(initial_stiffness(
-                data, ks, es, use_moments=s.variant in ("moment", "no-third-order"))))
+        model.set_quadratic(initial_stiffness(
+            data, ks, es, use_moments=s.variant in ("moment", "no-third-order")))
     return model
 
 
@@ -567,9 +572,11 @@ def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData
     inputs = ("curvature (k11, k22, 2 k12), 1/m" if kind == "bending"
               else "Green strain (E11, E22, 2 E12)")
     meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2",
-            "architecture": {"width": model.width, "depth": model.depth, "activation": "SiLU",
+            "architecture": {"width": model.width, "depth": model.depth, "activation":
+                             "softplus" if model.convex else "SiLU",
                              "output": model.output, "rest": model.rest,
                              "quadratic": model.quadratic, "even": model.even,
+                             "convex": model.convex,
                              "dtype": "float64"},
             "input_scale": float(model.input_scale), "energy_scale": float(model.energy_scale),
             "preset": settings.preset, "variant": settings.variant, "settings": asdict(settings),
@@ -625,7 +632,8 @@ def load_model(model_dir):
     arch = meta["architecture"]
     model = EnergyMLP(arch["width"], arch["depth"], meta["input_scale"], meta["energy_scale"],
                       output=arch.get("output", "softplus"), rest=arch.get("rest", False),
-                      quadratic=arch.get("quadratic", False), even=arch.get("even", False))
+                      quadratic=arch.get("quadratic", False), even=arch.get("even", False),
+                      convex=arch.get("convex", False))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
     return model, meta
