@@ -160,7 +160,7 @@ def plan(quick: bool):
         if preset == "default":
             settings = {**(before_lm if lbfgs else
                            {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
-                        "parity": parity, **settings}
+                        "parity": parity, "minimax_rounds": 0, **settings}
         jobs.append({"section": section, "label": label, "data": data, "preset": preset,
                      "settings": settings, **({"threads": threads} if threads > 1 else {})})
 
@@ -224,8 +224,10 @@ def plan(quick: bool):
 
 
 def key(job):
-    # parity "none" is what every row measured before the setting existed ran with
-    settings = {k: v for k, v in job["settings"].items() if (k, v) != ("parity", "none")}
+    # parity "none" and no Lawson rounds are what every row measured before those settings
+    # existed (or became the default) ran with
+    settings = {k: v for k, v in job["settings"].items()
+                if (k, v) not in (("parity", "none"), ("minimax_rounds", 0))}
     return json.dumps([job["section"], job["label"], job["preset"], settings,
                        job.get("threads", 1)], sort_keys=True)
 

@@ -56,7 +56,21 @@ def up_to_date(name, data, flags) -> bool:
         return False
     meta = json.loads(meta_path.read_text())
     return (meta.get("data", {}).get("sha256") == file_hash(ROOT / data)
-            and meta.get("command") == flags)
+            and meta.get("command") == flags
+            and meta.get("settings") == expected_settings(data, flags, meta.get("kind")))
+
+
+def expected_settings(data, flags, kind) -> dict:
+    """The settings `fenics-hom train DATA FLAGS` would train with today (so a changed
+    default retrains the models that use it)."""
+    import argparse
+    from dataclasses import asdict
+
+    from fenics_hom.cli import train as cli
+
+    p = argparse.ArgumentParser()
+    cli.add_args(p)
+    return asdict(cli.settings(p.parse_args([data, "--out", "-", *flags]), kind or "bending"))
 
 
 def one(name, force):

@@ -12,6 +12,7 @@ import math
 import subprocess
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -499,3 +500,31 @@ def test_polar_magnitudes_from_contact_onset(tmp_path):
     with h5py.File(path, "a") as f:
         f["samples/contact_pairs"][...] = 0
     assert contact_magnitudes(path) is None
+
+
+def test_models_script_retrains_when_a_default_changes(tmp_path, monkeypatch):
+    """scripts/models.py keeps a committed model only if its data, its flags and the settings
+    they resolve to today all match: a changed default (e.g. the polish length) makes every
+    model trained with the old one stale, not only those whose flags changed."""
+    import importlib.util
+    from dataclasses import asdict
+
+    from fenics_hom.nn.data import file_hash
+
+    spec = importlib.util.spec_from_file_location(
+        "models_script", Path(__file__).parents[1] / "scripts" / "models.py")
+    models = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(models)
+    monkeypatch.setattr(models, "ROOT", tmp_path)
+    make_dataset(tmp_path / "d.h5", isotropic_D(*BOARD), max_curvature=100.0)
+    flags = ["--batch-size", "64"]
+    meta = {"kind": "bending", "data": {"sha256": file_hash(tmp_path / "d.h5")},
+            "command": flags, "settings": asdict(preset("default", batch_size=64))}
+    (tmp_path / "models" / "m").mkdir(parents=True)
+    path = tmp_path / "models" / "m" / "model.json"
+    path.write_text(json.dumps(meta))
+    assert models.up_to_date("m", "d.h5", flags)
+    assert not models.up_to_date("m", "d.h5", [])                     # other flags
+    old = {**meta["settings"], "polish_iterations": meta["settings"]["polish_iterations"] // 2}
+    path.write_text(json.dumps({**meta, "settings": old}))
+    assert not models.up_to_date("m", "d.h5", flags)                  # another default

@@ -78,20 +78,35 @@ def _check(s, data_path):
             raise ConfigError(f"{data_path}: --{name.replace('_', '-')} must be >= 0")
 
 
+def settings(args, kind: str):
+    """The TrainSettings `fenics-hom train` runs with these arguments on a dataset of this
+    kind ("bending" or "membrane"): the preset, the flags given, and the stretch data's own
+    third-order term."""
+    from ..nn.train import preset, with_overrides
+
+    overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
+                 for flag in _OVERRIDES}
+    s = preset(args.preset, variant=args.variant, third_units=args.third_units,
+               polish=args.polish, parity=args.parity, convex=args.convex, **overrides)
+    if kind == "membrane" and args.weight_third is None:
+        # stretch data: a stiffer third-order term on all four derivatives (measured on the
+        # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit
+        # wiggles between the 1 % strain steps, third-order loss 2e3, energy loss 2e-3)
+        s = with_overrides(s, weight_third=1e-3, third_terms="all")
+    return s
+
+
 def run(args) -> int:
 
     from ..config import ConfigError
     from ..nn.data import load_any
     from ..nn.model import one_thread
-    from ..nn.train import preset, save, train, with_overrides
+    from ..nn.train import save, train
 
     one_thread()
     if args.threads < 1:
         raise ConfigError(f"{args.data}: --threads = {args.threads}: must be >= 1")
-    overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
-                 for flag in _OVERRIDES}
-    s = preset(args.preset, variant=args.variant, third_units=args.third_units,
-               polish=args.polish, parity=args.parity, convex=args.convex, **overrides)
+    s = settings(args, "bending")
     _check(s, args.data)
     if s.convex == "icnn" and s.parity == "even":
         raise ConfigError(f"{args.data}: --convex icnn with --parity even: an input-convex "
@@ -100,11 +115,7 @@ def run(args) -> int:
         data, kind = load_any(args.data, args.moment_key)
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"{args.data}: {exc}") from None
-    if kind == "membrane" and args.weight_third is None:
-        # stretch data: a stiffer third-order term on all four derivatives (measured on the
-        # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit
-        # wiggles between the 1 % strain steps, third-order loss 2e3, energy loss 2e-3)
-        s = with_overrides(s, weight_third=1e-3, third_terms="all")
+    s = settings(args, kind)
     model, hist, summary = train(data, s, threads=args.threads)
     save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]

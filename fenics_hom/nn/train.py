@@ -55,12 +55,14 @@ class TrainSettings:
     # full-batch polish after Adam: "lm" (Levenberg-Marquardt, lm.py) or "lbfgs"; iterations
     # are Jacobians for "lm", loss evaluations for "lbfgs" (0: no polish)
     polish: str = "lm"
-    polish_iterations: int = 120
+    polish_iterations: int = 240
     polish_points: int = 128        # fixed third-order / convexity points during the polish
     # LM only: after the least-squares polish, `minimax_rounds` rounds of `minimax_iterations`
     # Jacobians each on Lawson-reweighted samples (towards the max error, the metric Table 1
-    # reports; 0: plain least squares)
-    minimax_rounds: int = 0
+    # reports; 0: plain least squares), the round with the smallest training max kept
+    # (measured on the structured sheet, LM 240 + 3 x 20: validation maxima 0.0049 / 0.028 %
+    # -> 0.0018 / 0.0097 %; LM 200 + 3 x 20 only 0.0027 / 0.025 %)
+    minimax_rounds: int = 3
     minimax_iterations: int = 20
     validation: float = 0.05
     weight_moment: float = 1.0
@@ -114,7 +116,8 @@ class TrainSettings:
 PRESETS = {
     "default": TrainSettings(),
     "paper": TrainSettings(preset="paper", epochs=1000, epochs_fine=500, batch_size=16,
-                           polish_iterations=0, weight_third=100.0, third_units="reference",
+                           polish_iterations=0, minimax_rounds=0, weight_third=100.0,
+                           third_units="reference",
                            third_terms="all",
                            output="softplus", rest=False, quadratic=False, energy_scale="0.01",
                            input_scale="1", parity="none"),
@@ -539,6 +542,16 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
         with torch.no_grad():
             vector_to_parameters(flat, model.parameters())
 
+    def train_max(flat):
+        """Max relative energy error plus max relative moment (or slope) error over the
+        training samples: the two maxima Table 1 reports, on the samples fitted."""
+        set_params(flat)
+        o = objective
+        with torch.no_grad():
+            re, rm, _, _ = residual_terms(model, s.variant, o.kap[idx], o.m[idx], o.psi[idx],
+                                          o.u[idx], o.slope[idx])
+        return float(re.abs().max()) + (float(rm.norm(dim=1).max()) if rm.shape[1] else 0.0)
+
     def step_done(it, flat, loss):
         if callback is not None and it % every == 0:
             set_params(flat)
@@ -550,16 +563,35 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
     try:
         flat, _, its = levenberg_marquardt(residual, jacobian, flat0, s.polish_iterations,
                                            step_done)
-        for _ in range(s.minimax_rounds):
-            lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
-            flat, _, n = levenberg_marquardt(residual, jacobian, flat,
-                                             s.minimax_iterations, None)
-            its += n
-            step_done(its, flat, None)
+        if s.minimax_rounds:
+            flat, its = _lawson_rounds(s, flat, its, weights, rows, residual, jacobian,
+                                       train_max, step_done)
     finally:
         blas_threads(1)
     set_params(flat)
     return its, parts_now()
+
+
+def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, train_max, step_done):
+    """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians;
+    Lawson's iteration is not monotone in the max error, so the round with the smallest
+    training-set max is kept (the training set's: never the validation's)."""
+    from .lm import levenberg_marquardt
+
+    best = (train_max(flat), flat)
+    print(f"lawson: before the rounds, training max energy + moment error {best[0]:.3e}",
+          file=sys.stderr, flush=True)
+    for k in range(s.minimax_rounds):
+        lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
+        flat, _, n = levenberg_marquardt(residual, jacobian, flat, s.minimax_iterations, None)
+        its += n
+        step_done(its, flat, None)
+        now = train_max(flat)
+        print(f"lawson round {k + 1}: training max energy + moment error {now:.3e}",
+              file=sys.stderr, flush=True)
+        if now < best[0]:
+            best = (now, flat)
+    return best[1], its
 
 
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
