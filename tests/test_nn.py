@@ -293,7 +293,9 @@ def test_default_is_scale_invariant(tmp_path):
     network is the other's times the ratio of their stiffnesses."""
     film, Df = _plate_data(tmp_path, FILM, "film")
     board, Db = _plate_data(tmp_path, BOARD, "board")
-    s = preset("default", epochs=30, polish_iterations=5, log_every=10**9)   # LM, as shipped
+    # LM and a Lawson round, as shipped, but short
+    s = preset("default", epochs=30, polish_iterations=5, minimax_rounds=1,
+               minimax_iterations=3, log_every=10**9)
     mf, _, _ = train(film, s, log=lambda m: None)
     mb, _, _ = train(board, s, log=lambda m: None)
     kap = _biaxial_points()
@@ -528,3 +530,38 @@ def test_models_script_retrains_when_a_default_changes(tmp_path, monkeypatch):
     old = {**meta["settings"], "polish_iterations": meta["settings"]["polish_iterations"] // 2}
     path.write_text(json.dumps({**meta, "settings": old}))
     assert not models.up_to_date("m", "d.h5", flags)                  # another default
+
+
+def test_lawson_rounds_keep_the_round_with_the_smallest_training_max(tmp_path, capsys,
+                                                                    monkeypatch):
+    """The polish's Lawson rounds are not monotone in the max error (on the structured sheet a
+    round made it worse); the model returned is the round, or the state before them, with the
+    smallest training-set max.  Here the last round is spoiled on purpose (its parameters
+    shaken), so returning the last round instead of the best would fail."""
+    from fenics_hom.nn import lm
+    from fenics_hom.nn.train import errors, split
+
+    real, calls = lm.levenberg_marquardt, []
+
+    def spoil_last(residual, jacobian, p0, iterations, callback=None, **kw):
+        calls.append(1)
+        p, f, it = real(residual, jacobian, p0, iterations, callback, **kw)
+        if len(calls) == 4:                           # the polish, then rounds 1, 2, 3
+            p = p + 1e-2 * torch.randn(p.shape, dtype=p.dtype,
+                                       generator=torch.Generator().manual_seed(0))
+        return p, f, it
+
+    monkeypatch.setattr(lm, "levenberg_marquardt", spoil_last)
+    path = tmp_path / "nonlinear.h5"
+    make_dataset(path, isotropic_D(1e6, 0.4, 4e-3), 0.3, angles=8, steps=5)
+    data = load_bending(path)
+    s = preset("default", epochs=20, polish_iterations=8, minimax_rounds=3,
+               minimax_iterations=3, log_every=10**9)
+    model, _, _ = train(data, s, log=lambda m: None)
+    printed = [float(line.split()[-1]) for line in capsys.readouterr().err.splitlines()
+               if line.startswith("lawson")]
+    assert len(printed) == 4 and len(calls) == 4      # before the rounds, then three rounds
+    assert printed[-1] > min(printed)                 # the spoiled round is worse
+    tr, _ = split(len(data), s.validation, s.seed)
+    e = errors(model, data, tr)
+    assert e["energy_max"] + e["moment_max"] == pytest.approx(min(printed), rel=1e-3)
