@@ -73,15 +73,21 @@ def expected_settings(data, flags, kind) -> dict:
     return asdict(cli.settings(p.parse_args([data, "--out", "-", *flags]), kind or "bending"))
 
 
-def one(name, force):
+def one(name, force, jobs=1, threads=1):
+    from fenics_hom.io import machine
+
     data, flags, report = MODELS[name]
     exe = [sys.executable, "-m", "fenics_hom"]
     out = ROOT / "models" / name
     if force or not up_to_date(name, data, flags):
         out.mkdir(parents=True, exist_ok=True)
-        run(exe + ["train", data, "--out", out, *flags], out / "train.log")
+        # --threads changes the time, not the model (round-off): not part of the command
+        run(exe + ["train", data, "--out", out, *flags, "--threads", threads],
+            out / "train.log")
         meta = json.loads((out / "model.json").read_text())
         meta["command"] = flags
+        meta["concurrent_trainings"] = jobs     # the train time's conditions
+        meta["machine"] = machine()
         (out / "model.json").write_text(json.dumps(meta, indent=1))
     if report:
         run(exe + ["report", out, data, "--out", report], out / "report.log")
@@ -102,17 +108,24 @@ def table1(names):
         rows.append({"model": name, "preset": meta.get("preset"), "variant": meta["variant"],
                      "validation": rep["validation"], "all_samples": rep["all_samples"],
                      "paper": rep.get("paper_table1"), "train_time_s": meta["train_time_s"],
+                     "train_conditions": _conditions(meta), "machine": meta.get("machine"),
                      "non_psd": {k: v["non_psd_fraction"] for k, v in rep["stability"].items()},
                      "data_convex_along_rays": rep["data_convexity"]["convex_along_rays"],
+                     "data_first_order": rep["data_convexity"].get("first_order"),
                      "paper_material": paper[0] if paper else None})
     md = ["# Table 1: validation errors of the committed networks", "",
           "Written by `docker/run python3 scripts/models.py` from the models' reports.  Ours: "
           "max over the validation split of |Phi - psi|/psi and |dPhi/dk - m|/|m|; the "
           "authors' printout: max over all samples of the signed 1 - Phi/psi and of the signed "
-          "moment components over |m|.", "",
+          "moment components over |m|.  Data convex: whether any convex energy passes "
+          "through the samples (first-order test over all pairs; the share of samples that "
+          "fail it); where it does, the network's Hessian should be PSD.  Train times: "
+          f"wall clock, {_machines(rows)}, with the polish's BLAS threads and the number of "
+          "trainings run at once.", "",
           "| model | preset, variant | val energy | val moment | paper energy | paper moment | "
-          "signed energy (all) | signed moment (all) | non-PSD (range / +20 %) | train (s) |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "signed energy (all) | signed moment (all) | data convex | non-PSD (range / +20 %) "
+          "| train (s) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         v, a, p = r["validation"], r["all_samples"], r["paper"]
         pe = f"{100 * p['energy_max']:.3f} %" if p else "-"
@@ -120,36 +133,59 @@ def table1(names):
         md.append(f"| {r['model']} | {r['preset']}, {r['variant']} | "
                   f"{100 * v['energy_max']:.4f} % | {100 * v['moment_max']:.4f} % | {pe} | {pm} | "
                   f"{100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % | "
+                  f"{_convex_text(r['data_first_order'])} | "
                   f"{r['non_psd']['training_range']:.3f} / {r['non_psd']['beyond']:.3f} | "
-                  f"{r['train_time_s']:.0f} |")
+                  f"{r['train_time_s']:.0f} {r['train_conditions']} |")
     mem = membranes(names)
     md += ["", "## Membrane networks", "",
            "Max relative errors of energy and stress (the conjugate stress d psi/dE) over the "
            "training and validation splits, whether the stretch data are convex along their "
-           "rays, and the fraction of a grid over the training strains' box (and its E11 <= 0 "
-           "half, where a compressed strip lives) where the network's Hessian is indefinite.",
+           "rays and as a whole (first-order test), and the fraction of a grid over the "
+           "training strains' box (and its E11 <= 0 half, where a compressed strip lives) "
+           "where the network's Hessian is indefinite.",
            "", "| model | train energy | train stress | val energy | val stress | data convex "
-           "along rays | non-PSD (box / E11 <= 0) | min eigenvalue / max (box) | train (s) |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "along rays | data convex | non-PSD (box / E11 <= 0) | min eigenvalue / max (box) "
+           "| train (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in mem:
         t, v, st = r["train"], r["validation"], r["stability"]
         md.append(f"| {r['model']} | {100 * t['energy_max']:.2f} % | {100 * t['moment_max']:.2f} % "
                   f"| {100 * v['energy_max']:.2f} % | {100 * v['moment_max']:.2f} % | "
                   f"{'yes' if r['data_convex_along_rays'] else 'no'} "
                   f"({r['data_min_second_derivative_relative']:+.3f}) | "
+                  f"{_convex_text(r['data_first_order'])} | "
                   f"{st['strain_box']['non_psd_fraction']:.3f} / "
                   f"{st['compressive']['non_psd_fraction']:.3f} | "
                   f"{st['strain_box']['hessian_min_eig_relative']:+.3f} | "
-                  f"{r['train_time_s']:.0f} |")
+                  f"{r['train_time_s']:.0f} {r['train_conditions']} |")
     (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
     (ROOT / "docs" / "table1_membrane.json").write_text(json.dumps(mem, indent=1))
     (ROOT / "docs" / "table1.md").write_text("\n".join(md) + "\n")
 
 
+def _machines(rows) -> str:
+    cpus = sorted({f"{m['cpu']}, {m['cores']} cores" for r in rows if (m := r["machine"])})
+    return "on " + "; ".join(cpus) if cpus else "machine not recorded"
+
+
+def _conditions(meta) -> str:
+    """How a training's time was taken: BLAS threads of its polish, trainings at once."""
+    t, j = meta.get("threads"), meta.get("concurrent_trainings")
+    return f"({t} thr, {j} at once)" if t and j else "(conditions not recorded)"
+
+
+def _convex_text(fo) -> str:
+    if fo is None:
+        return "-"
+    if fo["convex"]:
+        return "yes"
+    return f"no ({100 * fo['failing_sample_fraction']:.1f} % of samples)"
+
+
 def membranes(names):
     """Errors and Hessian definiteness of the membrane networks (no report directory)."""
     from fenics_hom.nn.data import load_membrane
-    from fenics_hom.nn.report import membrane_stability, ray_convexity
+    from fenics_hom.nn.report import membrane_stability, pair_convexity, ray_convexity
     from fenics_hom.nn.train import load_model
 
     rows = []
@@ -166,9 +202,12 @@ def membranes(names):
         rows.append({"model": name, "train": meta["errors"]["train"],
                      "validation": meta["errors"]["validation"],
                      "train_time_s": meta["train_time_s"],
+                     "train_conditions": _conditions(meta),
                      "data_convex_along_rays": conv["convex_along_rays"],
                      "data_min_second_derivative_relative":
                          conv["min_second_derivative_relative"],
+                     "data_first_order": {k: v for k, v in pair_convexity(data).items()
+                                          if k != "worst_per_sample"},
                      "stability": membrane_stability(model, data.curvature)})
     return rows
 
@@ -178,10 +217,12 @@ def main(argv=None):
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--only", nargs="+", choices=sorted(MODELS))
     p.add_argument("--force", action="store_true")
+    p.add_argument("--threads", type=int, default=1,
+                   help="threads per training's dense algebra (fenics-hom train --threads)")
     args = p.parse_args(argv)
     names = args.only or list(MODELS)
     with ThreadPoolExecutor(args.jobs) as pool:
-        for name in pool.map(lambda n: one(n, args.force), names):
+        for name in pool.map(lambda n: one(n, args.force, args.jobs, args.threads), names):
             print(f"done: {name}", file=sys.stderr, flush=True)
     table1(list(MODELS))
     return 0

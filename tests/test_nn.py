@@ -532,14 +532,15 @@ def test_models_script_retrains_when_a_default_changes(tmp_path, monkeypatch):
     assert not models.up_to_date("m", "d.h5", flags)                  # another default
 
 
-def test_lawson_rounds_keep_the_round_with_the_smallest_training_max(tmp_path, capsys,
+def test_lawson_rounds_keep_the_round_with_the_smallest_held_out_max(tmp_path, capsys,
                                                                     monkeypatch):
     """The polish's Lawson rounds are not monotone in the max error (on the structured sheet a
     round made it worse); the model returned is the round, or the state before them, with the
-    smallest training-set max.  Here the last round is spoiled on purpose (its parameters
-    shaken), so returning the last round instead of the best would fail."""
+    smallest max over the training samples held out of the rounds.  Here the last round is
+    spoiled on purpose (its parameters shaken), so returning the last round instead of the
+    best would fail."""
     from fenics_hom.nn import lm
-    from fenics_hom.nn.train import errors, split
+    from fenics_hom.nn.train import errors, lawson_holdout, split
 
     real, calls = lm.levenberg_marquardt, []
 
@@ -563,5 +564,77 @@ def test_lawson_rounds_keep_the_round_with_the_smallest_training_max(tmp_path, c
     assert len(printed) == 4 and len(calls) == 4      # before the rounds, then three rounds
     assert printed[-1] > min(printed)                 # the spoiled round is worse
     tr, _ = split(len(data), s.validation, s.seed)
-    e = errors(model, data, tr)
+    held = tr[lawson_holdout(len(tr), s.minimax_holdout, s.seed)]
+    assert 0 < len(held) < len(tr)
+    e = errors(model, data, held)
     assert e["energy_max"] + e["moment_max"] == pytest.approx(min(printed), rel=1e-3)
+
+
+def test_lawson_rounds_do_not_trade_the_fit_for_samples_it_cannot_follow(tmp_path, capsys):
+    """A few training samples the network cannot follow (energies 5 % off a smooth plate:
+    outliers, as an unresolved feature is to a smooth fit) draw Lawson's weights; the rounds
+    then cut the training max but spoil the fit elsewhere, which the held-out samples show,
+    so the least-squares fit before the rounds is kept.  Choosing by the training max would
+    take a reweighted round."""
+    from fenics_hom.nn.train import errors, lawson_holdout, split
+
+    path = tmp_path / "plate.h5"
+    make_dataset(path, isotropic_D(1e6, 0.4, 4e-3), 0.3, angles=8, steps=5)
+    data = load_bending(path)
+    s = preset("default", epochs=20, polish_iterations=30, minimax_rounds=3,
+               minimax_iterations=10, log_every=10**9)
+    tr, _ = split(len(data), s.validation, s.seed)
+    held = set(tr[lawson_holdout(len(tr), s.minimax_holdout, s.seed)])
+    bad = [i for i in tr if i not in held][:3]
+    data.energy[bad] *= 1.05
+    data.moment[bad] *= 1.05
+    model, _, _ = train(data, s, log=lambda m: None)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")]
+    printed = [float(ln.split()[-1]) for ln in lines]
+    assert "held-out" in lines[0] and len(printed) == 4
+    assert min(printed[1:]) > printed[0]           # every round worse on the held-out samples
+    e = errors(model, data, sorted(held))
+    assert e["energy_max"] + e["moment_max"] == pytest.approx(printed[0], rel=1e-3)
+    # the same with the training max as the judge: a round is taken
+    capsys.readouterr()
+    train(data, replace(s, minimax_holdout=0.0), log=lambda m: None)
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")]
+    printed = [float(ln.split()[-1]) for ln in lines]
+    assert "training" in lines[0] and min(printed[1:]) < printed[0]
+
+
+def _homogeneous_data(a: float, n_angles: int = 48, n_k: int = 8):
+    """psi = r^2 (1 + a cos 8 phi) in the (k11, k22) plane, exact gradients: convex along
+    every ray for |a| < 1; its Hessian in polar form, [[2g, g'], [g', 2g + g'']] with
+    g = 1 + a cos 8phi, indefinite where 2g + g'' = 2 - 62 a cos 8phi < 0 (so convex for
+    a < 1/31)."""
+    from fenics_hom.nn.data import BendingData
+
+    phi, r = np.meshgrid(np.linspace(0, 2 * np.pi, n_angles, endpoint=False),
+                         np.linspace(10.0, 150.0, n_k), indexing="ij")
+    phi, r = phi.ravel(), r.ravel()
+    x = np.stack([r * np.cos(phi), r * np.sin(phi), 0 * r], 1)
+    g, dg = 1 + a * np.cos(8 * phi), -8 * a * np.sin(8 * phi)
+    m = 2 * x * g[:, None] + dg[:, None] * np.stack([-x[:, 1], x[:, 0], 0 * r], 1)
+    return BendingData(curvature=x, moment=m, energy=r**2 * g, angle=phi, k=r,
+                       ray=np.repeat(np.arange(n_angles), n_k), fd_slope=0 * r,
+                       moment_key="moment", sha256="", path="")
+
+
+def test_pair_convexity_sees_non_convexity_across_rays(tmp_path):
+    """The first-order test passes exact data of a convex energy (a = 0.01) and fails data
+    that are convex along every ray but not as a function (a = 0.5), at every direction where
+    the Hessian is indefinite (near phi = 0, pi/4, ...)."""
+    from fenics_hom.nn.report import pair_convexity, plot_nonconvex
+
+    good = pair_convexity(_homogeneous_data(0.01))
+    assert good["convex"] and good["min_gap_relative"] > -1e-12
+    data = _homogeneous_data(0.5)
+    bad = pair_convexity(data)
+    assert not bad["convex"] and bad["min_gap_relative"] < -0.01
+    # where 2 g + g'' < 0 the tangent plane cuts the graph at the neighbouring rays
+    w = bad["worst_per_sample"]
+    concave = 2 - 62 * 0.5 * np.cos(8 * data.angle) < 0
+    assert np.all(w[concave] < -1e-3)
+    plot_nonconvex(tmp_path / "nonconvex.png", data, bad)
+    assert (tmp_path / "nonconvex.png").stat().st_size > 1000

@@ -13,8 +13,11 @@ _OVERRIDES = {
                           "evaluations (lbfgs); 0: none"),
     "polish-points": (int, "fixed regularization points of the polish"),
     "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
-                       "minimax (max-error) fit; 0: none (default)"),
+                       "minimax (max-error) fit (default 3); 0: none"),
     "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
+    "minimax-holdout": (float, "lm: share of the training samples left out of the Lawson "
+                        "rounds to choose among them (0 <= f < 1; 0: choose by the training "
+                        "max)"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
     "weight-moment": (float, "weight of the moment loss"),
@@ -71,6 +74,9 @@ def _check(s, data_path):
             raise ConfigError(f"{data_path}: --{name.replace('_', '-')} must be >= 0")
     if s.epochs + s.epochs_fine + s.polish_iterations == 0:
         raise ConfigError(f"{data_path}: no training (epochs and polish iterations all 0)")
+    if not 0 <= s.minimax_holdout < 1:
+        raise ConfigError(f"{data_path}: --minimax-holdout = {s.minimax_holdout}: must be in "
+                          "[0, 1)")
     if not 0 < s.validation < 1:
         raise ConfigError(f"{data_path}: --validation = {s.validation}: must be in (0, 1)")
     for name in ("weight_moment", "weight_third", "weight_convex", "lr", "lr_fine"):

@@ -61,6 +61,53 @@ def ray_convexity(data: BendingData) -> dict:
     return {"min_second_derivative_relative": rel, "convex_along_rays": bool(rel > -1e-3)}
 
 
+def pair_convexity(data: BendingData, tol: float = 1e-3, chunk: int = 400) -> dict:
+    """Can any convex energy pass through the data?  Values psi_i and gradients m_i at points
+    k_i admit a convex interpolant iff psi_j >= psi_i + m_i . (k_j - k_i) for every pair
+    (the first-order condition; Taylor, Hendrickx & Glineur 2017, convex interpolation).
+    Unlike the ray test this sees non-convexity across rays.  A pair fails when the gap is
+    below -tol times the larger of its two energies; per sample: its worst gap."""
+    K, M, P = data.curvature, data.moment, data.energy
+    worst = np.empty(len(P))
+    failed = 0
+    for a in range(0, len(P), chunk):
+        b = slice(a, a + chunk)
+        gap = P[None, :] - P[b, None] - (M[b] @ K.T - (M[b] * K[b]).sum(1)[:, None])
+        rel = gap / np.maximum(P[None, :], P[b, None])
+        worst[b] = rel.min(axis=1)
+        failed += int((rel < -tol).sum())
+    bad = worst < -tol
+    return {"min_gap_relative": float(worst.min()), "tolerance": tol,
+            "failing_pair_fraction": failed / len(P) ** 2,
+            "failing_sample_fraction": float(bad.mean()),
+            "failing_k_range": ([float(data.k[bad].min()), float(data.k[bad].max())]
+                                if bad.any() else None),
+            "convex": bool(not bad.any()), "worst_per_sample": worst}
+
+
+def plot_nonconvex(path, data: BendingData, conv: dict):
+    """The samples where the data admit no convex interpolant (worst first-order gap), over
+    the ray direction and the signed curvature."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w = conv["worst_per_sample"]
+    bad = w < -conv["tolerance"]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(data.angle[~bad], data.k[~bad], ".", color="0.8", ms=3, label="convex-consistent")
+    sc = ax.scatter(data.angle[bad], data.k[bad], c=-w[bad], s=14, cmap="magma_r",
+                    norm=matplotlib.colors.LogNorm(conv["tolerance"], max(-w.min(), 2e-3)))
+    fig.colorbar(sc, label="worst first-order gap / energy")
+    ax.set(xlabel="ray direction theta (rad)", ylabel="signed curvature k (1/m)",
+           title=f"data failing the convexity test: {100 * bad.mean():.1f} % of samples")
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def stability(model, max_curvature: float, beyond: float = 0.2) -> dict:
     """Energy finite and positive, Hessian PSD: over the training range and 20 % beyond."""
     res = {}
@@ -244,6 +291,10 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
     # a cell with contact: before contact, at onset and in full contact (paper Fig. 2)
     plot_polar(out / "polar.png", model, data, contact_magnitudes(data.path))
     plot_indefinite(out / "indefinite.png", model, kmax)
+    pairs = pair_convexity(data)
+    plot_nonconvex(out / "nonconvex.png", data, pairs)
+    rep["data_convexity"]["first_order"] = {k: v for k, v in pairs.items()
+                                            if k != "worst_per_sample"}
     (out / "report.json").write_text(json.dumps(rep, indent=1))
     v, a, st = rep["validation"], rep["all_samples"], rep["stability"]
     md = [f"# Model report ({rep['preset']} preset, {meta['variant']} variant)", "",
@@ -266,7 +317,8 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            f"| all | {100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % |",
            "", f"Data convex along its rays: {rep['data_convexity']['convex_along_rays']} "
            f"(smallest d2psi/dk2 relative to the largest: "
-           f"{rep['data_convexity']['min_second_derivative_relative']:.2e}).", "",
+           f"{rep['data_convexity']['min_second_derivative_relative']:.2e}).",
+           _first_order_text(rep["data_convexity"]["first_order"]), "",
            "Stability (principal curvatures on a 41 x 41 grid, 12 directions):", "",
            "| range | energy finite | min energy | non-PSD Hessian fraction | min eig / max |",
            "|---|---|---|---|---|"]
@@ -276,6 +328,19 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
                   f"{s['hessian_min_eig_relative']:.2e} |")
     md += ["", "![curves](curves.png)", "", "![polar](polar.png)", "",
            "Where the Hessian is indefinite (uniaxial data lie on the axes; dotted: the "
-           "training range):", "", "![indefinite](indefinite.png)", ""]
+           "training range):", "", "![indefinite](indefinite.png)", "",
+           "Where the data themselves admit no convex energy (first-order test over all "
+           "sample pairs):", "", "![nonconvex](nonconvex.png)", ""]
     (out / "report.md").write_text("\n".join(md))
     return rep
+
+
+def _first_order_text(fo: dict) -> str:
+    if fo["convex"]:
+        return (f"Across rays too, a convex energy fits the data: every pair passes the "
+                f"first-order test (worst gap {fo['min_gap_relative']:.1e} of the energy).")
+    lo, hi = fo["failing_k_range"]
+    return (f"Across rays the data are not convex: {100 * fo['failing_sample_fraction']:.1f} % "
+            f"of the samples (k in [{lo:g}, {hi:g}] 1/m) fail the first-order test, worst gap "
+            f"{fo['min_gap_relative']:.3f} of the energy; no convex energy passes through them, "
+            f"so an indefinite network Hessian there is the data's, not the fit's.")

@@ -59,11 +59,16 @@ class TrainSettings:
     polish_points: int = 128        # fixed third-order / convexity points during the polish
     # LM only: after the least-squares polish, `minimax_rounds` rounds of `minimax_iterations`
     # Jacobians each on Lawson-reweighted samples (towards the max error, the metric Table 1
-    # reports; 0: plain least squares), the round with the smallest training max kept
-    # (measured on the structured sheet, LM 240 + 3 x 20: validation maxima 0.0049 / 0.028 %
-    # -> 0.0018 / 0.0097 %; LM 200 + 3 x 20 only 0.0027 / 0.025 %)
+    # reports; 0: plain least squares) (measured on the structured sheet, LM 240 + 3 x 20:
+    # validation maxima 0.0049 / 0.028 % -> 0.0018 / 0.0097 %; LM 200 + 3 x 20 only
+    # 0.0027 / 0.025 %).  A share `minimax_holdout` of the training samples is left out of
+    # the rounds, and the round (or the fit before them) with the smallest max error on those
+    # is kept: where the training max sits on a feature the network cannot resolve (the
+    # scaled sheet's contact onset next to the lattice axes), reweighting towards it spoils
+    # the rest, and only samples outside the reweighted fit show it (0: the training max).
     minimax_rounds: int = 3
     minimax_iterations: int = 20
+    minimax_holdout: float = 0.1
     validation: float = 0.05
     weight_moment: float = 1.0
     weight_third: float = 1e-7
@@ -367,7 +372,7 @@ def train(data: BendingData, settings: TrainSettings, log=None, threads: int = 1
         record(s.polish, its, parts)
     summary = {"train": errors(model, data, tr), "validation": errors(model, data, va),
                "all_samples": errors(model, data, np.arange(len(data))),
-               "train_time_s": time.perf_counter() - t0,
+               "train_time_s": time.perf_counter() - t0, "threads": threads,
                "train_indices": tr.tolist(), "validation_indices": va.tolist()}
     return model, history, summary
 
@@ -507,13 +512,15 @@ def lawson_update(weights: torch.Tensor, r: torch.Tensor, rows: int) -> None:
     `weights` holds square roots of w (factors of the residual rows); r the weighted data
     residuals in the same (n, rows) layout, updated in place."""
     w2 = weights**2
-    err = (r.reshape(-1, rows) / weights).abs()
+    # a zero weight (a sample held out of the rounds) has a zero residual: its error reads 0
+    err = (r.reshape(-1, rows) / weights.clamp_min(1e-300)).abs()
     parts = [(slice(0, 1), err[:, :1]), (slice(1, rows), err[:, 1:].norm(dim=1, keepdim=True))]
     for cols, e in parts:
         if cols.stop <= cols.start:
             continue
         new = w2[:, cols] * e
-        new = new / new.mean().clamp_min(1e-300)
+        # mean 1 over the samples in the fit
+        new = new * ((w2[:, cols] > 0).sum() / new.sum().clamp_min(1e-300))
         # a floor keeps every sample in the fit (Lawson's weights may otherwise vanish)
         weights[:, cols] = new.clamp_min(1e-3).sqrt()
 
@@ -542,14 +549,14 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
         with torch.no_grad():
             vector_to_parameters(flat, model.parameters())
 
-    def train_max(flat):
+    def sample_max(flat, positions):
         """Max relative energy error plus max relative moment (or slope) error over the
-        training samples: the two maxima Table 1 reports, on the samples fitted."""
+        training samples at `positions`: the two maxima Table 1 reports."""
         set_params(flat)
-        o = objective
+        o, i = objective, idx[torch.as_tensor(positions, dtype=torch.long)]
         with torch.no_grad():
-            re, rm, _, _ = residual_terms(model, s.variant, o.kap[idx], o.m[idx], o.psi[idx],
-                                          o.u[idx], o.slope[idx])
+            re, rm, _, _ = residual_terms(model, s.variant, o.kap[i], o.m[i], o.psi[i],
+                                          o.u[i], o.slope[i])
         return float(re.abs().max()) + (float(rm.norm(dim=1).max()) if rm.shape[1] else 0.0)
 
     def step_done(it, flat, loss):
@@ -565,29 +572,46 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
                                            step_done)
         if s.minimax_rounds:
             flat, its = _lawson_rounds(s, flat, its, weights, rows, residual, jacobian,
-                                       train_max, step_done)
+                                       sample_max, step_done)
     finally:
         blas_threads(1)
     set_params(flat)
     return its, parts_now()
 
 
-def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, train_max, step_done):
-    """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians;
-    Lawson's iteration is not monotone in the max error, so the round with the smallest
-    training-set max is kept (the training set's: never the validation's)."""
+def lawson_holdout(n: int, share: float, seed: int) -> np.ndarray:
+    """Positions (in the training split) of the samples the Lawson rounds leave out."""
+    k = int(round(share * n))
+    return np.sort(np.random.default_rng(seed + 3).permutation(n)[:k]) if k else np.zeros(0, int)
+
+
+def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, step_done):
+    """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians,
+    without the held-out training samples (their weights zero); Lawson's iteration is not
+    monotone in the max error and may trade the held-out samples for the reweighted ones, so
+    the state with the smallest held-out max is kept: the least-squares fit before the rounds
+    (which saw those samples, so the choice leans towards it) or a round.  Never the
+    validation split's.  sample_max(flat, positions): max energy + max moment error there."""
     from .lm import levenberg_marquardt
 
-    best = (train_max(flat), flat)
-    print(f"lawson: before the rounds, training max energy + moment error {best[0]:.3e}",
+    n = weights.shape[0]
+    held = lawson_holdout(n, s.minimax_holdout, s.seed)
+    judge = held if len(held) else np.arange(n)
+    what = "held-out" if len(held) else "training"
+    kept = torch.ones(n, 1, dtype=weights.dtype)
+    kept[torch.as_tensor(held, dtype=torch.long)] = 0.0
+    best = (sample_max(flat, judge), flat)
+    print(f"lawson: before the rounds, {what} max energy + moment error {best[0]:.3e}",
           file=sys.stderr, flush=True)
+    weights *= kept
     for k in range(s.minimax_rounds):
         lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
-        flat, _, n = levenberg_marquardt(residual, jacobian, flat, s.minimax_iterations, None)
-        its += n
+        weights *= kept
+        flat, _, m = levenberg_marquardt(residual, jacobian, flat, s.minimax_iterations, None)
+        its += m
         step_done(its, flat, None)
-        now = train_max(flat)
-        print(f"lawson round {k + 1}: training max energy + moment error {now:.3e}",
+        now = sample_max(flat, judge)
+        print(f"lawson round {k + 1}: {what} max energy + moment error {now:.3e}",
               file=sys.stderr, flush=True)
         if now < best[0]:
             best = (now, flat)
@@ -617,7 +641,7 @@ def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData
             "training_range": {"max_principal_curvature": data.max_curvature},
             "errors": {"train": summary["train"], "validation": summary["validation"],
                        "all_samples": summary["all_samples"]},
-            "train_time_s": summary["train_time_s"],
+            "train_time_s": summary["train_time_s"], "threads": summary.get("threads", 1),
             "validation_indices": summary["validation_indices"],
             "torch": torch.__version__}
     (d / "model.json").write_text(json.dumps(meta, indent=1))
