@@ -536,11 +536,11 @@ def test_lawson_rounds_keep_the_round_with_the_smallest_held_out_max(tmp_path, c
                                                                     monkeypatch):
     """The polish's Lawson rounds are not monotone in the max error (on the structured sheet a
     round made it worse); the model returned is the round, or the state before them, with the
-    smallest max over the training samples held out of the rounds.  Here the last round is
-    spoiled on purpose (its parameters shaken), so returning the last round instead of the
-    best would fail."""
+    smallest max over the training samples held out of the reweighting (the latest within
+    LAWSON_TIE of it).  Here the last round is spoiled on purpose (its parameters shaken), so
+    returning the last round would fail."""
     from fenics_hom.nn import lm
-    from fenics_hom.nn.train import errors, lawson_holdout, split
+    from fenics_hom.nn.train import LAWSON_TIE, errors, lawson_holdout, split
 
     real, calls = lm.levenberg_marquardt, []
 
@@ -560,14 +560,17 @@ def test_lawson_rounds_keep_the_round_with_the_smallest_held_out_max(tmp_path, c
                minimax_iterations=3, log_every=10**9)
     model, _, _ = train(data, s, log=lambda m: None)
     printed = [float(line.split()[-1]) for line in capsys.readouterr().err.splitlines()
-               if line.startswith("lawson")]
+               if line.startswith("lawson") and "max" in line]
     assert len(printed) == 4 and len(calls) == 4      # before the rounds, then three rounds
     assert printed[-1] > min(printed)                 # the spoiled round is worse
     tr, _ = split(len(data), s.validation, s.seed)
     held = tr[lawson_holdout(len(tr), s.minimax_holdout, s.seed)]
     assert 0 < len(held) < len(tr)
     e = errors(model, data, held)
-    assert e["energy_max"] + e["moment_max"] == pytest.approx(min(printed), rel=1e-3)
+    # the latest state within LAWSON_TIE of the best held-out max
+    kept = max(i for i, v in enumerate(printed) if v <= (1 + LAWSON_TIE) * min(printed))
+    assert kept < 3
+    assert e["energy_max"] + e["moment_max"] == pytest.approx(printed[kept], rel=1e-3)
 
 
 def test_lawson_rounds_do_not_trade_the_fit_for_samples_it_cannot_follow(tmp_path, capsys):
@@ -589,7 +592,8 @@ def test_lawson_rounds_do_not_trade_the_fit_for_samples_it_cannot_follow(tmp_pat
     data.energy[bad] *= 1.05
     data.moment[bad] *= 1.05
     model, _, _ = train(data, s, log=lambda m: None)
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")]
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")
+             and "max" in ln]
     printed = [float(ln.split()[-1]) for ln in lines]
     assert "held-out" in lines[0] and len(printed) == 4
     assert min(printed[1:]) > printed[0]           # every round worse on the held-out samples
@@ -598,7 +602,8 @@ def test_lawson_rounds_do_not_trade_the_fit_for_samples_it_cannot_follow(tmp_pat
     # the same with the training max as the judge: a round is taken
     capsys.readouterr()
     train(data, replace(s, minimax_holdout=0.0), log=lambda m: None)
-    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")]
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("lawson")
+             and "max" in ln]
     printed = [float(ln.split()[-1]) for ln in lines]
     assert "training" in lines[0] and min(printed[1:]) < printed[0]
 

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).parents[1]
 
@@ -159,3 +160,53 @@ def test_paraboloid_refuses_mpirun(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "runs on one rank" in p.stderr
     assert not (tmp_path / "o" / "paraboloid.json").exists()
+
+
+def test_pinned_span_holds_only_the_middle_of_each_end():
+    """[boundary] pinned_span: of a pinned edge only the points within half the span of its
+    midpoint are held (and moved by the compression); without it, the whole edge."""
+    import tomllib
+    from types import SimpleNamespace
+
+    from fenics_hom.macro.scene import parse
+    from fenics_hom.macro.sheet import DirichletProblem
+
+    y = np.linspace(0.0, 0.02, 21)
+    X = np.stack([np.r_[0 * y, 0 * y + 0.06], np.r_[y, y], 0 * np.r_[y, y]], 1)
+
+    def held(text):
+        d = tomllib.loads(text)
+        d.pop("models")
+        d["scene"].pop("experiment")
+        scene = parse(d, "c.toml")
+        fake = SimpleNamespace(scene=scene, block=3)
+        fixed = DirichletProblem._pin_edges(fake, X, np.ones(len(X), bool))
+        return scene, fixed[:, 0], fake.u_bc.reshape(-1, 3)[:, 0]
+
+    scene, h, u = held(COMPRESSION.replace('pinned = ["left", "right"]',
+                                           'pinned = ["left", "right"]\npinned_span = 0.01'))
+    assert scene.pinned_span == 0.01
+    assert np.array_equal(h, np.abs(X[:, 1] - 0.01) <= 0.005 + 1e-12) and h.sum() == 22
+    assert np.allclose(u[h & (X[:, 0] == 0)], 0.001) and np.all(u[~h] == 0)
+    _, h, _ = held(COMPRESSION)
+    assert h.all()
+
+
+def test_square_patches_compressed_by_the_same_fraction(tmp_path):
+    """[sizes]: square patches (paper Fig. 7), each compressed by the scene's fraction of its
+    length; rows carry the patch's width and length."""
+    scene = tmp_path / "c.toml"
+    scene.write_text(COMPRESSION.replace("[models]", "[sizes]\nvalues = [0.03, 0.04]\n[models]")
+                     .replace('pinned = ["left", "right"]',
+                              'pinned = ["left", "right"]\npinned_span = 0.01'))
+    p = simulate(scene, "--out", tmp_path / "out")
+    assert p.returncode == 0, p.stderr
+    d = json.loads((tmp_path / "out" / "compression.json").read_text())
+    assert {(r["width"], r["length"]) for r in d["rows"]} == {(0.03, 0.03), (0.04, 0.04)}
+    for r in d["rows"]:
+        assert r["dL"] == pytest.approx(0.002 / 0.06 * r["length"])
+    assert set(d["timing"]) == {"native-s30", "native-s40"}
+    bad = tmp_path / "bad.toml"
+    bad.write_text(scene.read_text().replace("[models]", "[widths]\nvalues = [0.02]\n[models]"))
+    p = simulate(bad, "--out", tmp_path / "o")
+    assert p.returncode == 2 and "exclude each other" in p.stderr, p.stderr

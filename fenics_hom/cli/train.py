@@ -15,9 +15,9 @@ _OVERRIDES = {
     "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
                        "minimax (max-error) fit (default 3); 0: none"),
     "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
-    "minimax-holdout": (float, "lm: share of the training samples left out of the Lawson "
-                        "rounds to choose among them (0 <= f < 1; 0: choose by the training "
-                        "max)"),
+    "minimax-holdout": (float, "lm: share of the training samples held out of the Lawson "
+                        "reweighting, on which the round kept is chosen (0 <= f < 1, default "
+                        "0.1; 0: by the training max)"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
     "weight-moment": (float, "weight of the moment loss"),

@@ -8,7 +8,10 @@ steps, imperfection) plus a [models] table, label -> one of
                        given, is the membrane network of every such label)
 and [scene] experiment = "compression".  Optional tables: [native] mesh_size, layers, solver
 ("mumps" or "gamg"), frozen (modified Newton, default false) for the native samples, and
-[widths] values = [...] (m) to repeat everything at several sample widths (paper Fig. 8).
+[widths] values = [...] (m) to repeat everything at several sample widths (paper Fig. 8), or
+[sizes] values = [...] (m) to repeat it on square patches of these sides, each compressed by
+the same fraction of its length as the scene's [load] compression / [geometry] size[0] (paper
+Fig. 7: 27 %, with [boundary] pinned_span holding only the middle of each end).
 Runs under ``mpirun -n N``: every model's mesh is distributed over the ranks.
 
 After every load step the deformed mid-surface is fitted, by linear least squares on all dof
@@ -50,7 +53,7 @@ def fit_curvatures(P: np.ndarray, size, dL: float):
 
 
 def load(path):
-    """(scene, models, native options, widths)."""
+    """(scene, models, native options, cases: [(key suffix, scene)])."""
     from ..macro.scene import parse, read_toml
 
     path = Path(path)
@@ -69,6 +72,13 @@ def load(path):
     if widths is not None and (not isinstance(widths, list) or not widths or any(
             not isinstance(w, (int, float)) or w <= 0 for w in widths)):
         raise ConfigError(f"{path}: [widths] values = {widths!r}: a list of widths > 0 (m)")
+    sizes = d.pop("sizes", {}).get("values")
+    if sizes is not None and (not isinstance(sizes, list) or not sizes or any(
+            not isinstance(w, (int, float)) or w <= 0 for w in sizes)):
+        raise ConfigError(f"{path}: [sizes] values = {sizes!r}: a list of square sides > 0 (m)")
+    if sizes is not None and widths is not None:
+        raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
+                          "width too)")
     for label, model in models.items():
         if isinstance(model, str) and model.startswith("native:"):
             cell = Path(model[len("native:"):])
@@ -79,7 +89,19 @@ def load(path):
     scene = parse(d, str(path), bending_network=not closed)
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
-    return scene, models, native, widths
+    return scene, models, native, _cases(scene, widths, sizes)
+
+
+def _cases(scene, widths, sizes):
+    """[(key suffix, scene)]: one per width or square size, or the scene itself."""
+    if widths:
+        return [(f"-w{w * 1e3:.0f}", replace(scene, size=(scene.size[0], float(w))))
+                for w in widths]
+    if sizes:
+        ratio = scene.compression / scene.size[0]
+        return [(f"-s{s * 1e3:.0f}", replace(scene, size=(float(s), float(s)),
+                                             compression=ratio * float(s))) for s in sizes]
+    return [("", scene)]
 
 
 def _check_native(path, native: dict) -> None:
@@ -133,26 +155,25 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
     comm = MPI.COMM_WORLD
     root = comm.rank == 0
     log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
-    scene, scene_models, native, widths = load(scene_path)
+    scene, scene_models, native, cases = load(scene_path)
     models = {**scene_models, **(models or {})}
     if membrane_model:
         from ..macro.scene import _check_model
 
         _check_model(str(scene_path), "membrane_model", membrane_model, "membrane")
-        scene = replace(scene, material=replace(scene.material, membrane_model=membrane_model))
+        cases = [(k, replace(sc, material=replace(sc.material, membrane_model=membrane_model)))
+                 for k, sc in cases]
     out = Path(out)
     if root:
         out.mkdir(parents=True, exist_ok=True)
     comm.barrier()
     rows, timing = [], {}
-    cases = [(w, replace(scene, size=(scene.size[0], float(w)))) for w in widths] \
-        if widths else [(scene.size[1], scene)]
-
-    for width, sc in cases:
+    for suffix, sc in cases:
+        width = sc.size[1]
         for label, model in models.items():
             from ..macro.output import StepWriter
 
-            key = label if not widths else f"{label}-w{width * 1e3:.0f}"
+            key = label + suffix
             # a finished case is kept in DIR/cases/KEY.json and reused while the scene file
             # and the models are the same, on any number of ranks (long runs resume where they
             # stopped; the timing record keeps the ranks it was measured on)
@@ -173,7 +194,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
             def on_step(rec, problem=problem, label=label, sc=sc, width=width):
                 dL = rec["load_factor"] * sc.compression
                 fit = fit_curvatures(problem.mid_surface(), sc.size, dL)
-                row = {"model": label, "width": width, "dL": dL, **fit,
+                row = {"model": label, "width": width, "length": sc.size[0], "dL": dL, **fit,
                        "newton_iterations": rec["newton_iterations"]}
                 contact = getattr(problem, "contact_report", None)
                 if contact is not None:        # samples with contact: min_distance, pairs
@@ -186,7 +207,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
 
             with StepWriter(problem, out / f"{key}.xdmf") as writer:
                 records = problem.solve(on_step=on_step)
-            timing[key] = {"model": label, "width": width,
+            timing[key] = {"model": label, "width": width, "length": sc.size[0],
                            "wall_time_s": time.perf_counter() - tic,
                            "setup_time_s": problem.setup_time,
                            "unknowns": problem.n_unknowns(),
@@ -202,5 +223,5 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                 atomic_write_text(cached, json.dumps({"stamp": stamp, "rows": rows[n_rows:],
                                                       "timing": timing[key]}, indent=1))
     if root:
-        write(rows, timing, models, out, widths)
+        write(rows, timing, models, out, len(cases) > 1)
     return rows, timing

@@ -71,7 +71,9 @@ def tables(rows, timing, models) -> str:
 
 
 def plot_widths(rows, models, path):
-    """Gaussian curvature at the largest dL against the sample width, per model (Fig. 8)."""
+    """Gaussian curvature at each sample's final dL against the sample width, per model
+    (Fig. 8; for square patches of several sizes, each compressed by the same fraction, the
+    width is the side)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -82,10 +84,12 @@ def plot_widths(rows, models, path):
         sel = [r for r in rows if r["model"] == label]
         if not sel:
             continue
-        dL = max(r["dL"] for r in sel)
         ws = sorted({r["width"] for r in sel})
-        K = [next(r["gaussian"] for r in sel if r["width"] == w and r["dL"] == dL) for w in ws]
-        ax.plot([w * 1e2 for w in ws], K, "o-", label=f"{label} (dL = {dL * 1e3:.0f} mm)")
+        last = [max((r for r in sel if r["width"] == w), key=lambda r: r["dL"]) for w in ws]
+        dLs = sorted({round(r["dL"] * 1e3, 1) for r in last})
+        at = f"dL = {dLs[0]:g} mm" if len(dLs) == 1 else "final dL"
+        ax.plot([w * 1e2 for w in ws], [r["gaussian"] for r in last], "o-",
+                label=f"{label} ({at})")
     ax.set(xlabel="sample width (cm)", ylabel="Gaussian curvature K (1/m^2)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

@@ -19,6 +19,9 @@ Schema (keys not listed are refused; SI units)::
     # membrane_model = "models/structured-membrane"   (a stretch-sweep model)
     [boundary]
     pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
+    pinned_span = 0.0107                 # m: only this much of each pinned edge, centred on
+                                         # the edge's midpoint, is held (default: all of it;
+                                         # paper Fig. 7 holds the central tile of each end)
     [load]
     gravity = [0.0, 0.0, -9.81]          # m/s^2, ramped over the steps
     compression = 0.0                    # m: the left and right edges move together by this
@@ -73,6 +76,7 @@ class Scene:
     compression: float = 0.0
     imperfection: float = 0.0
     perturbation: float = 0.0
+    pinned_span: float | None = None
 
 
 def _keys(src, sec, t, allowed):
@@ -130,10 +134,12 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
         raise ConfigError(f"{source}: [material] density must be > 0 (kg/m^3) for the "
                           "'gravity' effect")
     b = d.get("boundary", {})
-    _keys(source, "boundary", b, {"pinned"})
+    _keys(source, "boundary", b, {"pinned", "pinned_span"})
     pinned = b.get("pinned", [])
     if any(e not in EDGES for e in pinned):
         raise ConfigError(f"{source}: [boundary] pinned = {pinned!r}: edges from {list(EDGES)}")
+    span = (None if "pinned_span" not in b else
+            _num(source, "boundary", b, "pinned_span", lo=1e-300, hi=float(max(size))))
     ld = d.get("load", {})
     _keys(source, "load", ld, {"gravity", "steps", "compression", "imperfection",
                                "perturbation"})
@@ -156,7 +162,8 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                  _num(source, "solver", sv, "rtol", 1e-9, lo=0.0, hi=1.0),
                  int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
-                 source, compression=comp, imperfection=imp, perturbation=pert)
+                 source, compression=comp, imperfection=imp, perturbation=pert,
+                 pinned_span=span)
 
 
 def _check_model(source, key, model, kind):

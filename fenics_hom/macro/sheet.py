@@ -55,8 +55,15 @@ class DirichletProblem:
         stay free, as the edges of a sheet are free to rotate."""
         Lx, Ly = self.scene.size
         tol = 1e-9 * max(Lx, Ly)
-        on = {"left": np.abs(X[:, 0]) < tol, "right": np.abs(X[:, 0] - Lx) < tol,
-              "bottom": np.abs(X[:, 1]) < tol, "top": np.abs(X[:, 1] - Ly) < tol}
+        # scene.pinned_span: only the middle of each edge (the points within half of it of
+        # the edge's midpoint) is held
+        half = 0.5 * (self.scene.pinned_span or 2 * max(Lx, Ly)) + tol
+        across_x = np.abs(X[:, 1] - 0.5 * Ly) <= half
+        across_y = np.abs(X[:, 0] - 0.5 * Lx) <= half
+        on = {"left": (np.abs(X[:, 0]) < tol) & across_x,
+              "right": (np.abs(X[:, 0] - Lx) < tol) & across_x,
+              "bottom": (np.abs(X[:, 1]) < tol) & across_y,
+              "top": (np.abs(X[:, 1] - Ly) < tol) & across_y}
         fixed = np.zeros((len(X), self.block), bool)
         for edge in self.scene.pinned:
             fixed[on[edge] & support, :3] = True

@@ -61,11 +61,12 @@ class TrainSettings:
     # Jacobians each on Lawson-reweighted samples (towards the max error, the metric Table 1
     # reports; 0: plain least squares) (measured on the structured sheet, LM 240 + 3 x 20:
     # validation maxima 0.0049 / 0.028 % -> 0.0018 / 0.0097 %; LM 200 + 3 x 20 only
-    # 0.0027 / 0.025 %).  A share `minimax_holdout` of the training samples is left out of
-    # the rounds, and the round (or the fit before them) with the smallest max error on those
-    # is kept: where the training max sits on a feature the network cannot resolve (the
-    # scaled sheet's contact onset next to the lattice axes), reweighting towards it spoils
-    # the rest, and only samples outside the reweighted fit show it (0: the training max).
+    # 0.0027 / 0.025 %).  A share `minimax_holdout` of the training samples is held out of
+    # the reweighting, and the round (or the fit before them) with the smallest max error on
+    # those is kept (_lawson_rounds): where the training max sits on a feature the network
+    # cannot resolve (the scaled sheet's contact onset next to the lattice axes), reweighting
+    # towards it spoils the rest, and only samples outside the reweighting show it (0: judge
+    # by the training max).
     minimax_rounds: int = 3
     minimax_iterations: int = 20
     minimax_holdout: float = 0.1
@@ -585,37 +586,44 @@ def lawson_holdout(n: int, share: float, seed: int) -> np.ndarray:
     return np.sort(np.random.default_rng(seed + 3).permutation(n)[:k]) if k else np.zeros(0, int)
 
 
+# a held-out max over a few dozen samples resolves differences of about this much: within
+# it a later Lawson round (nearer the minimax fit) is preferred to an earlier one
+LAWSON_TIE = 0.1
+
+
 def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, step_done):
-    """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians,
-    without the held-out training samples (their weights zero); Lawson's iteration is not
-    monotone in the max error and may trade the held-out samples for the reweighted ones, so
-    the state with the smallest held-out max is kept: the least-squares fit before the rounds
-    (which saw those samples, so the choice leans towards it) or a round.  Never the
-    validation split's.  sample_max(flat, positions): max energy + max moment error there."""
+    """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians;
+    the held-out training samples stay in the fit at their least-squares weight (1) but are
+    not reweighted, which next to the reweighted samples' growing weights leaves them nearly
+    out of it.  Lawson's iteration is not monotone in the max error and may trade the rest of
+    the fit for the samples it reweights, so the state with the smallest held-out max is kept
+    (the least-squares fit before the rounds, which saw those samples fully, or a round; the
+    latest of those within LAWSON_TIE of the best).  Never the validation split's.
+    sample_max(flat, positions): max energy + max moment error there."""
     from .lm import levenberg_marquardt
 
     n = weights.shape[0]
     held = lawson_holdout(n, s.minimax_holdout, s.seed)
     judge = held if len(held) else np.arange(n)
     what = "held-out" if len(held) else "training"
-    kept = torch.ones(n, 1, dtype=weights.dtype)
-    kept[torch.as_tensor(held, dtype=torch.long)] = 0.0
-    best = (sample_max(flat, judge), flat)
-    print(f"lawson: before the rounds, {what} max energy + moment error {best[0]:.3e}",
+    held_t = torch.as_tensor(held, dtype=torch.long)
+    states = [(sample_max(flat, judge), flat)]
+    print(f"lawson: before the rounds, {what} max energy + moment error {states[0][0]:.3e}",
           file=sys.stderr, flush=True)
-    weights *= kept
     for k in range(s.minimax_rounds):
         lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
-        weights *= kept
+        weights[held_t] = 1.0
         flat, _, m = levenberg_marquardt(residual, jacobian, flat, s.minimax_iterations, None)
         its += m
         step_done(its, flat, None)
-        now = sample_max(flat, judge)
-        print(f"lawson round {k + 1}: {what} max energy + moment error {now:.3e}",
+        states.append((sample_max(flat, judge), flat))
+        print(f"lawson round {k + 1}: {what} max energy + moment error {states[-1][0]:.3e}",
               file=sys.stderr, flush=True)
-        if now < best[0]:
-            best = (now, flat)
-    return best[1], its
+    best = min(e for e, _ in states)
+    k = max(i for i, (e, _) in enumerate(states) if e <= (1 + LAWSON_TIE) * best)
+    print(f"lawson: kept {'the fit before the rounds' if k == 0 else f'round {k}'}",
+          file=sys.stderr, flush=True)
+    return states[k][1], its
 
 
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
