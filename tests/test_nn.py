@@ -643,3 +643,30 @@ def test_pair_convexity_sees_non_convexity_across_rays(tmp_path):
     assert np.all(w[concave] < -1e-3)
     plot_nonconvex(tmp_path / "nonconvex.png", data, bad)
     assert (tmp_path / "nonconvex.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("even", [False, True])
+@pytest.mark.parametrize("output", ["linear", "softplus"])
+def test_forward_sweep_derivatives_equal_autograd(even, output):
+    """model.forward_derivatives (the macro scale's Hessians without autograd) against
+    autograd's energy, gradient and Hessian, with the rest normalization and the quadratic
+    term on and off: the same to round-off (a wrong chain-rule term is O(1))."""
+    from fenics_hom.nn.model import forward_derivatives
+
+    torch.manual_seed(0)
+    k = torch.randn(300, 3, dtype=torch.float64) * 80
+    for rest in (False, True):
+        for quadratic in (False, True):
+            m = EnergyMLP(16, 3, 120.0, 3.0, output, rest, quadratic, even)
+            if quadratic:
+                with torch.no_grad():
+                    m.quad.copy_(torch.randn(6, dtype=torch.float64))
+            ref = evaluate(m, k.numpy(), method="autograd")
+            got = evaluate(m, k.numpy(), method="forward")
+            for r, g in zip(ref, got):
+                assert np.abs(g - r).max() <= 1e-12 * np.abs(r).max()
+            phi, mom, H = forward_derivatives(m, k, hessian=False)
+            assert H is None and np.allclose(mom.numpy(), ref[1], rtol=0, atol=1e-12 * np.abs(
+                ref[1]).max())
+    with pytest.raises(ValueError, match="method"):
+        evaluate(m, k.numpy(), method="taylor")

@@ -189,12 +189,115 @@ def energy_and_moment(model: EnergyMLP, kappa: torch.Tensor, create_graph: bool 
     return phi, m
 
 
-def evaluate(model: EnergyMLP, kappa, hessian: bool = True, batch: int = 65536):
-    """Batched Phi, moments (n, 3) and Hessians (n, 3, 3) as numpy arrays (for the macro scale:
-    one backward pass per Hessian column for the whole batch)."""
+def _silu_derivatives(h: torch.Tensor):
+    """SiLU h s(h) (s the logistic function) and its first two derivatives."""
+    s = torch.sigmoid(h)
+    return h * s, s * (1 + h * (1 - s)), s * (1 - s) * (2 + h * (1 - 2 * s))
+
+
+def _first_layer_input(model, z: torch.Tensor):
+    """The net's input x(z) (n, k) and dx/dz as (n, 3, k) (None: the identity)."""
+    if not model.even:
+        return z, None
+    i, j = PAIRS
+    eye = torch.eye(3, dtype=z.dtype)
+    # x_p = z_i z_j:  dx_p / dz_a = delta_ia z_j + delta_ja z_i
+    dx = eye[:, i][None] * z[:, j][:, None, :] + eye[:, j][None] * z[:, i][:, None, :]
+    return z[:, i] * z[:, j], dx
+
+
+def _monomial_curvature(dtype) -> torch.Tensor:
+    """(6, 9): d2x_p / dz_a dz_b = delta_ia delta_jb + delta_ib delta_ja of x_p = z_i z_j."""
+    i, j = PAIRS
+    eye = torch.eye(3, dtype=dtype)
+    return (eye[i][:, :, None] * eye[j][:, None, :]
+            + eye[j][:, :, None] * eye[i][:, None, :]).reshape(6, 9)
+
+
+@torch.no_grad()
+def forward_derivatives(model, kappa: torch.Tensor, hessian: bool = True):
+    """Phi, dPhi/dkappa (n, 3) and d2Phi/dkappa2 (n, 3, 3, or None) of a SiLU network without
+    an autograd graph.  A forward sweep keeps each layer's pre-activation h_l (and, for the
+    Hessian, its Jacobian J_l = dh_l/dz); a backward sweep carries the adjoints
+    d_l = dg/da_l, which give the gradient, and
+        d2g/dz2 = sum_l J_l^T diag(d_l silu''(h_l)) J_l  (+ the output's softplus'' term and
+                  the even inputs' own second derivatives times their adjoint),
+    the chain rule for a composition of layers: no second derivatives pass through the weight
+    matrices.  The same values as autograd's to round-off (tested), at less cost."""
+    z = kappa / model.input_scale
+    n = len(z)
+    x, dx0 = _first_layer_input(model, z)
+    mods: list = list(model.net.children())
+    hidden, out = mods[:-1:2], mods[-1]
+    saved = []
+    J_in = dx0 if dx0 is not None else torch.eye(3, dtype=z.dtype).expand(n, 3, 3)
+    for lin in hidden:
+        h = x @ lin.weight.T + lin.bias
+        x, d1, d2 = _silu_derivatives(h)
+        J = None
+        if hessian:
+            J = J_in @ lin.weight.T
+            J_in = d1[:, None, :] * J
+        saved.append((lin.weight, d1, d2, J))
+    y = (x @ out.weight.T + out.bias)[:, 0]
+    dy = torch.ones_like(y)
+    H = torch.zeros(n, 3, 3, dtype=z.dtype) if hessian else None
+    if model.output == "softplus":
+        s = torch.sigmoid(y)
+        if H is not None:
+            yJ = (J_in @ out.weight.T)[..., 0]
+            H += (s * (1 - s))[:, None, None] * yJ[:, :, None] * yJ[:, None, :]
+        y, dy = nn.functional.softplus(y), s
+    adj = dy[:, None] * out.weight[0]                   # dg/da of the last hidden layer
+    for W, d1, d2, J in reversed(saved):
+        if H is not None and J is not None:
+            H += torch.bmm(J * (adj * d2)[:, None, :], J.transpose(1, 2))
+        adj = (adj * d1) @ W                            # dg/da of the layer below (or x)
+    gJ = adj if dx0 is None else torch.bmm(dx0, adj[:, :, None])[..., 0]
+    if H is not None and dx0 is not None:
+        H += (adj @ _monomial_curvature(z.dtype)).reshape(n, 3, 3)
+    if model.rest:
+        g0, c0, _ = forward_derivatives(_unscaled(model), torch.zeros(1, 3, dtype=z.dtype),
+                                        hessian=False)
+        y, gJ = y - g0[0] - z @ c0[0], gJ - c0[0]
+    if model.quadratic:
+        A = model.quad_matrix()
+        y, gJ = y + 0.5 * ((z @ A) * z).sum(-1), gJ + z @ A
+        if H is not None:
+            H += A
+    e, si = model.energy_scale, model.input_scale
+    return e * y, (e / si) * gJ, None if H is None else (e / si**2) * H
+
+
+class _unscaled:
+    """A view of a model's net without rest, quadratic term and units (g itself)."""
+
+    def __init__(self, model: EnergyMLP):
+        self.net, self.even, self.output = model.net, model.even, model.output
+        self.rest = self.quadratic = False
+        self.input_scale = self.energy_scale = torch.tensor(1.0, dtype=torch.float64)
+
+
+def evaluate(model: EnergyMLP, kappa, hessian: bool = True, batch: int = 65536,
+             method: str = "auto"):
+    """Batched Phi, moments (n, 3) and Hessians (n, 3, 3) as numpy arrays (for the macro scale).
+    method "forward": forward_derivatives (the SiLU network),
+    "autograd": one backward pass per Hessian column for the whole batch (any network);
+    "auto" takes forward_derivatives for the SiLU network's Hessians, else autograd."""
     import numpy as np
 
+    if method not in ("auto", "forward", "autograd"):
+        raise ValueError(f"method {method!r}: 'auto', 'forward' or 'autograd'")
+    if method == "forward" and model.convex:
+        raise ValueError("forward_derivatives handles the SiLU network, not the convex one")
     kappa = torch.as_tensor(np.asarray(kappa, float).reshape(-1, 3), dtype=torch.float64)
+    # autograd's one reverse pass is the cheaper gradient; the forward sweep the cheaper
+    # Hessian (measured on 2,000 and 20,000 points: benchmarks/results/nn_throughput.md)
+    if method == "forward" or (method == "auto" and hessian and not model.convex):
+        outs = [forward_derivatives(model, kappa[i:i + batch], hessian)
+                for i in range(0, len(kappa), batch)]
+        return (torch.cat([o[0] for o in outs]).numpy(), torch.cat([o[1] for o in outs]).numpy(),
+                torch.cat([o[2] for o in outs]).numpy() if hessian else None)
     out_phi, out_m, out_h = [], [], []
     for i in range(0, len(kappa), batch):
         k = kappa[i:i + batch].clone().requires_grad_(True)
