@@ -118,8 +118,11 @@ def table1(names):
           "max over the validation split of |Phi - psi|/psi and |dPhi/dk - m|/|m|; the "
           "authors' printout: max over all samples of the signed 1 - Phi/psi and of the signed "
           "moment components over |m|.  Data convex: whether any convex energy passes "
-          "through the samples (first-order test over all pairs; the share of samples that "
-          "fail it); where it does, the network's Hessian should be PSD.  Train times: "
+          "through the samples (first-order test over all pairs, a pair failing when its gap "
+          "is below -0.1 % of its larger energy; the share of samples that fail it); where "
+          "it does, the network's Hessian should be PSD.  (The ray test is relative to the "
+          "largest d2psi/dk2 instead, so a slight non-convexity along a ray can pass the "
+          "pair test.)  Train times: "
           f"wall clock, {_machines(rows)}, with the polish's BLAS threads and the number of "
           "trainings run at once.", "",
           "| model | preset, variant | val energy | val moment | paper energy | paper moment | "

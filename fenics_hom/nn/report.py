@@ -337,10 +337,12 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
 
 def _first_order_text(fo: dict) -> str:
     if fo["convex"]:
-        return (f"Across rays too, a convex energy fits the data: every pair passes the "
-                f"first-order test (worst gap {fo['min_gap_relative']:.1e} of the energy).")
+        return (f"Across rays too, a convex energy fits the data to within "
+                f"{100 * fo['tolerance']:g} % of the energy: every pair passes the first-order "
+                f"test (worst gap {fo['min_gap_relative']:.1e} of the energy).")
     lo, hi = fo["failing_k_range"]
     return (f"Across rays the data are not convex: {100 * fo['failing_sample_fraction']:.1f} % "
-            f"of the samples (k in [{lo:g}, {hi:g}] 1/m) fail the first-order test, worst gap "
+            f"of the samples (k in [{lo:g}, {hi:g}] 1/m) fail the first-order test (by more "
+            f"than {100 * fo['tolerance']:g} % of the energy), worst gap "
             f"{fo['min_gap_relative']:.3f} of the energy; no convex energy passes through them, "
             f"so an indefinite network Hessian there is the data's, not the fit's.")
