@@ -283,17 +283,19 @@ def evaluate(model: EnergyMLP, kappa, hessian: bool = True, batch: int = 65536,
     """Batched Phi, moments (n, 3) and Hessians (n, 3, 3) as numpy arrays (for the macro scale).
     method "forward": forward_derivatives (the SiLU network),
     "autograd": one backward pass per Hessian column for the whole batch (any network);
-    "auto" takes forward_derivatives for the SiLU network's Hessians, else autograd."""
+    "auto" takes forward_derivatives for the SiLU network's Hessians, else autograd (any
+    torch module mapping (n, 3) to (n,) is accepted)."""
     import numpy as np
 
     if method not in ("auto", "forward", "autograd"):
         raise ValueError(f"method {method!r}: 'auto', 'forward' or 'autograd'")
-    if method == "forward" and model.convex:
-        raise ValueError("forward_derivatives handles the SiLU network, not the convex one")
+    silu = isinstance(model, EnergyMLP) and not model.convex
+    if method == "forward" and not silu:
+        raise ValueError("forward_derivatives handles EnergyMLP's SiLU network only")
     kappa = torch.as_tensor(np.asarray(kappa, float).reshape(-1, 3), dtype=torch.float64)
     # autograd's one reverse pass is the cheaper gradient; the forward sweep the cheaper
-    # Hessian (measured on 2,000 and 20,000 points: benchmarks/results/nn_throughput.md)
-    if method == "forward" or (method == "auto" and hessian and not model.convex):
+    # Hessian (benchmarks/results/nn_throughput.md)
+    if method == "forward" or (method == "auto" and hessian and silu):
         outs = [forward_derivatives(model, kappa[i:i + batch], hessian)
                 for i in range(0, len(kappa), batch)]
         return (torch.cat([o[0] for o in outs]).numpy(), torch.cat([o[1] for o in outs]).numpy(),
