@@ -68,14 +68,8 @@ def load(path):
         raise ConfigError(f"{path}: [native] unknown key(s) {sorted(bad)}; allowed "
                           f"{sorted(NATIVE_KEYS)}")
     _check_native(path, native)
-    widths = d.pop("widths", {}).get("values")
-    if widths is not None and (not isinstance(widths, list) or not widths or any(
-            not isinstance(w, (int, float)) or w <= 0 for w in widths)):
-        raise ConfigError(f"{path}: [widths] values = {widths!r}: a list of widths > 0 (m)")
-    sizes = d.pop("sizes", {}).get("values")
-    if sizes is not None and (not isinstance(sizes, list) or not sizes or any(
-            not isinstance(w, (int, float)) or w <= 0 for w in sizes)):
-        raise ConfigError(f"{path}: [sizes] values = {sizes!r}: a list of square sides > 0 (m)")
+    widths = _lengths(path, d, "widths", "widths")
+    sizes = _lengths(path, d, "sizes", "square sides")
     if sizes is not None and widths is not None:
         raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
                           "width too)")
@@ -90,6 +84,15 @@ def load(path):
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
     return scene, models, native, _cases(scene, widths, sizes)
+
+
+def _lengths(path, d: dict, table: str, what: str):
+    """[table] values: a non-empty list of lengths > 0 (m), or None without the table."""
+    values = d.pop(table, {}).get("values")
+    if values is not None and (not isinstance(values, list) or not values or any(
+            not isinstance(w, (int, float)) or w <= 0 for w in values)):
+        raise ConfigError(f"{path}: [{table}] values = {values!r}: a list of {what} > 0 (m)")
+    return values
 
 
 def _cases(scene, widths, sizes):

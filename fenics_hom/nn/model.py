@@ -195,7 +195,7 @@ def _silu_derivatives(h: torch.Tensor):
     return h * s, s * (1 + h * (1 - s)), s * (1 - s) * (2 + h * (1 - 2 * s))
 
 
-def _first_layer_input(model, z: torch.Tensor):
+def _first_layer_input(model: EnergyMLP, z: torch.Tensor):
     """The net's input x(z) (n, k) and dx/dz as (n, 3, k) (None: the identity)."""
     if not model.even:
         return z, None
@@ -215,7 +215,7 @@ def _monomial_curvature(dtype) -> torch.Tensor:
 
 
 @torch.no_grad()
-def forward_derivatives(model, kappa: torch.Tensor, hessian: bool = True):
+def forward_derivatives(model: EnergyMLP, kappa: torch.Tensor, hessian: bool = True):
     """Phi, dPhi/dkappa (n, 3) and d2Phi/dkappa2 (n, 3, 3, or None) of a SiLU network without
     an autograd graph.  A forward sweep keeps each layer's pre-activation h_l (and, for the
     Hessian, its Jacobian J_l = dh_l/dz); a backward sweep carries the adjoints
@@ -257,9 +257,8 @@ def forward_derivatives(model, kappa: torch.Tensor, hessian: bool = True):
     if H is not None and dx0 is not None:
         H += (adj @ _monomial_curvature(z.dtype)).reshape(n, 3, 3)
     if model.rest:
-        g0, c0, _ = forward_derivatives(_unscaled(model), torch.zeros(1, 3, dtype=z.dtype),
-                                        hessian=False)
-        y, gJ = y - g0[0] - z @ c0[0], gJ - c0[0]
+        g0, c0 = model.rest_terms()
+        y, gJ = y - g0 - z @ c0, gJ - c0
     if model.quadratic:
         A = model.quad_matrix()
         y, gJ = y + 0.5 * ((z @ A) * z).sum(-1), gJ + z @ A
@@ -267,15 +266,6 @@ def forward_derivatives(model, kappa: torch.Tensor, hessian: bool = True):
             H += A
     e, si = model.energy_scale, model.input_scale
     return e * y, (e / si) * gJ, None if H is None else (e / si**2) * H
-
-
-class _unscaled:
-    """A view of a model's net without rest, quadratic term and units (g itself)."""
-
-    def __init__(self, model: EnergyMLP):
-        self.net, self.even, self.output = model.net, model.even, model.output
-        self.rest = self.quadratic = False
-        self.input_scale = self.energy_scale = torch.tensor(1.0, dtype=torch.float64)
 
 
 def evaluate(model: EnergyMLP, kappa, hessian: bool = True, batch: int = 65536,

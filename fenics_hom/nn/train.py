@@ -513,15 +513,13 @@ def lawson_update(weights: torch.Tensor, r: torch.Tensor, rows: int) -> None:
     `weights` holds square roots of w (factors of the residual rows); r the weighted data
     residuals in the same (n, rows) layout, updated in place."""
     w2 = weights**2
-    # a zero weight (a sample held out of the rounds) has a zero residual: its error reads 0
-    err = (r.reshape(-1, rows) / weights.clamp_min(1e-300)).abs()
+    err = (r.reshape(-1, rows) / weights).abs()
     parts = [(slice(0, 1), err[:, :1]), (slice(1, rows), err[:, 1:].norm(dim=1, keepdim=True))]
     for cols, e in parts:
         if cols.stop <= cols.start:
             continue
         new = w2[:, cols] * e
-        # mean 1 over the samples in the fit
-        new = new * ((w2[:, cols] > 0).sum() / new.sum().clamp_min(1e-300))
+        new = new / new.mean().clamp_min(1e-300)
         # a floor keeps every sample in the fit (Lawson's weights may otherwise vanish)
         weights[:, cols] = new.clamp_min(1e-3).sqrt()
 
@@ -581,7 +579,7 @@ def polish_lm(model, objective, tr, s: TrainSettings, gen, callback=None, thread
 
 
 def lawson_holdout(n: int, share: float, seed: int) -> np.ndarray:
-    """Positions (in the training split) of the samples the Lawson rounds leave out."""
+    """Positions (in the training split) of the samples the Lawson rounds do not reweight."""
     k = int(round(share * n))
     return np.sort(np.random.default_rng(seed + 3).permutation(n)[:k]) if k else np.zeros(0, int)
 
