@@ -15,9 +15,12 @@ RUN apt-get update \
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
     pip install --break-system-packages --no-deps tactile==0.1.0
 # ipctk: the IPC Toolkit's Python bindings (barrier potential, its derivatives, continuous
-# collision detection), the contact library the paper uses; cp313 wheels on PyPI.
+# collision detection), the contact library the paper uses; cp313 wheels on PyPI.  1.6.0, not
+# 1.6.1: the 1.6.1 x86_64 wheel is compiled with AVX-512 (objdump: ~17,000 zmm instructions,
+# 1.6.0 none) and dies with SIGILL in CollisionMesh's constructor on CPUs without it (seen on
+# an AVX2-only AMD EPYC); 1.6.0 gives the same scaled-cell energies to the printed digits.
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
-    pip install --break-system-packages --no-deps ipctk==1.6.1
+    pip install --break-system-packages --no-deps ipctk==1.6.0
 # ruff: the lint run by .ci/run before the tests (rules in pyproject.toml).
 RUN if [ -f /host-ca.crt ]; then export PIP_CERT=/host-ca.crt; fi; \
     pip install --break-system-packages --no-deps ruff==0.17.7
