@@ -17,6 +17,7 @@ writes benchmarks/results/scaled_axis.{json,md,png}.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -29,6 +30,10 @@ ROOT = Path(__file__).parent.parent
 OUT = Path(__file__).parent / "results"
 ANGLES = (0.0, 0.05, 0.1, 0.25, 0.5, 0.9, 1.8, 3.6)     # degrees from the x axis
 RECORD = (-15.0, -17.5, -18.75, -20.0)                     # 1/m
+# stability pass: rays with saddles (the axis, the diagonal) and one that folds (0.25 deg),
+# probed with [solver] stability = "report" (the state Newton converged to) and "leave"
+STABILITY_ANGLES = (0.0, 0.25, 45.0)
+STABILITY_RECORD = tuple(-17.5 - 0.625 * j for j in range(7))  # -17.5 ... -21.25 1/m
 STEP = 0.625                                               # 1/m: the sweep's (25 / 40)
 
 
@@ -56,7 +61,8 @@ def probe_ray(probe, theta: float, to: float, record, log):
         if any(math.isclose(k, r) for r in record):
             out[k] = {"k": k, "psi": res.energy_density, "m": list(res.moment_conjugate),
                       "curvature": list(res.curvature), "contact_pairs": res.contact_pairs,
-                      "min_distance": res.min_distance, "newton": res.newton_iterations}
+                      "min_distance": res.min_distance, "newton": res.newton_iterations,
+                      "negative_modes": res.negative_modes, "saddles_left": res.saddles_left}
             log(f"  theta {math.degrees(theta):6.3f} deg k {k:7.3f}: psi {res.energy_density:.5e}"
                 f" pairs {res.contact_pairs} d_min {res.min_distance:.3e}")
     return out
@@ -95,6 +101,23 @@ def write(result):
                      f"{r['psi_over_axis']:.4f} | {r['m'][0]:.5f} | {r['m'][2]:.5f} | "
                      f"{r['contact_pairs']} | {r['min_distance']:.3e} | "
                      f"{100 * r['net_energy_error']:.2f} % | {100 * r['net_moment_error']:.2f} % |")
+    lines += ["", "## Stability of the converged states", "",
+              "The same rays with `[solver] stability = \"report\"` (negative eigenvalues of "
+              "the reduced Hessian at the state Newton converged to: 0 is a minimum) and "
+              "`\"leave\"` (a saddle pushed along its unstable mode and descended from by the "
+              "minimizing Newton; a failed solve retried by it).  A blank: the ray's Newton "
+              "stopped before that curvature.", "",
+              "| k (1/m) | angle (deg) | psi, report (J/m^2) | negative modes | psi, leave "
+              "(J/m^2) | modes left | saddles left | psi change |",
+              "|---|---|---|---|---|---|---|---|"]
+    for r in result["stability"]:
+        rep, lv = r.get("report"), r.get("leave")
+        cells = [f"{r['k']:g}", f"{r['angle_deg']:g}"]
+        cells += [f"{rep['psi']:.9e}", str(rep["negative_modes"])] if rep else ["", ""]
+        cells += ([f"{lv['psi']:.9e}", str(lv["negative_modes"]), str(lv["saddles_left"])]
+                  if lv else ["", "", ""])
+        cells.append(f"{100 * (lv['psi'] / rep['psi'] - 1):.2e} %" if rep and lv else "")
+        lines.append("| " + " | ".join(cells) + " |")
     (OUT / "scaled_axis.md").write_text("\n".join(lines) + "\n")
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for k in sorted({r["k"] for r in rows}):
@@ -140,9 +163,21 @@ def main(argv=None) -> int:
         r["net_energy_error"] = float(abs(p - r["psi"]) / r["psi"])
         r["net_moment_error"] = float(np.linalg.norm(mm - r["m"]) / np.linalg.norm(r["m"]))
     rows.sort(key=lambda r: (r["k"], r["angle_deg"]))
+    stability = {}
+    for mode in ("report", "leave"):
+        cfg = load(str(ROOT / "cells" / "scaled.toml"))
+        cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, stability=mode))
+        sprobe = Probe(cfg)
+        for deg in STABILITY_ANGLES:
+            print(f"stability {mode}: angle {deg} deg", file=sys.stderr, flush=True)
+            got = probe_ray(sprobe, math.radians(deg), min(STABILITY_RECORD), STABILITY_RECORD,
+                            lambda s: print(s, file=sys.stderr, flush=True))
+            for k, r in got.items():
+                stability.setdefault((deg, k), {"angle_deg": deg, "k": k})[mode] = r
+    stab_rows = sorted(stability.values(), key=lambda r: (r["angle_deg"], -r["k"]))
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"
-    write({"rows": rows, "wall_time_s": time.perf_counter() - tic, "machine": machine,
-           "step": STEP})
+    write({"rows": rows, "stability": stab_rows, "wall_time_s": time.perf_counter() - tic,
+           "machine": machine, "step": STEP})
     return 0
 
 

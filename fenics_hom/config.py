@@ -90,6 +90,7 @@ class ConfigError(ValueError):
     """Invalid cell description; the message names file, field and valid range."""
 
 
+STABILITY = ("off", "report", "leave")
 MATERIAL_MODELS = ("neo-hookean", "saint-venant-kirchhoff", "orthotropic", "linear")
 CELL_TYPES = ("plate", "structured", "layered", "shell", "rods", "scaled")
 ELEMENTS = {"tet10": ("tetrahedron", 2), "tet4": ("tetrahedron", 1),
@@ -248,6 +249,10 @@ class Solver:
     verbose: bool = False
     linear: str = "frozen"   # "lu": factor each Newton step; "reuse": old factor preconditions
     # GMRES; "frozen": modified Newton, refactoring when the residual contracts slowly (fastest)
+    # stability of converged states (stability.py): "off"; "report": count the reduced
+    # Hessian's negative eigenvalues (one more factorization per solve); "leave": also push
+    # a saddle along its unstable mode and descend to a minimum
+    stability: str = "off"
 
 
 @dataclass(frozen=True)
@@ -576,11 +581,12 @@ def _mesh(ctx: TableChecks, m: dict, cell: Cell, materials: dict) -> Mesh:
 
 
 def _solver(ctx: TableChecks, s: dict) -> Solver:
-    ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear"})
+    ctx.keys("solver", s, {"rtol", "max_iterations", "verbose", "linear", "stability"})
     return Solver(rtol=ctx.number("solver", s, "rtol", 1e-8, lo=0.0, hi=1.0),
                   max_iterations=ctx.integer("solver", s, "max_iterations", 30, lo=1),
                   verbose=ctx.boolean("solver", s, "verbose", False),
-                  linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"))
+                  linear=ctx.choice("solver", s, "linear", ("lu", "reuse", "frozen"), "frozen"),
+                  stability=ctx.choice("solver", s, "stability", STABILITY, "off"))
 
 
 def _rods(ctx: TableChecks, c: dict, materials: dict, lattice) -> dict:

@@ -154,6 +154,39 @@ class MeanFreeSolver:
         # K' = Kr + U C U^T with C = [[beta, -1], [-1, 0]]
         self.Cinv = np.array([[0.0, -1.0], [-1.0, -beta]])
 
+    def negative_pivots(self) -> int | None:
+        """Negative eigenvalues of K' (not of the factored Kr): by Haynsworth's inertia
+        additivity on [[Kr, U], [U^T, -C^-1]], neg(K') = neg(Kr) + pos(C^-1 + U^T Kr^-1 U)
+        - neg(-C^-1), and -C^-1 = -[[0, -1], [-1, -beta]] has one negative eigenvalue."""
+        neg = self.linear.negative_pivots()
+        if neg is None or self.Y is None:
+            return neg
+        S = self.Cinv + self.U.T @ self.Y
+        return int(neg) + int((np.linalg.eigvalsh(0.5 * (S + S.T)) > 0).sum()) - 1
+
+    def factor(self, A) -> None:
+        """Factor K' at A now (stability.negative_modes), whatever the refactor policy."""
+        self._rank2()
+        self.linear.factor(A)
+        self.operator = A
+        self.Y = np.stack([self.linear.resolve(self.U[:, j]) for j in (0, 1)], axis=1)
+
+    def reduced_mult(self, A, x: np.ndarray) -> np.ndarray:
+        """K' x = A x + U C U^T x, C = [[beta, -1], [-1, 0]] (the inverse of Cinv)."""
+        v, w = A.createVecs()
+        v.array[:] = x
+        A.mult(v, w)
+        out = w.array.copy() + self.U @ (np.linalg.inv(self.Cinv) @ (self.U.T @ x))
+        v.destroy()
+        w.destroy()
+        return out
+
+    def resolve(self, b: np.ndarray) -> np.ndarray:
+        """K'^-1 b on the last factorization (Woodbury), no refactoring."""
+        y = self.linear.resolve(b)
+        S = self.Cinv + self.U.T @ self.Y
+        return y - self.Y @ np.linalg.solve(S, self.U.T @ y)
+
     def solve(self, A, b: np.ndarray) -> np.ndarray:
         if A is not None:
             self._rank2()

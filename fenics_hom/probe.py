@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -42,6 +43,10 @@ class ProbeResult:
     residual_history: list[float] = field(default_factory=list)
     min_distance: float = 0.0       # m, smallest scale-scale distance (0 without contact)
     contact_pairs: int = 0          # active barrier pairs (0 without contact)
+    # stability of the state returned (``[solver] stability``): negative eigenvalues of the
+    # reduced Hessian (0: a minimum; -1: not checked) and saddles left on the way to it
+    negative_modes: int = -1
+    saddles_left: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -101,6 +106,7 @@ class Probe:
         # profile of the Newton steps (s)
         self.timers: dict[str, float] = collections.defaultdict(float)
         self._output_forms = None   # stress form for XDMF output, compiled on first use
+        self.negative_modes, self.saddles_left = -1, 0   # of the last solve (_stable)
 
     # ----------------------------------------------------------------- problem protocol
     def update(self, x: np.ndarray):
@@ -171,6 +177,11 @@ class Probe:
         T.assemble()
         self.rank2_extra = (b, gamma)
         return T
+
+    @property
+    def length_scale(self) -> float:
+        """The cell's in-plane size, sqrt(A) (m): the scale of a push off a saddle."""
+        return math.sqrt(self.cell.area)
 
     def max_step(self, x: np.ndarray, dx: np.ndarray) -> float:
         """Largest fraction of the step dx free of contact intersections (1 without contact)."""
@@ -243,18 +254,31 @@ class Probe:
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
     def _solve_bend(self, k: float, theta: float, x0, depth: int = 0):
-        """Newton at (k, theta).  With contact, a failed warm-started solve is retried by
-        bisecting the curvature step from the last converged sample on the same ray (contact
-        onset can bring a whole edge into the barrier's range within one step)."""
+        """Newton at (k, theta).  A failed solve is retried by the minimizing Newton from the
+        same guess (``[solver] stable``: past a fold of the branch there is no equilibrium
+        near the guess, and descending the energy reaches the stable one beyond it), then,
+        with contact, by bisecting the curvature step from the last converged sample on the
+        same ray (contact onset can bring a whole edge into the barrier's range within one
+        step)."""
         from .solve import ConvergenceError
 
         self._set_load(k, theta, np.zeros(3))
         ref = self._reference_scale(np.zeros(self.n_free))
         guess = np.zeros(self.n_free) if x0 is None else x0
+        label = f"k={k:g} 1/m theta={theta:.4f}"
         try:
-            res = newton(self, guess, ref, rtol=self.config.solver.rtol,
-                         max_iterations=self.config.solver.max_iterations, linear=self.linear,
-                         verbose=self.verbose, label=f"k={k:g} 1/m theta={theta:.4f}")
+            try:
+                res = newton(self, guess, ref, rtol=self.config.solver.rtol,
+                             max_iterations=self.config.solver.max_iterations,
+                             linear=self.linear, verbose=self.verbose, label=label)
+            except ConvergenceError:
+                if self.config.solver.stability != "leave":
+                    raise
+                self.timers["snap_through"] += 1
+                res = newton(self, guess, ref, rtol=self.config.solver.rtol,
+                             max_iterations=self.config.solver.max_iterations,
+                             linear=self.linear, verbose=self.verbose,
+                             label=label + " (minimizing)", minimize=True)
         except ConvergenceError:
             last = getattr(self, "_last_bend", None)
             if (not self.extras or x0 is None or last is None or last[1] != theta
@@ -265,8 +289,45 @@ class Probe:
             r_mid = self._solve_bend(mid, theta, xl, depth + 1)
             self._last_bend = (mid, theta, r_mid.x.copy())
             res = self._solve_bend(k, theta, r_mid.x, depth + 1)
+            return res
+        res = self._stable(res, ref, label)
         self.update(res.x)
         return res
+
+    def _stable(self, res, ref: float, label: str):
+        """``[solver] stability``: "report" counts the negative eigenvalues of the reduced
+        Hessian at the solution; "leave" also replaces a saddle by the stable state found
+        from it (stability.py).  Records the count left and the saddles left behind."""
+        self.negative_modes, self.saddles_left = -1, 0
+        mode = self.config.solver.stability
+        if mode == "off":
+            return res
+        from .stability import negative_modes, stable_solve
+
+        if mode == "report":
+            tic = time.perf_counter()
+            count = negative_modes(self, self.linear)
+            self.negative_modes = -1 if count is None else count
+            self.timers["stability"] += time.perf_counter() - tic
+            return res
+
+        def minimize(x0):
+            return newton(self, x0, ref, rtol=self.config.solver.rtol,
+                          max_iterations=self.config.solver.max_iterations, linear=self.linear,
+                          verbose=self.verbose, label=label + " (leaving a saddle)",
+                          minimize=True)
+
+        def log(msg):
+            if self.verbose:
+                print(f"  probe {label}: {msg}", file=sys.stderr)
+
+        tic = time.perf_counter()
+        out, self.negative_modes, self.saddles_left = stable_solve(self, self.linear, res,
+                                                                   minimize, log)
+        self.timers["stability"] += time.perf_counter() - tic
+        if out is not res:
+            out.iterations += res.iterations
+        return out
 
     def _account(self, res):
         for key, val in res.timings.items():
@@ -286,6 +347,7 @@ class Probe:
         res = newton(self, x0, ref, rtol=self.config.solver.rtol,
                      max_iterations=self.config.solver.max_iterations, linear=self.linear,
                      verbose=self.verbose, label=f"h={np.round(h, 6).tolist()}")
+        res = self._stable(res, ref, f"h={np.round(h, 6).tolist()}")
         self.update(res.x)
         return self._result("stretch", 0.0, 0.0, res, time.perf_counter() - tic)
 
@@ -332,6 +394,7 @@ class Probe:
             newton_iterations=res.iterations, residual_norm=res.residual_norm,
             relative_residual=res.relative_residual, dofs=int(self.prolongation.P.shape[0]),
             reduced_dofs=int(self.n_free), wall_time_s=wall, residual_history=res.history,
+            negative_modes=self.negative_modes, saddles_left=self.saddles_left,
             **self._contact_report())
 
     def _contact_report(self) -> dict:

@@ -123,6 +123,14 @@ class LinearSolver:
             raise ConvergenceError(f"linear solve failed (PETSc error {exc.ierr}): the Hessian "
                                    "is singular or the factorization broke down", []) from None
 
+    def factor(self, A) -> None:
+        """Factor A now, whatever the refactor policy (an inertia count needs the current
+        state's factorization); later resolve() calls use it."""
+        self._factor(A)
+        if self._b is None or self._b.getLocalSize() != A.getLocalSize()[0]:
+            self._x, self._b = A.createVecs()
+        self.ksp.setUp()
+
     def resolve(self, b: np.ndarray) -> np.ndarray:
         """Another right-hand side with the operators of the last solve (no refactoring)."""
         self._b.array[:] = b
@@ -231,9 +239,11 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     log(f"it 0 |r| = {hist[0]:.3e} (rel {hist[0] / scale if scale else 0:.2e})")
     frozen = getattr(linear, "frozen", False)
     limit = 10 * max_iterations if frozen else max_iterations
-    refresh = not frozen or not linear.has_factor
-    it = 0
     shifts = _ShiftPolicy() if minimize else None
+    # the minimizing Newton judges each step by the current Hessian's inertia: a factorization
+    # kept from elsewhere (modified Newton) would carry the wrong one
+    refresh = not frozen or not linear.has_factor or minimize
+    it = 0
     stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
     while True:
         if hist[-1] <= rtol * scale:
@@ -258,7 +268,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         if shifts is not None and A is not None:
             dx, shifted = shifts.step(linear, A, -g, dx, e, log)
         t["solve"] += time.perf_counter() - tic
-        refresh = not frozen
+        refresh = not frozen or (shifts is not None and shifts.on)
         if not np.isfinite(dot(dx, dx)):
             fail(f"the linear solve gave a non-finite step at iteration {it} (singular Hessian?)")
         tic = time.perf_counter()

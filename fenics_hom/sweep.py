@@ -88,7 +88,8 @@ def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
 FIELDS = ("curvature", "curvature_magnitude", "angle", "moment", "moment_conjugate",
           "energy_density", "dpsi_dk",
           "membrane_stress", "membrane_force", "macro_F", "green_strain", "newton_iterations",
-          "residual_norm", "relative_residual", "wall_time_s", "min_distance", "contact_pairs")
+          "residual_norm", "relative_residual", "wall_time_s", "min_distance", "contact_pairs",
+          "negative_modes")
 
 
 def _record(ray: Ray, step: int, res) -> dict:
@@ -179,8 +180,9 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
 def _columns(records: list[dict]) -> dict:
     records = sorted(records, key=lambda r: (r["ray"], r["step"]))
     keys = list(FIELDS) + ["material_curvature", "ray", "step"]
-    # files written before the contact columns existed resume with them 0 (no contact then)
-    optional = {"min_distance": 0.0, "contact_pairs": 0}
+    # files written before the contact columns existed resume with them 0 (no contact then),
+    # before the stability column with -1 (not checked)
+    optional = {"min_distance": 0.0, "contact_pairs": 0, "negative_modes": -1}
     return {k: np.array([r.get(k, optional[k]) if k in optional else r[k] for r in records])
             for k in keys} if records else {k: np.zeros((0,)) for k in keys}
 

@@ -67,6 +67,7 @@ def test_non_periodic_points_are_refused():
 @pytest.mark.parametrize("mutate, words", [
     (lambda d: d["solver"].update(verbose="false"), ["[solver] verbose", "boolean"]),
     (lambda d: d["solver"].update(max_iterations=2.5), ["max_iterations", "integer"]),
+    (lambda d: d["solver"].update(stability=True), ["[solver] stability", "'report'", "'leave'"]),
     (lambda d: d.update(mesh=3), ["[mesh] must be a table"]),
     (lambda d: d.update(cell="plate"), ["[cell] must be a table"]),
     (lambda d: d.update(material=1.0), ["[material] must be a table"]),
