@@ -57,6 +57,8 @@ def test_scene_errors_name_file_and_field():
               material={"bending_model": "models/structured-moment"})
     with pytest.raises(ConfigError, match=r"\[material\] poisson_ratio"):
         strip(0.01, material={"poisson_ratio": 0.5})
+    with pytest.raises(ConfigError, match=r"\[geometry\] quadrature_degree = 0"):
+        strip(0.01, geometry={"size": [0.1, 0.02], "quadrature_degree": 0})
 
 
 def test_newton_converges_quadratically_with_network_energy():

@@ -98,7 +98,7 @@ class QuadratureNetwork:
 
 class SheetEnergy:
     def __init__(self, mesh, U, w, v, dw, material, effects, gravity, load_factor,
-                 perturbation=0.0, size_x=1.0):
+                 perturbation=0.0, size_x=1.0, quadrature_degree=QUADRATURE_DEGREE):
         import ufl
         from dolfinx import default_scalar_type, fem
 
@@ -110,7 +110,7 @@ class SheetEnergy:
         )
         from ..forms.shell import mapped_surface
 
-        qd = QUADRATURE_DEGREE
+        qd = quadrature_degree
         md = {"quadrature_degree": qd}
         dx = ufl.Measure("dx", domain=mesh, metadata=md)
         dS = ufl.Measure("dS", domain=mesh, metadata=md)

@@ -9,6 +9,8 @@ Schema (keys not listed are refused; SI units)::
     shape = "rectangle"                  # a [0, Lx] x [0, Ly] sheet
     size = [0.1, 0.01]                   # m
     mesh_size = 0.005                    # target edge length, m
+    quadrature_degree = 4                # of the energy (a network is evaluated at its
+                                         # points: 2 takes 3 per triangle, 4 takes 6)
     [material]                           # closed-form isotropic sheet (plane-stress SVK) ...
     thickness = 0.0005                   # m
     youngs_modulus = 1.0e6               # Pa
@@ -77,6 +79,7 @@ class Scene:
     imperfection: float = 0.0
     perturbation: float = 0.0
     pinned_span: float | None = None
+    quadrature_degree: int = 4          # of the sheet's energy (its network's sample points)
 
 
 def _keys(src, sec, t, allowed):
@@ -103,7 +106,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
         raise ConfigError(f"{source}: [scene] effects = {effects!r}: must be a non-empty list "
                           f"from {list(EFFECTS)}")
     g = d.get("geometry", {})
-    _keys(source, "geometry", g, {"shape", "size", "mesh_size"})
+    _keys(source, "geometry", g, {"shape", "size", "mesh_size", "quadrature_degree"})
     if g.get("shape", "rectangle") != "rectangle":
         raise ConfigError(f"{source}: [geometry] shape = {g.get('shape')!r}: must be "
                           "'rectangle'")
@@ -112,6 +115,10 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
             or not all(isinstance(x, (int, float)) and x > 0 for x in size)):
         raise ConfigError(f"{source}: [geometry] size = {size!r}: must be [Lx, Ly] > 0 (m)")
     h = _num(source, "geometry", g, "mesh_size", required=True, lo=0.0)
+    qd = g.get("quadrature_degree", 4)
+    if isinstance(qd, bool) or not isinstance(qd, int) or not 1 <= qd <= 8:
+        raise ConfigError(f"{source}: [geometry] quadrature_degree = {qd!r}: must be an "
+                          "integer in [1, 8]")
     m = d.get("material", {})
     _keys(source, "material", m, {"thickness", "youngs_modulus", "poisson_ratio", "density",
                                   "bending_model", "membrane_model"})
@@ -163,7 +170,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                  int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
                  source, compression=comp, imperfection=imp, perturbation=pert,
-                 pinned_span=span)
+                 pinned_span=span, quadrature_degree=qd)
 
 
 def _check_model(source, key, model, kind):

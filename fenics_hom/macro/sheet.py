@@ -192,7 +192,7 @@ class Sheet(DirichletProblem):
         mat, eff = scene.material, set(scene.effects)
         self.load_factor = fem.Constant(mesh, default_scalar_type(0.0))
         self.model = SheetEnergy(mesh, u, u, v, du, mat, eff, scene.gravity, self.load_factor,
-                                 scene.perturbation, Lx)
+                                 scene.perturbation, Lx, scene.quadrature_degree)
         self.terms, self.network = self.model.terms, self.model.network
         Pi, R, J = self.model.Pi, self.model.R, self.model.J
         self.forms = [fem.form(f) for f in (Pi, R, J)]

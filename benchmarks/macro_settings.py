@@ -1,0 +1,114 @@
+"""What accuracy costs in time at the macro scale, against the native sheet: the homogenized
+sheet's mesh size and quadrature degree on every case (width or square size) of a compression
+scene, each run's kappa1, kappa2 at every load step compared with the native sample's, from
+the scene's own compression.json (written by `fenics-hom simulate`).
+
+    docker/run python3 benchmarks/macro_settings.py [--scene S] [--native DIR]
+        [--settings 0.004:4 0.004:2 0.006:2 ...]
+
+Times are the solve (setup excluded, as compression.md's speed-up), as ratios to the first
+setting's in this process, and against the native case's solve time recorded in
+compression.json (another process: indicative; the Table 2 ratio proper comes from one
+`fenics-hom simulate` run).  Writes benchmarks/results/macro_settings_<scene>.{md,json}.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+
+def _native_rows(compression_json: Path):
+    d = json.loads(compression_json.read_text())
+    rows = [r for r in d["rows"] if r["model"] == "native"]
+    timing = {(t["width"], t.get("length")): t for t in d["timing"].values()
+              if t["model"] == "native"}
+    return rows, timing
+
+
+def main(argv=None):
+    from mpi4py import MPI
+
+    from fenics_hom.experiments.compression import build, fit_curvatures, load
+    from fenics_hom.io import machine
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default="scenes/compression_structured.toml")
+    p.add_argument("--native", default=None,
+                   help="directory of the scene's compression.json (default docs/<name>)")
+    p.add_argument("--settings", nargs="+", default=["0.004:4", "0.004:2", "0.006:4",
+                                                      "0.006:2", "0.008:2"],
+                   help="mesh_size:quadrature_degree pairs; the first is the baseline")
+    p.add_argument("--out", default="benchmarks/results")
+    a = p.parse_args(argv)
+    scene, models, native, cases = load(a.scene)
+    ndir = Path(a.native or f"docs/{scene.name}")
+    nrows, ntiming = _native_rows(ndir / "compression.json")
+    settings = [(float(h), int(q)) for h, q in (s.split(":") for s in a.settings)]
+    rows = []
+    for label, model in models.items():
+        if model.startswith("native"):
+            continue
+        for suffix, case in cases:
+            ref = {round(r["dL"], 9): r for r in nrows if abs(r["width"] - case.size[1]) < 1e-9
+                   and abs(r.get("length", case.size[0]) - case.size[0]) < 1e-9}
+            nt = next((t for (w, L), t in ntiming.items() if abs(w - case.size[1]) < 1e-9
+                       and (L is None or abs(L - case.size[0]) < 1e-9)), None)
+            base = None
+            for h, q in settings:
+                sc = replace(case, mesh_size=h, quadrature_degree=q)
+                prob = build(sc, model, native, MPI.COMM_WORLD)
+                ks = {}
+
+                def on_step(rec, prob=prob, sc=sc, ks=ks):
+                    dL = rec["load_factor"] * sc.compression
+                    f = fit_curvatures(prob.mid_surface(), sc.size, dL)
+                    ks[round(dL, 9)] = (f["kappa1"], f["kappa2"])
+
+                tic = time.perf_counter()
+                prob.solve(on_step=on_step, log=lambda m: None)
+                solve = time.perf_counter() - tic
+                base = base or solve
+                common = [d for d in ks if d in ref]
+                e1 = max(abs(ks[d][0] - ref[d]["kappa1"]) / abs(ref[d]["kappa1"])
+                         for d in common) if common else float("nan")
+                e2 = max(abs(ks[d][1] - ref[d]["kappa2"]) / abs(ref[d]["kappa2"])
+                         for d in common) if common else float("nan")
+                native_solve = (nt["wall_time_s"] - nt.get("setup_time_s", 0.0)) if nt else None
+                rows.append({"model": label, "case": suffix, "width": case.size[1],
+                             "length": case.size[0], "mesh_size": h, "quadrature_degree": q,
+                             "unknowns": prob.n_unknowns(), "solve_s": solve,
+                             "time_ratio": solve / base, "err_kappa1": e1, "err_kappa2": e2,
+                             "steps_compared": len(common),
+                             "native_solve_s": native_solve,
+                             "speedup_vs_recorded_native": (native_solve / solve
+                                                            if native_solve else None)})
+                print(rows[-1], flush=True)
+    info = machine()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"macro_settings_{Path(a.scene).stem}"
+    (out / f"{stem}.json").write_text(json.dumps({"machine": info, "scene": a.scene,
+                                                  "native": str(ndir / "compression.json"),
+                                                  "rows": rows}, indent=1))
+    lines = [f"# Homogenized sheet settings against the native sheet\n\nScene `{a.scene}`, "
+             f"native rows and times from `{ndir / 'compression.json'}`; machine {info}.  "
+             "Errors: max over load steps of |kappa - kappa_native| / |kappa_native|; solve "
+             "times exclude setup; the speed-up divides the native solve time recorded there "
+             "(another process) by this one.\n",
+             "| model | case | mesh size (mm) | quadrature degree | unknowns | err kappa1 | "
+             "err kappa2 | solve (s) | time / first | speed-up vs recorded native |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        sp = r["speedup_vs_recorded_native"]
+        lines.append(f"| {r['model']} | {r['case']} | {r['mesh_size'] * 1e3:g} | "
+                     f"{r['quadrature_degree']} | {r['unknowns']} | {100 * r['err_kappa1']:.2f} % "
+                     f"| {100 * r['err_kappa2']:.2f} % | {r['solve_s']:.1f} | "
+                     f"{r['time_ratio']:.2f} | {'' if sp is None else f'{sp:.1f}x'} |")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
