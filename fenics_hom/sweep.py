@@ -39,18 +39,25 @@ class Plan:
         return sum(len(r.loads) for r in self.rays)
 
 
-def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15) -> Plan:
-    if angles < 1 or steps < 1 or not max_curvature > 0:
-        raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0 "
-                          f"(got {angles}, {steps}, {max_curvature})")
+def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15,
+                 angle_offset: float = 0.0) -> Plan:
+    """Rays at theta_i = (i + angle_offset) pi / angles.  An offset of 0.5 keeps every ray off
+    the lattice's symmetry lines (theta = 0, pi/4, pi/2 for a square cell), where a symmetric
+    state can stay an equilibrium after it has lost stability (stability.py)."""
+    if angles < 1 or steps < 1 or not max_curvature > 0 or not 0.0 <= angle_offset < 1.0:
+        raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0, "
+                          f"0 <= --angle-offset < 1 (got {angles}, {steps}, {max_curvature}, "
+                          f"{angle_offset})")
     rays: list[Ray] = []
     for i in range(angles):
-        theta = i * math.pi / angles
+        theta = (i + angle_offset) * math.pi / angles
         for sign in (1, -1):
             loads = tuple((sign * j, sign * j * max_curvature / steps) for j in range(1, steps + 1))
             rays.append(Ray(len(rays), theta, loads))
-    return Plan("bending", tuple(rays), {"angles": angles, "max_curvature": max_curvature,
-                                          "steps": steps})
+    settings = {"angles": angles, "max_curvature": max_curvature, "steps": steps}
+    if angle_offset:        # (absent when 0: files written before the option still resume)
+        settings["angle_offset"] = angle_offset
+    return Plan("bending", tuple(rays), settings)
 
 
 def _h(theta: float, s1: float, s2: float = 0.0) -> tuple:

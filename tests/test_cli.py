@@ -179,3 +179,24 @@ def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
     r = run(["simulate", root / "scenes" / "compression_structured.toml", "--out",
              tmp_path / "o", "--model", "moment"])
     assert r.returncode == 2 and "LABEL=DIR" in r.stderr, r.stderr
+
+
+def test_bending_plan_offset_keeps_rays_off_symmetry_lines():
+    """--angle-offset 0.5: no ray on theta = 0, pi/4, pi/2, 3 pi/4 (a square lattice's mirror
+    lines); offset 0 keeps the settings (and so the resume check) of earlier files."""
+    import math
+
+    import pytest
+
+    from fenics_hom.config import ConfigError
+    from fenics_hom.sweep import bending_plan
+
+    plan = bending_plan(8, 25.0, 2, angle_offset=0.5)
+    thetas = sorted({r.angle for r in plan.rays})
+    assert len(thetas) == 8
+    mirrors = [j * math.pi / 4 for j in range(4)]
+    assert min(abs(t - m) for t in thetas for m in mirrors) > 0.49 * math.pi / 8
+    assert plan.settings["angle_offset"] == 0.5
+    assert "angle_offset" not in bending_plan(8, 25.0, 2).settings
+    with pytest.raises(ConfigError, match="angle-offset"):
+        bending_plan(8, 25.0, 2, angle_offset=1.0)

@@ -10,6 +10,9 @@ def add_args(p):
     p.add_argument("--mode", choices=("bending", "stretch"), default="bending")
     p.add_argument("--angles", type=int, help="directions in [0, pi) (bending 25, stretch 20)")
     p.add_argument("--max-curvature", type=float, default=150.0, help="bending: |k| max, 1/m")
+    p.add_argument("--angle-offset", type=float, default=0.0,
+                   help="bending: rays at (i + offset) pi / angles, 0 <= offset < 1 (0.5 keeps "
+                   "them off the lattice's symmetry lines)")
     p.add_argument("--steps", type=int, help="bending: steps per sign (15); stretch: tension "
                    "steps (16; compressions are half)")
     p.add_argument("--strain-step", type=float, default=0.01, help="stretch: step of s")
@@ -27,7 +30,8 @@ def run(args) -> int:
 
     cfg = load(args.cell)
     if args.mode == "bending":
-        plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15)
+        plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15,
+                            args.angle_offset)
     else:
         n = args.steps or 16
         angles = args.angles or 20
