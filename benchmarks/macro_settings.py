@@ -4,7 +4,7 @@ scene, each run's kappa1, kappa2 at every load step compared with the native sam
 the scene's own compression.json (written by `fenics-hom simulate`).
 
     docker/run python3 benchmarks/macro_settings.py [--scene S] [--native DIR]
-        [--settings 0.004:4 0.004:2 0.006:2 ...]
+        [--settings 0.004:4 0.004:2 0.006:2 ...] [--reference LABEL] [--models LABEL ...]
 
 Times are the solve (setup excluded, as compression.md's speed-up), as ratios to the first
 setting's in this process, and against the native case's solve time recorded in
@@ -20,11 +20,13 @@ from dataclasses import replace
 from pathlib import Path
 
 
-def _native_rows(compression_json: Path):
+def _native_rows(compression_json: Path, label: str):
     d = json.loads(compression_json.read_text())
-    rows = [r for r in d["rows"] if r["model"] == "native"]
+    rows = [r for r in d["rows"] if r["model"] == label]
     timing = {(t["width"], t.get("length")): t for t in d["timing"].values()
-              if t["model"] == "native"}
+              if t["model"] == label}
+    if not rows:
+        raise SystemExit(f"{compression_json}: no rows of model {label!r}")
     return rows, timing
 
 
@@ -41,15 +43,20 @@ def main(argv=None):
     p.add_argument("--settings", nargs="+", default=["0.004:4", "0.004:2", "0.006:4",
                                                       "0.006:2", "0.008:2"],
                    help="mesh_size:quadrature_degree pairs; the first is the baseline")
+    p.add_argument("--reference", default="native",
+                   help="the [models] label the errors are against (default native)")
+    p.add_argument("--models", nargs="+", default=None,
+                   help="[models] labels to run (default: every sheet model)")
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
     ndir = Path(a.native or f"docs/{scene.name}")
-    nrows, ntiming = _native_rows(ndir / "compression.json")
+    nrows, ntiming = _native_rows(ndir / "compression.json", a.reference)
     settings = [(float(h), int(q)) for h, q in (s.split(":") for s in a.settings)]
     rows = []
     for label, model in models.items():
-        if model.startswith("native"):
+        if model.startswith("native") or label == a.reference or (
+                a.models is not None and label not in a.models):
             continue
         for suffix, case in cases:
             ref = {round(r["dL"], 9): r for r in nrows if abs(r["width"] - case.size[1]) < 1e-9
@@ -90,11 +97,15 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"macro_settings_{Path(a.scene).stem}"
+    if a.reference != "native":
+        stem += f"_vs_{a.reference}"
     (out / f"{stem}.json").write_text(json.dumps({"machine": info, "scene": a.scene,
+                                                  "reference": a.reference,
                                                   "native": str(ndir / "compression.json"),
                                                   "rows": rows}, indent=1))
     lines = [f"# Homogenized sheet settings against the native sheet\n\nScene `{a.scene}`, "
-             f"native rows and times from `{ndir / 'compression.json'}`; machine {info}.  "
+             f"reference rows (`{a.reference}`) and times from `{ndir / 'compression.json'}`; "
+             f"machine {info}.  "
              "Errors: max over load steps of |kappa - kappa_native| / |kappa_native|; solve "
              "times exclude setup; the speed-up divides the native solve time recorded there "
              "(another process) by this one.\n",
