@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,7 +20,9 @@ from pathlib import Path
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.experiments.compression import build, fit_curvatures, load
+    from curvature_runs import run_curvatures
+
+    from fenics_hom.experiments.compression import load
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -37,19 +38,9 @@ def main(argv=None):
             continue
         runs = {}
         for h in sorted(a.sizes, reverse=True):
-            sc = replace(scene, mesh_size=h)
-            tic = time.perf_counter()
-            prob = build(sc, model, native, MPI.COMM_WORLD)
-            ks = {}
-
-            def on_step(rec, prob=prob, sc=sc, ks=ks):
-                dL = rec["load_factor"] * sc.compression
-                f = fit_curvatures(prob.mid_surface(), sc.size, dL)
-                ks[round(dL, 9)] = (f["kappa1"], f["kappa2"])
-
-            prob.solve(on_step=on_step, log=lambda m: None)
-            runs[h] = {"time_s": time.perf_counter() - tic, "k": ks,
-                       "unknowns": prob.n_unknowns()}
+            ks, prob, built, solved = run_curvatures(replace(scene, mesh_size=h), model,
+                                                     native, MPI.COMM_WORLD)
+            runs[h] = {"time_s": built + solved, "k": ks, "unknowns": prob.n_unknowns()}
             print(label, h, runs[h]["time_s"], flush=True)
         ref = runs[min(runs)]
         t0 = runs[max(runs)]["time_s"]

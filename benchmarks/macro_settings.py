@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -33,7 +32,9 @@ def _native_rows(compression_json: Path, label: str):
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.experiments.compression import build, fit_curvatures, load
+    from curvature_runs import run_curvatures
+
+    from fenics_hom.experiments.compression import load
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -65,18 +66,9 @@ def main(argv=None):
                        and (L is None or abs(L - case.size[0]) < 1e-9)), None)
             base = None
             for h, q in settings:
-                sc = replace(case, mesh_size=h, quadrature_degree=q)
-                prob = build(sc, model, native, MPI.COMM_WORLD)
-                ks = {}
-
-                def on_step(rec, prob=prob, sc=sc, ks=ks):
-                    dL = rec["load_factor"] * sc.compression
-                    f = fit_curvatures(prob.mid_surface(), sc.size, dL)
-                    ks[round(dL, 9)] = (f["kappa1"], f["kappa2"])
-
-                tic = time.perf_counter()
-                prob.solve(on_step=on_step, log=lambda m: None)
-                solve = time.perf_counter() - tic
+                ks, prob, _, solve = run_curvatures(
+                    replace(case, mesh_size=h, quadrature_degree=q), model, native,
+                    MPI.COMM_WORLD)
                 base = base or solve
                 common = [d for d in ks if d in ref]
                 e1 = max(abs(ks[d][0] - ref[d]["kappa1"]) / abs(ref[d]["kappa1"])

@@ -161,8 +161,20 @@ class MeanFreeSolver:
         neg = self.linear.negative_pivots()
         if neg is None or self.Y is None:
             return neg
-        S = self.Cinv + self.U.T @ self.Y
+        S = self._capacitance()
         return int(neg) + int((np.linalg.eigvalsh(0.5 * (S + S.T)) > 0).sum()) - 1
+
+    def _capacitance(self) -> np.ndarray:
+        """S = C^-1 + U^T Kr^-1 U, Woodbury's 2 x 2 matrix on the current factorization."""
+        return self.Cinv + self.U.T @ self.Y
+
+    def _woodbury(self, y: np.ndarray) -> np.ndarray:
+        """K'^-1 b from y = Kr^-1 b; NaN where S is singular (a mechanism: newton() says so)."""
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            try:
+                return y - self.Y @ np.linalg.solve(self._capacitance(), self.U.T @ y)
+            except np.linalg.LinAlgError:
+                return np.full_like(y, np.nan)
 
     def factor(self, A) -> None:
         """Factor K' at A now (stability.negative_modes), whatever the refactor policy."""
@@ -183,9 +195,7 @@ class MeanFreeSolver:
 
     def resolve(self, b: np.ndarray) -> np.ndarray:
         """K'^-1 b on the last factorization (Woodbury), no refactoring."""
-        y = self.linear.resolve(b)
-        S = self.Cinv + self.U.T @ self.Y
-        return y - self.Y @ np.linalg.solve(S, self.U.T @ y)
+        return self._woodbury(self.linear.resolve(b))
 
     def solve(self, A, b: np.ndarray) -> np.ndarray:
         if A is not None:
@@ -194,13 +204,6 @@ class MeanFreeSolver:
             self.Y = np.stack([self.linear.resolve(self.U[:, j]) for j in (0, 1)], axis=1)
         else:
             y = self.linear.solve(None, b)
-        Y = self.Y
-        if Y is None:           # has_factor is False until a first solve(A, b)
+        if self.Y is None:      # has_factor is False until a first solve(A, b)
             raise RuntimeError("MeanFreeSolver.solve(None, b) before any factorization")
-        # a singular Hessian (a mechanism) gives non-finite values here: newton() reports it
-        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-            S = self.Cinv + self.U.T @ Y
-            try:
-                return y - Y @ np.linalg.solve(S, self.U.T @ y)
-            except np.linalg.LinAlgError:
-                return np.full_like(y, np.nan)
+        return self._woodbury(y)

@@ -255,11 +255,11 @@ class Probe:
 
     def _solve_bend(self, k: float, theta: float, x0, depth: int = 0):
         """Newton at (k, theta).  A failed solve is retried by the minimizing Newton from the
-        same guess (``[solver] stable``: past a fold of the branch there is no equilibrium
-        near the guess, and descending the energy reaches the stable one beyond it), then,
-        with contact, by bisecting the curvature step from the last converged sample on the
-        same ray (contact onset can bring a whole edge into the barrier's range within one
-        step)."""
+        same guess (``[solver] stability = "leave"``: past a fold of the branch there is no
+        equilibrium near the guess, and descending the energy reaches the stable one beyond
+        it), then, with contact, by bisecting the curvature step from the last converged
+        sample on the same ray (contact onset can bring a whole edge into the barrier's range
+        within one step)."""
         from .solve import ConvergenceError
 
         self._set_load(k, theta, np.zeros(3))

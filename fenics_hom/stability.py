@@ -8,14 +8,10 @@ are not the cell's.  Measured on cells/scaled.toml: along theta = 0 the reduced 
 negative eigenvalue from -18.1 1/m and two from -19.4 1/m, while rays 0.25 deg off the axis
 fold at -17.7 1/m (their Newton stalls); along the diagonal one at -20.6 and -21.3 1/m.
 
-After each converged solve the probe therefore asks for the inertia of the reduced Hessian
-K' = Kr + U C U^T (Kr = P^T K P factored by MUMPS LDL^T, U C U^T the rank-2 zero-mean-normal
-term, periodic.MeanFreeSolver).  By Haynsworth's inertia additivity applied to
-[[Kr, U], [U^T, -C^-1]] (Schur complements on either diagonal block),
-
-    neg(K') = neg(Kr) + pos(C^-1 + U^T Kr^-1 U) - neg(-C^-1),   neg(-C^-1) = 1 here,
-
-so the count costs one factorization and the two back-substitutions the step needs anyway.
+With ``[solver] stability`` on, the probe asks after each converged solve for the inertia
+of the reduced Hessian K' = Kr + U C U^T (Kr = P^T K P factored by MUMPS LDL^T, U C U^T the
+rank-2 zero-mean-normal term): periodic.MeanFreeSolver.negative_pivots, by Haynsworth's
+inertia additivity, from one factorization and the two back-substitutions a step needs anyway.
 When K' is indefinite, shift-invert Lanczos (scipy's eigsh on the same factorization) gives
 the eigenvectors of its eigenvalues nearest zero, widening the window until a negative one is
 among them; the state is pushed along the most negative
