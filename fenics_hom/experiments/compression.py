@@ -129,7 +129,10 @@ def build(scene, model, native, comm):
         from ..macro.native import native_plate
 
         m = scene.material
-        return native_plate(scene, youngs_modulus=m.youngs_modulus,
+        # [native] mesh_size / layers refine the 3D plate apart from the sheet (default: the
+        # sheet's mesh size, 2 layers)
+        sc = replace(scene, mesh_size=native.get("mesh_size", scene.mesh_size))
+        return native_plate(sc, youngs_modulus=m.youngs_modulus, layers=native.get("layers", 2),
                             poisson_ratio=m.poisson_ratio, thickness=m.thickness, comm=comm,
                             solver=native.get("solver", "mumps"),
                             frozen=bool(native.get("frozen", False)))
