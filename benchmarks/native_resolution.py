@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 
@@ -23,7 +24,6 @@ def main(argv=None):
     from curvature_runs import run_curvatures
 
     from fenics_hom.experiments.compression import load
-    from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="scenes/compression_plate.toml")
@@ -51,9 +51,18 @@ def main(argv=None):
             runs.append({"case": suffix, "width": case.size[1], "mesh_size": h,
                          "layers": layers, "unknowns": prob.n_unknowns(), "solve_s": solve,
                          "time_ratio": solve / base,
+                         # the machine's other work during the run (times are contended)
+                         "load_average": os.getloadavg()[0],
                          "kappa": {f"{d:.9g}": list(k) for d, k in sorted(ks.items())}})
             print({k: v for k, v in runs[-1].items() if k != "kappa"}, flush=True)
             del prob
+            _write(a, runs)
+
+
+def _write(a, runs) -> None:
+    """The tables so far (rewritten after every run, so a long study keeps what it did)."""
+    from fenics_hom.io import machine
+
     for r in runs:       # against the case's finest (last) setting, on the steps both reached
         ref = [q for q in runs if q["case"] == r["case"]][-1]["kappa"]
         common = [d for d in r["kappa"] if d in ref]
@@ -68,18 +77,21 @@ def main(argv=None):
                                                   "label": a.label, "runs": runs}, indent=1))
     lines = [f"# Native sample resolution\n\nScene `{a.scene}`, model `{a.label}`, machine "
              f"{info}.  Differences: max over load steps of |kappa - kappa_ref| / |kappa_ref|, "
-             "the reference being the case's last (finest) setting; solve times exclude "
-             "setup, ratios to the case's first setting.\n",
+             "the reference being the case's last (finest) setting run so far; solve times "
+             "exclude setup, ratios to the case's first setting; load: the 1-minute load "
+             "average at the run's end (above 1: other processes shared the cores).\n",
              "| case | mesh size (mm) | layers | unknowns | diff kappa1 | diff kappa2 | "
-             "kappa1, kappa2 at the last step (1/m) | solve (s) | time / first |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "kappa1, kappa2 at the last step (1/m) | solve (s) | time / first | load |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         last = list(r["kappa"].values())[-1]
         lines.append(f"| {r['case']} | {r['mesh_size'] * 1e3:g} | {r['layers']} | "
                      f"{r['unknowns']} | {100 * r['diff_kappa1']:.2f} % | "
                      f"{100 * r['diff_kappa2']:.2f} % | {last[0]:.4f}, {last[1]:.4f} | "
-                     f"{r['solve_s']:.1f} | {r['time_ratio']:.2f} |")
+                     f"{r['solve_s']:.1f} | {r['time_ratio']:.2f} | "
+                     f"{r.get('load_average', 0):.1f} |")
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+
 
 
 if __name__ == "__main__":
