@@ -251,6 +251,7 @@ def step_loads(problem, x0=None, log=None, on_step=None):
     dlam0 = dlam
     pred = problem.predictor()
     model = getattr(problem, "model", None)
+    last = None           # (load factor, state) of the step before the last converged one
     while lam < 1.0 - 1e-12:
         # never step past the scene's next load step, so every one of them is reported
         grid = (np.floor(lam / dlam0 + 1e-9) + 1.0) * dlam0
@@ -260,8 +261,9 @@ def step_loads(problem, x0=None, log=None, on_step=None):
         g0 = problem.gradient()            # not just its increment
         ref = float(np.sqrt(problem.dot(g0, g0))) or 1.0
         tic = time.perf_counter()
+        guess = _first_guess(problem, x, lam, trial, pred, last)
         try:
-            res = newton(problem, x + (trial - lam) * pred, ref, rtol=sc.rtol,
+            res = newton(problem, guess, ref, rtol=sc.rtol,
                          max_iterations=sc.max_iterations,
                          linear=problem.lu, verbose=problem.verbose, label=f"load {trial:.4g}",
                          minimize=True)
@@ -273,6 +275,7 @@ def step_loads(problem, x0=None, log=None, on_step=None):
                     f"{sc.source}: load step to {trial:.4g} failed even at the smallest "
                     f"step {sc.min_step:g}: {exc}", getattr(exc, "history", [])) from None
             continue
+        last = (lam, x)
         x, lam = res.x, trial
         dlam = min(2.0 * dlam, dlam0)      # a cut step grows back once steps succeed again
         problem.update(x)
@@ -289,3 +292,24 @@ def step_loads(problem, x0=None, log=None, on_step=None):
                 f"network's training range ({model.trained_range:g} 1/m)")
     problem.x = x
     return records
+
+
+def _first_guess(problem, x, lam, trial, pred, last):
+    """Newton's start for the load step lam -> trial.  From rest: the last state plus the
+    problem's predictor increment.  After two converged states: their secant extrapolated to
+    the new load (Crisfield, Non-linear Finite Element Analysis of Solids and Structures,
+    vol. 1, Sec. 9.2), which carries a buckled sheet's growing mode along; the affine in-plane
+    predictor would instead compress the buckled sheet in its plane by the whole increment,
+    past many local bifurcations (measured on the rod network's sheet: 20-136 negative pivots
+    at the first iterates, 60-iteration failures and step cuts).  A secant step is cut by
+    collision detection (contact) and dropped if the energy there is not finite."""
+    if last is None or lam - last[0] <= 0.0:
+        return x + (trial - lam) * pred
+    d = (trial - lam) / (lam - last[0]) * (x - last[1])
+    bound = getattr(problem, "max_step", None)
+    alpha = min(1.0, 0.9 * bound(x, d)) if bound is not None else 1.0
+    guess = x + alpha * d
+    problem.update(guess)
+    ok = np.isfinite(problem.energy())
+    problem.update(x)
+    return guess if ok else x + (trial - lam) * pred
