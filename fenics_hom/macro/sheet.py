@@ -304,7 +304,8 @@ def _first_guess(problem, x, lam, trial, pred, last):
     at the first iterates, 60-iteration failures and step cuts).  A secant step is cut by
     collision detection (contact) and dropped if the energy there is not finite."""
     if last is None or lam - last[0] <= 0.0:
-        return x + (trial - lam) * pred
+        guess = x + (trial - lam) * pred
+        return _grown_bump(problem, x, guess) if lam == 0.0 else guess
     d = (trial - lam) / (lam - last[0]) * (x - last[1])
     bound = getattr(problem, "max_step", None)
     alpha = min(1.0, 0.9 * bound(x, d)) if bound is not None else 1.0
@@ -313,3 +314,27 @@ def _first_guess(problem, x, lam, trial, pred, last):
     ok = np.isfinite(problem.energy())
     problem.update(x)
     return guess if ok else x + (trial - lam) * pred
+
+
+def _grown_bump(problem, x0, guess, max_doublings: int = 8):
+    """The first load step's start with the initial guess's imperfection (x0, the bump)
+    doubled while the energy falls: past the bifurcation the bump alone leaves the sheet
+    compressed in its plane by the whole first increment, and Newton's shifted steps crawl
+    from there towards the buckled amplitude (measured on the rod network's sheet: a 2 mm
+    bump where the buckled strip has ~8 mm, two 60-iteration failures before a quarter step
+    passed).  Energy evaluations only; doublings stop at contact range (collision
+    detection) or a non-finite energy."""
+    bound = getattr(problem, "max_step", None)
+    problem.update(guess)
+    best, e = guess, problem.energy()
+    for _ in range(max_doublings):
+        trial = best + (best - guess + x0)       # the bump's multiple doubled
+        if bound is not None and bound(best, trial - best) < 1.0:
+            break
+        problem.update(trial)
+        et = problem.energy()
+        if not (np.isfinite(et) and et < e):
+            break
+        best, e = trial, et
+    problem.update(guess)
+    return best
