@@ -223,3 +223,34 @@ def test_native_solid_plate_buckles_like_the_sheet():
     expect = (2 / math.pi) * math.sqrt(0.002 * L) * (math.pi / (L - 0.002)) ** 2
     assert np.isfinite(n.u.x.array).all()
     assert abs(abs(k1) - expect) < 0.1 * expect, (k1, expect)
+
+
+def test_buckled_load_steps_start_from_the_secant():
+    """Past the first step, a load step starts from the secant of the last two states
+    (sheet.step_loads): the buckle's growth is carried along, so Newton starts close and needs
+    few iterations (the affine in-plane predictor took 7-10 a step on this plate, whose
+    compressed-flat start has to be undone each time), and the states are the same minima:
+    every step's midpoint curvature within 10 % of the inextensible half-sine's."""
+    import math
+
+    from fenics_hom.experiments.compression import fit_curvatures
+
+    d = {"scene": {"effects": ["membrane", "bending"]},
+         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.01},
+         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
+         "boundary": {"pinned": ["left", "right"]},
+         "load": {"compression": 0.004, "imperfection": 0.001, "perturbation": 0.02,
+                  "steps": 4}}
+    sc = parse(d, "compression.toml")
+    s = Sheet(sc)
+    k1 = {}
+    rec = s.solve(on_step=lambda r: k1.__setitem__(r["load_factor"], fit_curvatures(
+        s.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
+    assert [r["load_factor"] for r in rec] == [0.25, 0.5, 0.75, 1.0]
+    L = 0.09
+    for lam, k in k1.items():
+        dL = lam * sc.compression
+        expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
+        assert abs(abs(k) - expect) < 0.1 * expect, (lam, k, expect)
+    assert all(r["newton_iterations"] <= 5 for r in rec[2:]), [r["newton_iterations"]
+                                                               for r in rec]
