@@ -1,24 +1,31 @@
-"""Is the native reference converged?  A compression scene's native sample (a `native-tets`
-plate or a `native:CELL.toml` tiling) solved at several in-plane mesh sizes and element layers
-through the thickness, every load step's kappa1, kappa2 (the fit compression.md reports)
-compared with the finest setting's, and the time each costs.
+"""Is the native reference converged, and does the homogenized sheet converge to it?  A
+compression scene's native sample (a `native-tets` plate or a `native:CELL.toml` tiling)
+solved at several in-plane mesh sizes and element layers through the thickness, and
+(--sheet LABEL) the scene's sheet model at the same in-plane mesh sizes; every load step's
+kappa1, kappa2 (the fit compression.md reports) compared with the finest native setting's.
 
-    docker/run python3 benchmarks/native_resolution.py [--scene S] [--label native]
-        [--settings 0.005:2 0.0025:2 0.0025:4 ...] [--cases -w32 ...]
+    docker/run python3 benchmarks/native_resolution.py [--scene S] [--label native-tets]
+        [--settings 0.005:2 0.0025:2 0.0025:4 ...] [--sheet native] [--cases -w32 ...]
+        [--resume]
 
-Settings are mesh_size:layers pairs (m, count), the last the reference; the first is the time
-baseline (solve ratios in this process, setup excluded).  Writes
-benchmarks/results/native_resolution_<scene>.{md,json}.
+Settings are mesh_size:layers pairs (m, count), the last the reference.  The tables are
+rewritten after every run; --resume keeps the runs already in the JSON (same case, model,
+mesh size and layers), so a stopped study goes on where it was.  Solve times exclude setup;
+each run records the machine's load average (above 1: other processes shared the cores).
+Writes benchmarks/results/native_resolution_<scene>.{md,json}.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
+import subprocess
 from pathlib import Path
 
 
 def main(argv=None):
+    from dataclasses import replace
+
     from mpi4py import MPI
 
     from curvature_runs import run_curvatures
@@ -30,68 +37,99 @@ def main(argv=None):
     p.add_argument("--label", default="native-tets", help="the [models] label of the sample")
     p.add_argument("--settings", nargs="+", default=["0.005:2", "0.0025:2", "0.0025:4"],
                    help="mesh_size:layers pairs; the last is the reference")
+    p.add_argument("--sheet", default=None,
+                   help="a [models] label of a sheet model, run at each setting's mesh size")
     p.add_argument("--cases", nargs="+", default=None,
                    help="case suffixes to run (e.g. -w32; default every case)")
+    p.add_argument("--resume", action="store_true", help="keep the runs already written")
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
-    if a.label not in models or not str(models[a.label]).startswith("native"):
+    for label in (a.label, a.sheet):
+        if label is not None and label not in models:
+            raise SystemExit(f"{a.scene}: no [models] entry {label!r}")
+    if not str(models[a.label]).startswith("native"):
         raise SystemExit(f"{a.scene}: [models] {a.label!r} is not a native sample")
     settings = [(float(h), int(n)) for h, n in (s.split(":") for s in a.settings)]
-    runs = []
+    path = Path(a.out) / f"native_resolution_{Path(a.scene).stem}.json"
+    runs = json.loads(path.read_text())["runs"] if a.resume and path.exists() else []
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    jobs = [(a.label, h, n) for h, n in settings]
+    if a.sheet:
+        jobs += [(a.sheet, h, None) for h in dict.fromkeys(h for h, _ in settings)]
     for suffix, case in cases:
         if a.cases is not None and suffix not in a.cases:
             continue
-        base = None
-        for h, layers in settings:
-            ks, prob, _, solve = run_curvatures(
-                case, models[a.label], {**native, "mesh_size": h, "layers": layers},
-                MPI.COMM_WORLD)
-            base = base or solve
-            runs.append({"case": suffix, "width": case.size[1], "mesh_size": h,
-                         "layers": layers, "unknowns": prob.n_unknowns(), "solve_s": solve,
-                         "time_ratio": solve / base,
-                         # the machine's other work during the run (times are contended)
-                         "load_average": os.getloadavg()[0],
+        for label, h, layers in jobs:
+            key = (suffix, label, h, layers)
+            if any((r["case"], r["model"], r["mesh_size"], r["layers"]) == key for r in runs):
+                continue
+            if layers is None:        # the sheet: its own mesh size, the scene's native table
+                ks, prob, _, solve = run_curvatures(replace(case, mesh_size=h), models[label],
+                                                    native, MPI.COMM_WORLD)
+            else:
+                ks, prob, _, solve = run_curvatures(
+                    case, models[label], {**native, "mesh_size": h, "layers": layers},
+                    MPI.COMM_WORLD)
+            runs.append({"case": suffix, "width": case.size[1], "model": label,
+                         "mesh_size": h, "layers": layers, "unknowns": prob.n_unknowns(),
+                         "solve_s": solve, "load_average": os.getloadavg()[0],
+                         "commit": commit,
                          "kappa": {f"{d:.9g}": list(k) for d, k in sorted(ks.items())}})
             print({k: v for k, v in runs[-1].items() if k != "kappa"}, flush=True)
             del prob
-            _write(a, runs)
+            if MPI.COMM_WORLD.rank == 0:
+                _write(a, runs, settings)
 
 
-def _write(a, runs) -> None:
+def _diff(r, ref, i) -> float:
+    """max over the load steps both reached of |kappa_i - kappa_i,ref| / |kappa_i,ref|."""
+    common = [d for d in r["kappa"] if d in ref["kappa"]]
+    return max((abs(r["kappa"][d][i] - ref["kappa"][d][i]) / abs(ref["kappa"][d][i])
+                for d in common), default=float("nan"))
+
+
+def _write(a, runs, settings) -> None:
     """The tables so far (rewritten after every run, so a long study keeps what it did)."""
     from fenics_hom.io import machine
 
-    for r in runs:       # against the case's finest (last) setting, on the steps both reached
-        ref = [q for q in runs if q["case"] == r["case"]][-1]["kappa"]
-        common = [d for d in r["kappa"] if d in ref]
-        for i in (0, 1):
-            r[f"diff_kappa{i + 1}"] = max(abs(r["kappa"][d][i] - ref[d][i]) / abs(ref[d][i])
-                                          for d in common) if common else float("nan")
-    info = machine()
+    def native_at(case, h, layers):
+        return next((q for q in runs if q["case"] == case and q["model"] == a.label
+                     and q["mesh_size"] == h and q["layers"] == layers), None)
+
+    finest = settings[-1]
+    lines = [f"# Native sample resolution\n\nScene `{a.scene}`, native model `{a.label}`"
+             f"{f', sheet model `{a.sheet}`' if a.sheet else ''}, machine {machine()}.  "
+             "Differences: max over load steps of |kappa - kappa_ref| / |kappa_ref|, against "
+             f"the native sample at the finest setting ({finest[0] * 1e3:g} mm, {finest[1]} "
+             "layers) and, for the sheet, against the native sample at the same in-plane mesh "
+             "size with the most layers run.  Solve times exclude setup; load: the 1-minute "
+             "load average at the run's end (above 1: other processes shared the cores).\n",
+             "| case | model | mesh size (mm) | layers | unknowns | vs finest native: kappa1, "
+             "kappa2 | vs native at this mesh: kappa2 | kappa1, kappa2 at the last step (1/m) "
+             "| solve (s) | load |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        ref = native_at(r["case"], *finest)
+        same = max((q for q in runs if q["case"] == r["case"] and q["model"] == a.label
+                    and q["mesh_size"] == r["mesh_size"]), key=lambda q: q["layers"],
+                   default=None)
+        fin = (f"{100 * _diff(r, ref, 0):.2f} %, {100 * _diff(r, ref, 1):.2f} %"
+               if ref else "-")
+        here = (f"{100 * _diff(r, same, 1):.2f} %" if same and r["layers"] is None else "")
+        last = list(r["kappa"].values())[-1]
+        lines.append(f"| {r['case']} | {r['model']} | {r['mesh_size'] * 1e3:g} | "
+                     f"{r['layers'] if r['layers'] is not None else '-'} | {r['unknowns']} | "
+                     f"{fin} | {here} | {last[0]:.4f}, {last[1]:.4f} | {r['solve_s']:.1f} | "
+                     f"{r['load_average']:.1f} |")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"native_resolution_{Path(a.scene).stem}"
-    (out / f"{stem}.json").write_text(json.dumps({"machine": info, "scene": a.scene,
-                                                  "label": a.label, "runs": runs}, indent=1))
-    lines = [f"# Native sample resolution\n\nScene `{a.scene}`, model `{a.label}`, machine "
-             f"{info}.  Differences: max over load steps of |kappa - kappa_ref| / |kappa_ref|, "
-             "the reference being the case's last (finest) setting run so far; solve times "
-             "exclude setup, ratios to the case's first setting; load: the 1-minute load "
-             "average at the run's end (above 1: other processes shared the cores).\n",
-             "| case | mesh size (mm) | layers | unknowns | diff kappa1 | diff kappa2 | "
-             "kappa1, kappa2 at the last step (1/m) | solve (s) | time / first | load |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in runs:
-        last = list(r["kappa"].values())[-1]
-        lines.append(f"| {r['case']} | {r['mesh_size'] * 1e3:g} | {r['layers']} | "
-                     f"{r['unknowns']} | {100 * r['diff_kappa1']:.2f} % | "
-                     f"{100 * r['diff_kappa2']:.2f} % | {last[0]:.4f}, {last[1]:.4f} | "
-                     f"{r['solve_s']:.1f} | {r['time_ratio']:.2f} | "
-                     f"{r.get('load_average', 0):.1f} |")
+    (out / f"{stem}.json").write_text(json.dumps({"machine": machine(), "scene": a.scene,
+                                                  "label": a.label, "sheet": a.sheet,
+                                                  "runs": runs}, indent=1))
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
-
 
 
 if __name__ == "__main__":
