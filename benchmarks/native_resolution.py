@@ -90,6 +90,46 @@ def _diff(r, ref, i) -> float:
                 for d in common), default=float("nan"))
 
 
+def richardson(h, k):
+    """(observed order p, extrapolated value) from values k at three mesh sizes h halving
+    (h[0] > h[1] > h[2], h[i] / h[i+1] = 2): p = log2((k0 - k1) / (k1 - k2)),
+    k_inf = k2 + (k2 - k1) / (2^p - 1).  None where the differences do not shrink
+    monotonically (no asymptotic range)."""
+    import math
+
+    d1, d2 = k[0] - k[1], k[1] - k[2]
+    if d1 == 0 or d2 == 0 or d1 * d2 < 0 or abs(d2) >= abs(d1):
+        return None
+    p = math.log2(d1 / d2)
+    return p, k[2] + (k[2] - k[1]) / (2**p - 1)
+
+
+def _extrapolated(runs) -> list[str]:
+    """Per case and model, kappa2 at the last load step at the three finest mesh sizes (the
+    most layers at each), Richardson's observed order and the extrapolated limit."""
+    lines = ["", "Richardson extrapolation of kappa2 at the last load step (the three finest "
+             "mesh sizes that halve, the most layers at each):", "",
+             "| case | model | mesh sizes (mm) | kappa2 (1/m) | observed order | "
+             "extrapolated kappa2 (1/m) |", "|---|---|---|---|---|---|"]
+    for case, model in dict.fromkeys((r["case"], r["model"]) for r in runs):
+        best = {}
+        for r in runs:
+            if (r["case"], r["model"]) == (case, model) and (
+                    r["mesh_size"] not in best
+                    or (r["layers"] or 0) > (best[r["mesh_size"]]["layers"] or 0)):
+                best[r["mesh_size"]] = r
+        hs = sorted(best, reverse=True)[-3:]
+        if len(hs) < 3 or any(abs(hs[i] / hs[i + 1] - 2) > 1e-6 for i in (0, 1)):
+            continue
+        step = max(set.intersection(*(set(best[h]["kappa"]) for h in hs)), key=float)
+        k = [best[h]["kappa"][step][1] for h in hs]
+        ext = richardson(hs, k)
+        lines.append(f"| {case} | {model} | {', '.join(f'{h * 1e3:g}' for h in hs)} | "
+                     f"{', '.join(f'{v:.4f}' for v in k)} | "
+                     f"{f'{ext[0]:.2f}' if ext else '-'} | {f'{ext[1]:.4f}' if ext else '-'} |")
+    return lines
+
+
 def _write(a, runs, settings) -> None:
     """The tables so far (rewritten after every run, so a long study keeps what it did)."""
     from fenics_hom.io import machine
@@ -123,6 +163,7 @@ def _write(a, runs, settings) -> None:
                      f"{r['layers'] if r['layers'] is not None else '-'} | {r['unknowns']} | "
                      f"{fin} | {here} | {last[0]:.4f}, {last[1]:.4f} | {r['solve_s']:.1f} | "
                      f"{r['load_average']:.1f} |")
+    lines += _extrapolated(runs)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"native_resolution_{Path(a.scene).stem}"
