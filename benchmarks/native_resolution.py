@@ -81,6 +81,8 @@ def main(argv=None):
             del prob
             if MPI.COMM_WORLD.rank == 0:
                 _write(a, runs, settings)
+    if MPI.COMM_WORLD.rank == 0:
+        _write(a, runs, settings)
 
 
 def _diff(r, ref, i) -> float:
