@@ -62,6 +62,33 @@ def _against(path, rows, timing, models, ref) -> list[str]:
     return out
 
 
+def reference_convergence(path: Path) -> list[str]:
+    """The native sample at its scene's setting against its finest run (native_resolution)."""
+    from fenics_hom.experiments.compression import load
+
+    d = json.loads(path.read_text())
+    scene, _, native, _ = load(ROOT / d["scene"])
+    h0 = native.get("mesh_size", scene.mesh_size)
+    n0 = native.get("layers", 2)
+    out = []
+    for case in dict.fromkeys(r["case"] for r in d["runs"]):
+        runs = [r for r in d["runs"] if r["case"] == case and r["model"] == d["label"]]
+        finest = min(runs, key=lambda r: (r["mesh_size"], -r["layers"]))
+        own = next((r for r in runs if abs(r["mesh_size"] - h0) < 1e-12
+                    and r["layers"] == n0), None)
+        if own is None or own is finest:
+            continue
+        err = []
+        for i in (0, 1):
+            err.append(max(abs(own["kappa"][k][i] - finest["kappa"][k][i])
+                           / abs(finest["kappa"][k][i]) for k in own["kappa"]
+                           if k in finest["kappa"]))
+        out.append(f"| {d['scene']} | {case or '-'} | {d['label']} | {h0 * 1e3:g}, {n0} | "
+                   f"{finest['mesh_size'] * 1e3:g}, {finest['layers']} | {100 * err[0]:.2f} % | "
+                   f"{100 * err[1]:.2f} % |")
+    return out
+
+
 def paraboloid(path: Path) -> list[str]:
     rows = json.loads(path.read_text())["rows"]
     native = {(r["diameter"], r["A"]): r["B"] for r in rows if r["model"] == "native"}
@@ -86,6 +113,18 @@ def main() -> int:
           "|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
+    conv = sorted(ROOT.glob("benchmarks/results/native_resolution_*.json"))
+    if conv:
+        md += ["", "## Are the native references converged? "
+               "(benchmarks/results/native_resolution_*.json)", "",
+               "Each native sample at the scene's own setting against the same sample at the "
+               "finest setting run (max over load steps).  Where the scene's reference is "
+               "itself this far from converged, the compression table's kappa2 errors above "
+               "measure discretization error as much as the model's.", "",
+               "| scene | case | native model | scene's setting (mm, layers) | finest (mm, "
+               "layers) | kappa1 | kappa2 |", "|---|---|---|---|---|---|---|"]
+        for p in conv:
+            md += reference_convergence(p)
     par = ROOT / "docs" / "paraboloid" / "paraboloid.json"
     if par.exists():
         md += ["", "## Paraboloid disk (docs/paraboloid/paraboloid.json)", "",
