@@ -5,7 +5,7 @@ solved at several in-plane mesh sizes and element layers through the thickness, 
 kappa1, kappa2 (the fit compression.md reports) compared with the finest native setting's.
 
     docker/run python3 benchmarks/native_resolution.py [--scene S] [--label native-tets]
-        [--settings 0.005:2 0.0025:2 0.0025:4 ...] [--sheet native] [--cases -w32 ...]
+        [--settings 0.005:2 0.0025:2 0.0025:4 ...] [--sheet native] [--cases=-w32 ...]
         [--resume]
 
 Settings are mesh_size:layers pairs (m, count), the last the reference.  The tables are
@@ -40,7 +40,7 @@ def main(argv=None):
     p.add_argument("--sheet", default=None,
                    help="a [models] label of a sheet model, run at each setting's mesh size")
     p.add_argument("--cases", nargs="+", default=None,
-                   help="case suffixes to run (e.g. -w32; default every case)")
+                   help="case suffixes to run (e.g. --cases=-w32; default every case)")
     p.add_argument("--resume", action="store_true", help="keep the runs already written")
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
