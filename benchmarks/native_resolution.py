@@ -92,9 +92,9 @@ def _diff(r, ref, i) -> float:
                 for d in common), default=float("nan"))
 
 
-def richardson(h, k):
-    """(observed order p, extrapolated value) from values k at three mesh sizes h halving
-    (h[0] > h[1] > h[2], h[i] / h[i+1] = 2): p = log2((k0 - k1) / (k1 - k2)),
+def richardson(k):
+    """(observed order p, extrapolated value) from values k at three mesh sizes that halve
+    (coarsest first): p = log2((k0 - k1) / (k1 - k2)),
     k_inf = k2 + (k2 - k1) / (2^p - 1).  None where the differences do not shrink
     monotonically (no asymptotic range)."""
     import math
@@ -125,7 +125,7 @@ def _extrapolated(runs) -> list[str]:
             continue
         step = max(set.intersection(*(set(best[h]["kappa"]) for h in hs)), key=float)
         k = [best[h]["kappa"][step][1] for h in hs]
-        ext = richardson(hs, k)
+        ext = richardson(k)
         lines.append(f"| {case} | {model} | {', '.join(f'{h * 1e3:g}' for h in hs)} | "
                      f"{', '.join(f'{v:.4f}' for v in k)} | "
                      f"{f'{ext[0]:.2f}' if ext else '-'} | {f'{ext[1]:.4f}' if ext else '-'} |")
@@ -140,9 +140,9 @@ def _write(a, runs, settings) -> None:
         return next((q for q in runs if q["case"] == case and q["model"] == a.label
                      and q["mesh_size"] == h and q["layers"] == layers), None)
 
-    finest = settings[-1]
+    finest, info = settings[-1], machine()
     lines = [f"# Native sample resolution\n\nScene `{a.scene}`, native model `{a.label}`"
-             f"{f', sheet model `{a.sheet}`' if a.sheet else ''}, machine {machine()}.  "
+             f"{f', sheet model `{a.sheet}`' if a.sheet else ''}, machine {info}.  "
              "Differences: max over load steps of |kappa - kappa_ref| / |kappa_ref|, against "
              f"the native sample at the finest setting ({finest[0] * 1e3:g} mm, {finest[1]} "
              "layers) and, for the sheet, against the native sample at the same in-plane mesh "
@@ -169,7 +169,7 @@ def _write(a, runs, settings) -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"native_resolution_{Path(a.scene).stem}"
-    (out / f"{stem}.json").write_text(json.dumps({"machine": machine(), "scene": a.scene,
+    (out / f"{stem}.json").write_text(json.dumps({"machine": info, "scene": a.scene,
                                                   "label": a.label, "sheet": a.sheet,
                                                   "runs": runs}, indent=1))
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")

@@ -172,30 +172,46 @@ def test_paraboloid_disk_homogenized_plate_reproduces_trend():
     assert abs(ratios["moment", 0.04]) < 0.2 * abs(ratios["moment", 0.01]), ratios
 
 
+def compressed_plate(compression, steps, mesh_size=0.01):
+    """The 9 x 5 cm, 1 mm plate strip of the compression scenes (ends held at z = 0, a 1 mm
+    bump, a 0.02 Pa nudge), compressed by `compression` (m) in `steps`."""
+    d = {"scene": {"effects": ["membrane", "bending"]},
+         "geometry": {"size": [0.09, 0.05], "mesh_size": mesh_size},
+         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
+         "boundary": {"pinned": ["left", "right"]},
+         "load": {"compression": compression, "imperfection": 0.001, "perturbation": 0.02,
+                  "steps": steps}}
+    return parse(d, "compression.toml")
+
+
+def solve_with_kappa1(sheet):
+    """(step records, midpoint kappa1 by load factor) of a compression solve."""
+    from fenics_hom.experiments.compression import fit_curvatures
+
+    sc, k1 = sheet.scene, {}
+    rec = sheet.solve(on_step=lambda r: k1.__setitem__(r["load_factor"], fit_curvatures(
+        sheet.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
+    return rec, k1
+
+
+def half_sine_kappa1(dL, L=0.09):
+    """Midpoint curvature of the inextensible half-sine a sin(pi x / L'), L' = L - dL, whose
+    arc length is L: a = (2/pi) sqrt(dL L), kappa1 = a (pi/L')^2."""
+    import math
+
+    return (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
+
+
 def test_compression_passes_the_bifurcation_smoothly():
     """A plate strip compressed end to end (ends held at z = 0) from a small bump: every step
     converges (no NaN), the buckle grows monotonically, and the first step's midpoint curvature
     matches the inextensible half-sine a (pi/L)^2, a = (2/pi) sqrt(dL L), within 10 %."""
-    import math
-
-    from fenics_hom.experiments.compression import fit_curvatures
-
-    d = {"scene": {"effects": ["membrane", "bending"]},
-         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.01},
-         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
-         "boundary": {"pinned": ["left", "right"]},
-         "load": {"compression": 0.004, "imperfection": 0.001, "perturbation": 0.02,
-                  "steps": 2}}
-    sc = parse(d, "compression.toml")
-    s = Sheet(sc)
-    k1 = {}
-    rec = s.solve(on_step=lambda r: k1.__setitem__(r["load_factor"], fit_curvatures(
-        s.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
+    s = Sheet(compressed_plate(0.004, 2))
+    rec, k1 = solve_with_kappa1(s)
     assert rec[-1]["load_factor"] == 1.0 and np.isfinite(s.u.x.array).all()
     assert 0.5 in k1                     # every scene step is reported (cuts add steps)
     k1 = [k1[0.5], k1[1.0]]
-    dL, L = 0.002, 0.09
-    expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
+    expect = half_sine_kappa1(0.002)
     assert abs(abs(k1[0]) - expect) < 0.1 * expect, (k1, expect)
     assert abs(k1[1]) > abs(k1[0]) and abs(k1[1]) < 2 * abs(k1[0])
 
@@ -204,23 +220,15 @@ def test_native_solid_plate_buckles_like_the_sheet():
     """The native-scale sample (the plate as 10-node tets, mid-line supports) past the first
     bifurcation: its midpoint curvature matches the inextensible half-sine within 10 %, as the
     sheet's does (the two models share only the scene)."""
-    import math
 
     from fenics_hom.experiments.compression import fit_curvatures
     from fenics_hom.macro.native import native_plate
 
-    d = {"scene": {"effects": ["membrane", "bending"]},
-         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.015},
-         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
-         "boundary": {"pinned": ["left", "right"]},
-         "load": {"compression": 0.002, "imperfection": 0.001, "perturbation": 0.02,
-                  "steps": 1}}
-    sc = parse(d, "compression.toml")
+    sc = compressed_plate(0.002, 1, mesh_size=0.015)
     n = native_plate(sc, youngs_modulus=1e6, poisson_ratio=0.3, thickness=1e-3)
     n.solve()
     k1 = fit_curvatures(n.mid_surface(), sc.size, 0.002)["kappa1"]
-    L = 0.09
-    expect = (2 / math.pi) * math.sqrt(0.002 * L) * (math.pi / (L - 0.002)) ** 2
+    expect = half_sine_kappa1(0.002)
     assert np.isfinite(n.u.x.array).all()
     assert abs(abs(k1) - expect) < 0.1 * expect, (k1, expect)
 
@@ -231,26 +239,11 @@ def test_buckled_load_steps_start_from_the_secant():
     few iterations (measured with the affine in-plane predictor instead: 24, 11, 9, 7 on the
     four steps here, each start compressed flat in its plane), and the states are the same minima:
     every step's midpoint curvature within 10 % of the inextensible half-sine's."""
-    import math
-
-    from fenics_hom.experiments.compression import fit_curvatures
-
-    d = {"scene": {"effects": ["membrane", "bending"]},
-         "geometry": {"size": [0.09, 0.05], "mesh_size": 0.01},
-         "material": {"thickness": 1e-3, "youngs_modulus": 1e6, "poisson_ratio": 0.3},
-         "boundary": {"pinned": ["left", "right"]},
-         "load": {"compression": 0.004, "imperfection": 0.001, "perturbation": 0.02,
-                  "steps": 4}}
-    sc = parse(d, "compression.toml")
-    s = Sheet(sc)
-    k1 = {}
-    rec = s.solve(on_step=lambda r: k1.__setitem__(r["load_factor"], fit_curvatures(
-        s.mid_surface(), sc.size, r["load_factor"] * sc.compression)["kappa1"]))
+    s = Sheet(compressed_plate(0.004, 4))
+    rec, k1 = solve_with_kappa1(s)
     assert [r["load_factor"] for r in rec] == [0.25, 0.5, 0.75, 1.0]
-    L = 0.09
     for lam, k in k1.items():
-        dL = lam * sc.compression
-        expect = (2 / math.pi) * math.sqrt(dL * L) * (math.pi / (L - dL)) ** 2
+        expect = half_sine_kappa1(lam * s.scene.compression)
         assert abs(abs(k) - expect) < 0.1 * expect, (lam, k, expect)
     assert all(r["newton_iterations"] <= 5 for r in rec[2:]), [r["newton_iterations"]
                                                                for r in rec]

@@ -303,9 +303,9 @@ def _first_guess(problem, x, lam, trial, pred, last):
     past many local bifurcations (measured on the rod network's sheet: 20-136 negative pivots
     at the first iterates, 60-iteration failures and step cuts).  A secant step is cut by
     collision detection (contact) and dropped if the energy there is not finite."""
+    affine = x + (trial - lam) * pred
     if last is None or lam - last[0] <= 0.0:
-        guess = x + (trial - lam) * pred
-        return _grown_bump(problem, x, guess) if lam == 0.0 else guess
+        return _grown_bump(problem, x, affine) if lam == 0.0 else affine
     d = (trial - lam) / (lam - last[0]) * (x - last[1])
     bound = getattr(problem, "max_step", None)
     alpha = min(1.0, 0.9 * bound(x, d)) if bound is not None else 1.0
@@ -313,7 +313,7 @@ def _first_guess(problem, x, lam, trial, pred, last):
     problem.update(guess)
     ok = np.isfinite(problem.energy())
     problem.update(x)
-    return guess if ok else x + (trial - lam) * pred
+    return guess if ok else affine
 
 
 def _grown_bump(problem, x0, guess, max_doublings: int = 8):
