@@ -365,3 +365,99 @@ def _area(p, t):
     a = p[t]
     return 0.5 * np.abs((a[:, 1, 0] - a[:, 0, 0]) * (a[:, 2, 1] - a[:, 0, 1])
                         - (a[:, 2, 0] - a[:, 0, 0]) * (a[:, 1, 1] - a[:, 0, 1])).sum()
+
+
+def tile_cell_2d(pts2, tris, mats, lattice, size, source: str):
+    """A periodic 2D cell mesh repeated over the rectangle [0, Lx] x [0, Ly] (whole cells of a
+    rectangular lattice), coincident nodes of neighbouring copies merged: a conforming,
+    non-periodic mesh of the sample with the cell's own triangles."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    lattice = np.asarray(lattice, float)
+    cx, cy = lattice[0, 0], lattice[1, 1]
+    Lx, Ly = size
+    if abs(lattice[0, 1]) > 1e-9 * cx or abs(lattice[1, 0]) > 1e-9 * cy:
+        raise ValueError(f"{source}: a tiled sample needs a rectangular lattice "
+                         f"(t1 = (a, 0), t2 = (0, b)), not {lattice.tolist()}")
+    nx, ny = round(Lx / cx), round(Ly / cy)
+    if min(nx, ny) < 1 or abs(nx * cx - Lx) > 1e-6 * Lx or abs(ny * cy - Ly) > 1e-6 * Ly:
+        raise ValueError(f"{source}: [geometry] size = [{Lx:g}, {Ly:g}] must be whole cells "
+                         f"({cx:g} x {cy:g} m)")
+    shifts = [(i * cx, j * cy) for j in range(ny) for i in range(nx)]
+    P = np.vstack([pts2 + s for s in shifts])
+    T = np.vstack([tris + c * len(pts2) for c in range(len(shifts))])
+    pairs = cKDTree(P).query_pairs(1e-7 * min(cx, cy), output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(P),) * 2)
+    _, label = connected_components(graph, directed=False)
+    first = np.full(label.max() + 1, -1)
+    first[label[::-1]] = np.arange(len(P))[::-1]          # the first node of every group
+    keep = np.unique(first)
+    index = np.searchsorted(keep, first[label])
+    return P[keep], index[T], np.tile(mats, len(shifts)), (nx, ny)
+
+
+def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMesh:
+    """A native-scale sample: the cell meshed at mesh_size, tiled over the rectangle `size`
+    and given the probe's discretization through the thickness (shell cells: the triangle
+    mesh, every interior facet carrying the bending terms; layered cells: extruded through
+    their plies).  Built on rank 0, distributed with shared facets (the shells' facet
+    integrals need both neighbours)."""
+    from dataclasses import replace
+
+    import basix.ufl
+    import dolfinx.mesh
+    import ufl
+
+    from .meshes.planar import mesh_pieces
+
+    cell = config.cell
+    if cell.type not in ("shell", "layered"):
+        raise ValueError(f"{config.source}: tiled samples of '{cell.type}' cells are not built")
+    lattice = np.array(cell.lattice, float)
+    cfg = replace(config, mesh=replace(config.mesh, size=mesh_size))
+    if comm.rank == 0:
+        pts2, tris, mats = mesh_pieces(_pieces(cfg), lattice, mesh_size)
+        pts2, tris, mats, tiles = tile_cell_2d(pts2, tris, mats, lattice, size, config.source)
+        if cell.type == "shell":
+            pts, cells, cell_mat, shape = pts2, tris, mats, "triangle"
+        else:
+            z, layer_mat = ply_levels(cell.plies, config.mesh.layers_per_ply,
+                                      list(config.materials))
+            pts, cells = extrude_prisms(pts2, tris, z)
+            cell_mat, shape = np.repeat(layer_mat, len(tris)), "prism"
+        stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)),
+                 "cells": int(len(cells)), "cell_shape": shape, "tiles": list(tiles)}
+    else:
+        pts = cells = cell_mat = stats = None
+    stats, shape = comm.bcast((stats, stats["cell_shape"] if stats else None), root=0)
+    gdim = 2 if shape == "triangle" else 3
+    if comm.rank != 0:
+        pts, cells = np.zeros((0, gdim)), np.zeros((0, 3 if gdim == 2 else 6), np.int64)
+    # material of every input cell, known on every rank (create_mesh reorders the cells)
+    cell_mat = comm.bcast(cell_mat, root=0)
+    domain = ufl.Mesh(basix.ufl.element("Lagrange", shape, 1, shape=(gdim,)))
+    part = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet)
+    mesh = dolfinx.mesh.create_mesh(comm, np.asarray(cells, np.int64), pts, domain,
+                                    partitioner=part)
+    tdim = mesh.topology.dim
+    if shape == "prism":
+        mesh.topology.create_entities(2)   # dolfinx 0.9: P2 spaces on wedges need the faces
+    imap = mesh.topology.index_map(tdim)
+    n_local, n_all = imap.size_local, imap.size_local + imap.num_ghosts
+    orig = np.asarray(mesh.topology.original_cell_index)
+    mat_all = np.asarray(cell_mat)[orig[:n_all]]
+    ctags = dolfinx.mesh.meshtags(mesh, tdim, np.arange(n_local, dtype=np.int32),
+                                  (mat_all[:n_local] + 1).astype(np.int32))
+    ftags = None
+    if shape == "triangle":
+        mesh.topology.create_connectivity(1, 2)
+        f2c = mesh.topology.connectivity(1, 2)
+        nf = mesh.topology.index_map(1).size_local
+        interior = np.array([f for f in range(nf) if len(f2c.links(f)) == 2], np.int32)
+        ftags = dolfinx.mesh.meshtags(mesh, 1, interior, np.ones(len(interior), np.int32))
+        stats["bending_facets"] = int(comm.allreduce(len(interior)))
+    Lx, Ly = size
+    return CellMesh(mesh, ctags, tuple(config.materials), lattice, cell.thickness, Lx * Ly,
+                    stats, ftags, mat_all if shape == "triangle" else None)

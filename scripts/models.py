@@ -24,7 +24,9 @@ MODELS = {
     "structured-moment": ("data/structured_bending.h5", [], "docs/structured-report"),
     "sandwich-moment": ("data/sandwich_bending.h5", [], "docs/sandwich-report"),
     "bimaterial-moment": ("data/bimaterial_bending.h5", [], "docs/bimaterial-report"),
+    "bimaterial-membrane": ("data/bimaterial_stretch.h5", [], None),
     "structured-membrane": ("data/structured_stretch.h5", [], None),
+    "sandwich-membrane": ("data/sandwich_stretch.h5", [], None),
     "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
     "rods-membrane": ("data/rods_stretch.h5", [], None),
     # 8,000 samples at batch 128, as the paper (scripts/scaled.py: half a step off the axes)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -397,6 +398,84 @@ class NativeScaled(DirichletProblem):
             {"min_distance": 0.0, "contact_pairs": 0}
 
 
+class NativeTiled(DirichletProblem):
+    """A shell or laminate cell tiled over the scene's rectangle (whole cells) and driven by
+    the cell model's own forms at zero curvature: the probe's energy, materials, elements and
+    quadrature (shells: P2 Kirchhoff-Love with interior penalty and the cell's material
+    regions; laminates: prism18 through the plies), without periodicity.  Supported on the
+    mid-plane along the pinned edges (shells: every node is on it), free to rotate."""
+
+    def __init__(self, scene, cell_config, *, mesh_size=None, solver="mumps", verbose=False,
+                 comm=None, frozen=False, quadrature_degree=None):
+        from mpi4py import MPI
+
+        import ufl
+        from dolfinx import fem
+
+        from ..forms import build_cell
+        from ..meshing import tiled_cell_mesh
+
+        if solver != "mumps":
+            raise ValueError("native tiled samples: solver = 'mumps' only")
+        tic = time.perf_counter()
+        comm = MPI.COMM_WORLD if comm is None else comm
+        self.scene, self.verbose, self.solver = scene, verbose, solver
+        cfg = cell_config
+        if quadrature_degree:
+            cfg = replace(cfg, mesh=replace(cfg.mesh, quadrature_degree=quadrature_degree))
+        cm = tiled_cell_mesh(cfg, scene.size, mesh_size or cfg.mesh.size, comm)
+        self.mesh = cm.mesh
+        self.cell_forms = f = build_cell(cm, cfg)
+        self.V, self.u = f.V, f.u
+        self.forms = [f.energy, f.residual, f.jacobian]
+        self._nudge = None
+        if scene.perturbation:
+            # the sheet's lateral pressure: per unit area on a shell, spread through the
+            # laminate's thickness as a body force (the same total force)
+            from .energy import perturbation_load
+
+            per_volume = 1.0 if cm.mesh.topology.dim == 2 else 1.0 / cm.thickness
+            Pi_q = -per_volume * perturbation_load(self.mesh, scene.perturbation,
+                                                   scene.size[0]) * f.u[2] * f.dx
+            self._nudge = (fem.form(Pi_q), fem.form(ufl.derivative(Pi_q, f.u,
+                                                                   ufl.TestFunction(f.V))))
+        X = self.V.tabulate_dof_coordinates()
+        self.X = X
+        mid = np.abs(X[:, 2]) < 1e-9 * cm.thickness
+        fixed = self._pin_edges(X, mid)
+        if not comm.allreduce(int(fixed.sum())):
+            raise ValueError("native sample: no pinned edge, the sheet floats")
+        self._set_free(fixed)
+        self.mid_mask = mid
+        self._nudge_force = None
+        if self._nudge is not None:
+            from petsc4py import PETSc
+
+            from dolfinx.fem.petsc import assemble_vector
+
+            b = assemble_vector(self._nudge[1])      # constant: the load does not follow u
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            self._nudge_force = b.array[self.free].copy()
+            b.destroy()
+        self.lu = LinearSolver(prefix=f"fenics_hom_native_tiled_{id(self)}_", comm=comm,
+                               frozen=frozen)
+        self.stats = {**cm.stats, "nodes": int(self.V.dofmap.index_map.size_global),
+                      "unknowns": self.n_unknowns(), "ranks": comm.size, "solver": solver}
+        self.setup_time = time.perf_counter() - tic
+
+    def energy(self):
+        from dolfinx import fem
+
+        e = super().energy()
+        if self._nudge is None:
+            return e
+        return e + float(self.comm.allreduce(fem.assemble_scalar(self._nudge[0])))
+
+    def gradient(self):
+        g = super().gradient()
+        return g if self._nudge_force is None else g + self._nudge_force
+
+
 def _plate_mesh2d(cell, size, h: float):
     return plate_mesh2d(size[0], size[1], h)
 
@@ -404,7 +483,8 @@ def _plate_mesh2d(cell, size, h: float):
 # cell type -> how a native sample of it is built: a 2D mesh extruded into one material's
 # solid (NativeSolid), or a sample class of its own
 _SOLID_2D = {"plate": _plate_mesh2d, "structured": structured_mesh2d}
-_SAMPLES = {"rods": NativeRods, "scaled": NativeScaled}
+_SAMPLES = {"rods": NativeRods, "scaled": NativeScaled, "shell": NativeTiled,
+            "layered": NativeTiled}
 
 
 def native_cell_sample(scene, cell_config, *, mesh_size=None, layers=None, **kw):
