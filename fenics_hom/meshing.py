@@ -431,7 +431,9 @@ def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMes
                  "cells": int(len(cells)), "cell_shape": shape, "tiles": list(tiles)}
     else:
         pts = cells = cell_mat = stats = None
-    stats, shape = comm.bcast((stats, stats["cell_shape"] if stats else None), root=0)
+    stats = comm.bcast(stats, root=0)
+    assert stats is not None
+    shape = str(stats["cell_shape"])
     gdim = 2 if shape == "triangle" else 3
     if comm.rank != 0:
         pts, cells = np.zeros((0, gdim)), np.zeros((0, 3 if gdim == 2 else 6), np.int64)

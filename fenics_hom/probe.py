@@ -333,14 +333,17 @@ class Probe:
         for key, val in res.timings.items():
             self.timers[key] += val
 
-    def stretch(self, h: np.ndarray, x0: np.ndarray | None = None) -> ProbeResult:
-        """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]] at zero curvature; x0
-        warm-starts (default: the affine state u = H X)."""
+    def stretch(self, h: np.ndarray, x0: np.ndarray | None = None, k: float = 0.0,
+                theta: float = 0.0) -> ProbeResult:
+        """Prescribed symmetric macro F = I + [[h0, h1], [h1, h2]], at zero curvature or at
+        the uniaxial curvature k along theta (the in-plane stiffness of a bent cell); x0
+        warm-starts (default: the affine state u = H X, a poor start when bent: pass the
+        state of a bend with the free macro stretch)."""
         if self.free_macro:
             raise ValueError("stretch needs a probe built with fix_macro=True")
         tic = time.perf_counter()
         h = np.asarray(h, float)
-        self._set_load(0.0, 0.0, h)
+        self._set_load(k, theta, h)
         x_aff = self._affine_state(h)
         ref = self._reference_scale(x_aff)
         x0 = x_aff if x0 is None else x0
@@ -349,7 +352,7 @@ class Probe:
                      verbose=self.verbose, label=f"h={np.round(h, 6).tolist()}")
         res = self._stable(res, ref, f"h={np.round(h, 6).tolist()}")
         self.update(res.x)
-        return self._result("stretch", 0.0, 0.0, res, time.perf_counter() - tic)
+        return self._result("stretch", k, theta, res, time.perf_counter() - tic)
 
     # ----------------------------------------------------------------- post-processing
     def quantities(self) -> dict:
