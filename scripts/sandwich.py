@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The paper's multi-layer sandwich (orthotropic faces at +-pi/4, soft core; quadratic wedges),
 end to end: bending sweep -> ParaView files -> neural bending energy -> validation report ->
-stretch sweep -> neural membrane energy -> compression of an 88 x 48 mm sheet (paper Fig. 6
+stretch sweep -> neural membrane energy -> compression of a 64 x 36 mm sheet (paper Fig. 6
 row 2), native (the laminate in prism18 over the sheet) against homogenized (these networks).
 Run from the repo root:  docker/run python3 scripts/sandwich.py
 

@@ -340,6 +340,10 @@ class NativeScaled(DirichletProblem):
                       "scales": int(nx * ny), "contact": self.barrier is not None}
         self.setup_time = time.perf_counter() - tic
 
+    @property
+    def fixed_pattern(self):           # the barrier's pairs add and drop nonzeros
+        return self.barrier is None
+
     # the barrier joins the elastic energy, gradient and Hessian (a declared effect: a cell
     # without [contact] has no barrier and pays nothing)
     def energy(self):

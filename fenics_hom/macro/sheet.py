@@ -30,7 +30,8 @@ class DirichletProblem:
     Distributed meshes: x is this rank's share (its owned free dofs); energies and dot products
     are summed over the ranks, the Hessian is the distributed submatrix of the free dofs."""
 
-    _IS = _A = None
+    _IS = _A = _full = None
+    fixed_pattern = True   # the Hessian's nonzeros never change (contact's barrier adds some)
     scene: Any                  # set by the subclass
     X: np.ndarray               # dof coordinates (n, 3)
     mid_mask = slice(None)
@@ -116,19 +117,30 @@ class DirichletProblem:
         return g
 
     def hessian(self):
+        """The free dofs' Hessian.  The full matrix is assembled into one matrix kept for the
+        run, and while the pattern is fixed the free block is extracted into the same matrix
+        every time, so the factorization keeps its symbolic phase (ordering and analysis),
+        which PETSc redoes for every new matrix object: on the tiled shells' 330,000 unknowns
+        that phase alone took about 20 s an iteration."""
         from petsc4py import PETSc
 
-        from dolfinx.fem.petsc import assemble_matrix
+        from dolfinx.fem.petsc import assemble_matrix, create_matrix
 
         self._before_hessian()
-        A = assemble_matrix(self.forms[2])
+        if self._full is None:
+            self._full = create_matrix(self.forms[2])
+        A = self._full
+        A.zeroEntries()
+        assemble_matrix(A, self.forms[2])
         A.assemble()
         if self._IS is None:
             self._IS = PETSc.IS().createGeneral(self._global_free, comm=self.comm)
-        Af = A.createSubMatrix(self._IS, self._IS)
-        A.destroy()
-        if self._A is not None:
-            self._A.destroy()
+        if self._A is not None and self.fixed_pattern:
+            Af = A.createSubMatrix(self._IS, self._IS, submat=self._A)
+        else:
+            if self._A is not None:
+                self._A.destroy()
+            Af = A.createSubMatrix(self._IS, self._IS)
         self._A = Af
         self._after_hessian(Af)
         return Af
