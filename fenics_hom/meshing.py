@@ -367,6 +367,20 @@ def _area(p, t):
                         - (a[:, 2, 0] - a[:, 0, 0]) * (a[:, 1, 1] - a[:, 0, 1])).sum()
 
 
+def rectangle_grid(Lx: float, Ly: float, h: float):
+    """Uniform right-triangle grid of [0, Lx] x [0, Ly], edges <= h (points, triangles)."""
+    nx, ny = (max(1, math.ceil(L / h)) for L in (Lx, Ly))
+    xs, ys = np.linspace(0, Lx, nx + 1), np.linspace(0, Ly, ny + 1)
+    pts = np.array([[x, y] for y in ys for x in xs])
+    tris = []
+    for j in range(ny):
+        for i in range(nx):
+            a, b = j * (nx + 1) + i, j * (nx + 1) + i + 1
+            c, d = a + nx + 1, b + nx + 1
+            tris += [[a, b, d], [a, d, c]]
+    return pts, np.array(tris)
+
+
 def tile_cell_2d(pts2, tris, mats, lattice, size, source: str):
     """A periodic 2D cell mesh repeated over the rectangle [0, Lx] x [0, Ly] (whole cells of a
     rectangular lattice), coincident nodes of neighbouring copies merged: a conforming,
@@ -399,10 +413,10 @@ def tile_cell_2d(pts2, tris, mats, lattice, size, source: str):
 
 
 def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMesh:
-    """A native-scale sample: the cell meshed at mesh_size, tiled over the rectangle `size`
-    and given the probe's discretization through the thickness (shell cells: the triangle
-    mesh, every interior facet carrying the bending terms; layered cells: extruded through
-    their plies).  Built on rank 0, distributed with shared facets (the shells' facet
+    """A native-scale sample over the rectangle `size` with the probe's discretization
+    (shell cells: the cell meshed at mesh_size and tiled, its material regions, every interior
+    facet carrying the bending terms; layered cells, uniform in-plane: a uniform grid at
+    mesh_size extruded through their plies).  Built on rank 0, distributed with shared facets (the shells' facet
     integrals need both neighbours)."""
     from dataclasses import replace
 
@@ -418,17 +432,23 @@ def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMes
     lattice = np.array(cell.lattice, float)
     cfg = replace(config, mesh=replace(config.mesh, size=mesh_size))
     if comm.rank == 0:
-        pts2, tris, mats = mesh_pieces(_pieces(cfg), lattice, mesh_size)
-        pts2, tris, mats, tiles = tile_cell_2d(pts2, tris, mats, lattice, size, config.source)
         if cell.type == "shell":
+            pts2, tris, mats = mesh_pieces(_pieces(cfg), lattice, mesh_size)
+            pts2, tris, mats, tiles = tile_cell_2d(pts2, tris, mats, lattice, size,
+                                                   config.source)
             pts, cells, cell_mat, shape = pts2, tris, mats, "triangle"
+            layout = {"tiles": list(tiles)}
         else:
+            # a laminate is uniform in-plane: a uniform grid at mesh_size (the cell's own
+            # mesh is graded towards its corners, finer than mesh_size whatever it is)
+            pts2, tris = rectangle_grid(*size, mesh_size)
             z, layer_mat = ply_levels(cell.plies, config.mesh.layers_per_ply,
                                       list(config.materials))
             pts, cells = extrude_prisms(pts2, tris, z)
             cell_mat, shape = np.repeat(layer_mat, len(tris)), "prism"
+            layout = {"element_layers": int(len(z) - 1)}
         stats = {"triangles_2d": int(len(tris)), "nodes_2d": int(len(pts2)),
-                 "cells": int(len(cells)), "cell_shape": shape, "tiles": list(tiles)}
+                 "cells": int(len(cells)), "cell_shape": shape, **layout}
     else:
         pts = cells = cell_mat = stats = None
     stats = comm.bcast(stats, root=0)

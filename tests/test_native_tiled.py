@@ -162,7 +162,9 @@ def test_tiled_laminate_energy_is_the_sum_over_its_plies(tmp_path):
         expect += ply.thickness * 0.008 * 0.004 * (0.5 * lam * np.trace(E)**2
                                                    + mu * np.sum(E * E))
     assert abs(sample.energy() - expect) < 1e-10 * expect
-    assert sample.stats["cell_shape"] == "prism" and sample.stats["tiles"] == [2, 1]
+    # a uniform 2 mm grid (4 x 2 squares, 16 triangles) through 2 + 2 element layers and
+    # the mid-plane's level, which falls inside the thick ply: 5 layers
+    assert sample.stats["cell_shape"] == "prism" and sample.stats["cells"] == 16 * 5
 
 
 _DISTRIBUTED = """

@@ -36,16 +36,9 @@ SOLVERS = {
 
 def plate_mesh2d(Lx: float, Ly: float, h: float):
     """Uniform right-triangle grid of the rectangle (points, triangles)."""
-    nx, ny = (max(1, math.ceil(L / h)) for L in (Lx, Ly))
-    xs, ys = np.linspace(0, Lx, nx + 1), np.linspace(0, Ly, ny + 1)
-    pts = np.array([[x, y] for y in ys for x in xs])
-    tris = []
-    for j in range(ny):
-        for i in range(nx):
-            a, b = j * (nx + 1) + i, j * (nx + 1) + i + 1
-            c, d = a + nx + 1, b + nx + 1
-            tris += [[a, b, d], [a, d, c]]
-    return pts, np.array(tris)
+    from ..meshing import rectangle_grid
+
+    return rectangle_grid(Lx, Ly, h)
 
 
 def structured_mesh2d(cell, size, h: float):
@@ -403,8 +396,8 @@ class NativeScaled(DirichletProblem):
 
 
 class NativeTiled(DirichletProblem):
-    """A shell or laminate cell tiled over the scene's rectangle (whole cells) and driven by
-    the cell model's own forms at zero curvature: the probe's energy, materials, elements and
+    """A shell cell tiled over the scene's rectangle (whole cells), or a laminate's plies
+    over it, driven by the cell model's own forms at zero curvature: the probe's energy, materials, elements and
     quadrature (shells: P2 Kirchhoff-Love with interior penalty and the cell's material
     regions; laminates: prism18 through the plies), without periodicity.  Supported on the
     mid-plane along the pinned edges (shells: every node is on it), free to rotate."""
