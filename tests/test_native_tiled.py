@@ -78,6 +78,15 @@ def test_sample_must_be_whole_cells():
         native_cell_sample(_scene((0.012, 0.012)), cfg)
 
 
+def test_native_layers_are_refused_where_the_cell_sets_them():
+    from fenics_hom.macro.native import native_cell_sample
+
+    cfg = _coarse(load(BIMATERIAL))
+    lat = np.array(cfg.cell.lattice)
+    with pytest.raises(ValueError, match=r"\[native\] layers = 4 applies to solid samples"):
+        native_cell_sample(_scene((lat[0, 0], lat[1, 1])), cfg, layers=4)
+
+
 def test_tiled_shell_energies_are_the_closed_form_over_the_material_areas():
     """E(u) of the tiled bi-material shell for u = H X (membrane: h/2 eps:C:eps, eps the
     Green strain of H) and for u3 = -1/2 X.K X with a tiny K (bending: h^3/24 K:C:K), each

@@ -493,6 +493,10 @@ def native_cell_sample(scene, cell_config, *, mesh_size=None, layers=None, **kw)
 
     cell, msh = cell_config.cell, cell_config.mesh
     if cell.type in _SAMPLES:
+        if layers is not None:
+            raise ValueError(f"{scene.source}: [native] layers = {layers} applies to solid "
+                             f"samples (plate, structured cells); a {cell.type} sample takes "
+                             f"its layers from {cell_config.source}")
         return _SAMPLES[cell.type](scene, cell_config, mesh_size=mesh_size, **kw)
     if cell.type not in _SOLID_2D:
         raise ValueError(f"{cell_config.source}: native samples of '{cell.type}' cells are not "
