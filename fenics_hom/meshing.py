@@ -416,8 +416,8 @@ def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMes
     """A native-scale sample over the rectangle `size` with the probe's discretization
     (shell cells: the cell meshed at mesh_size and tiled, its material regions, every interior
     facet carrying the bending terms; layered cells, uniform in-plane: a uniform grid at
-    mesh_size extruded through their plies).  Built on rank 0, distributed with shared facets (the shells' facet
-    integrals need both neighbours)."""
+    mesh_size extruded through their plies).  Built on rank 0, distributed with shared
+    facets (the shells' facet integrals need both neighbours)."""
     from dataclasses import replace
 
     import basix.ufl
@@ -437,11 +437,11 @@ def tiled_cell_mesh(config: CellConfig, size, mesh_size: float, comm) -> CellMes
             pts2, tris, mats, tiles = tile_cell_2d(pts2, tris, mats, lattice, size,
                                                    config.source)
             pts, cells, cell_mat, shape = pts2, tris, mats, "triangle"
-            layout = {"tiles": list(tiles)}
+            layout: dict[str, object] = {"tiles": list(tiles)}
         else:
             # a laminate is uniform in-plane: a uniform grid at mesh_size (the cell's own
             # mesh is graded towards its corners, finer than mesh_size whatever it is)
-            pts2, tris = rectangle_grid(*size, mesh_size)
+            pts2, tris = rectangle_grid(size[0], size[1], mesh_size)
             z, layer_mat = ply_levels(cell.plies, config.mesh.layers_per_ply,
                                       list(config.materials))
             pts, cells = extrude_prisms(pts2, tris, z)
