@@ -399,8 +399,9 @@ class NativeTiled(DirichletProblem):
     """A shell cell tiled over the scene's rectangle (whole cells), or a laminate's plies
     over it, driven by the cell model's own forms at zero curvature: the probe's energy,
     materials, elements and quadrature (shells: P2 Kirchhoff-Love with interior penalty and
-    the cell's material regions; laminates: prism18 through the plies), without periodicity.  Supported on the
-    mid-plane along the pinned edges (shells: every node is on it), free to rotate."""
+    the cell's material regions; laminates: prism18 through the plies), without periodicity.
+    Supported on the mid-plane along the pinned edges (shells: every node is on it), free to
+    rotate."""
 
     def __init__(self, scene, cell_config, *, mesh_size=None, solver="mumps", verbose=False,
                  comm=None, frozen=False, quadrature_degree=None):
