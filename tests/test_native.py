@@ -4,11 +4,7 @@ minimizing Newton, and scenes with network membrane energies.
 References: geometry (a rectangle of whole periods holds whole cells' worth of wall), serial
 against distributed runs of the same problem, and a two-unknown energy with a known saddle.
 """
-import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +12,8 @@ import pytest
 
 from fenics_hom.config import ConfigError, load
 from fenics_hom.macro.scene import parse
+
+from .mpi import run_result
 
 ROOT = Path(__file__).parents[1]
 T1 = 10.746e-3          # |t1| of the structured cell (m); 2 t2 - t1 = (18.612 mm, 0)
@@ -129,14 +127,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 def _run(ranks):
-    cmd = [sys.executable, "-c", _DISTRIBUTED]
-    if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe"] + cmd
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=ROOT)
-    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
-    assert line, p.stdout + p.stderr
-    return json.loads(line[0][len("RESULT "):])
+    return run_result(_DISTRIBUTED, ranks)
 
 
 def test_native_sample_distributed_matches_serial():

@@ -6,11 +6,7 @@ of fields the elements represent exactly (an affine stretch; a quadratic bend, w
 continuous so the interior-penalty terms vanish) summed over the materials' areas and plies,
 the inextensible half-sine of a buckled strip, and serial against distributed runs.
 """
-import json
 import math
-import os
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,6 +15,8 @@ import pytest
 
 from fenics_hom.config import load
 from fenics_hom.macro.scene import parse
+
+from .mpi import run_result
 
 ROOT = Path(__file__).parents[1]
 BIMATERIAL = ROOT / "cells/bimaterial.toml"
@@ -205,14 +203,7 @@ if MPI.COMM_WORLD.rank == 0:
 
 
 def _run(ranks):
-    cmd = [sys.executable, "-c", _DISTRIBUTED, str(BIMATERIAL)]
-    if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks), "--oversubscribe"] + cmd
-    env = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
-    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900, cwd=ROOT)
-    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT ")]
-    assert line, p.stdout + p.stderr
-    return json.loads(line[0][len("RESULT "):])
+    return run_result(_DISTRIBUTED, ranks, str(BIMATERIAL), timeout=900)
 
 
 def test_tiled_shell_buckles_to_the_half_sine_serial_and_distributed():

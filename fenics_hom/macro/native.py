@@ -110,11 +110,7 @@ class NativeSolid(DirichletProblem):
         X = V.tabulate_dof_coordinates()
         self.X = X
         mid = np.abs(X[:, 2] - 0.5 * (z_levels[0] + z_levels[-1])) < 1e-9 * thickness
-        fixed = self._pin_edges(X, mid)        # supported on the mid-line
-        if not comm.allreduce(int(fixed.sum())):
-            raise ValueError("native sample: no pinned edge, the solid floats")
-        self._set_free(fixed)
-        self.mid_mask = mid
+        self._support_on(mid)                  # held on the mid-plane
         # frozen: modified Newton (refactor only when the residual contracts slowly)
         self.lu = LinearSolver(prefix=f"fenics_hom_native_{id(self)}_",
                                options=SOLVERS[solver], comm=comm, frozen=frozen)
@@ -315,11 +311,7 @@ class NativeScaled(DirichletProblem):
         self.forms = [f.energy, f.residual, f.jacobian]
         self.X = X = self.V.tabulate_dof_coordinates()
         mid = np.abs(X[:, 2]) < 1e-9 * cell.thickness     # the substrate's mid-plane
-        fixed = self._pin_edges(X, mid)
-        if not comm.allreduce(int(fixed.sum())):
-            raise ValueError("native sample: no pinned edge, the solid floats")
-        self._set_free(fixed)
-        self.mid_mask = mid
+        self._support_on(mid)                  # held on the mid-plane
         self.barrier, self._had_contact = None, False
         if cell_config.contact is not None:
             from ..contact import SampleBarrier
@@ -440,11 +432,7 @@ class NativeTiled(DirichletProblem):
         X = self.V.tabulate_dof_coordinates()
         self.X = X
         mid = np.abs(X[:, 2]) < 1e-9 * cm.thickness
-        fixed = self._pin_edges(X, mid)
-        if not comm.allreduce(int(fixed.sum())):
-            raise ValueError("native sample: no pinned edge, the sheet floats")
-        self._set_free(fixed)
-        self.mid_mask = mid
+        self._support_on(mid)                  # held on the mid-plane
         self._nudge_force = None
         if self._nudge is not None:
             from petsc4py import PETSc

@@ -48,6 +48,15 @@ class DirichletProblem:
         # the first free dof of this rank in the free-dof submatrix's numbering
         self.free_offset = int(self.comm.exscan(len(self.free)) or 0)
 
+    def _support_on(self, mid):
+        """A native sample held at its dof points `mid` (its mid-plane) along the pinned
+        edges: the free dofs and the mid-surface mask; a sample no edge holds is refused."""
+        fixed = self._pin_edges(self.X, mid)
+        if not self.V.mesh.comm.allreduce(int(fixed.sum())):
+            raise ValueError("native sample: no pinned edge, the sample floats")
+        self._set_free(fixed)
+        self.mid_mask = mid
+
     def _pin_edges(self, X, support):
         """Fixed dofs (n, block) of the scene's pinned edges at the dof points in `support`
         (all of them for the sheet, the mid-plane for solids), and self.u_bc: their prescribed
