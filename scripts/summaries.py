@@ -28,7 +28,7 @@ def compression(path: Path) -> list[str]:
     models = list(dict.fromkeys(r["model"] for r in rows))
     refs = [m for m in models if m.startswith("native")]
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | |" for m in models]
+        return [f"| {path.parent.name} | {m} | (no native model) | | | |" for m in models]
     out = []
     for ref in refs:
         out += _against(path, rows, timing, models, ref)
@@ -57,8 +57,9 @@ def _against(path, rows, timing, models, ref) -> list[str]:
                 speed.append(solve_time(nat[0]) / solve_time(t))
         sp = (f"{min(speed):.1f}-{max(speed):.1f}x" if len(speed) > 1 else
               f"{speed[0]:.1f}x" if speed else "-")
+        ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
         out.append(f"| {path.parent.name} | {m} (vs {ref}) | {100 * e1:.2f} % | "
-                   f"{100 * e2:.2f} % | {sp} |")
+                   f"{100 * e2:.2f} % | {sp} | {', '.join(map(str, ranks))} |")
     return out
 
 
@@ -109,8 +110,9 @@ def main() -> int:
           "table.  Errors are relative to each native model of the scene (native-tets: the 3D "
           "solid; native: the closed-form sheet or the native-scale cell sample).", "",
           "## Compression (docs/compression-*/compression.json)", "",
-          "| experiment | model | max kappa1 error | max kappa2 error | speed-up (Table 2) |",
-          "|---|---|---|---|---|"]
+          "| experiment | model | max kappa1 error | max kappa2 error | speed-up (Table 2) | "
+          "MPI ranks |",
+          "|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     conv = sorted(ROOT.glob("benchmarks/results/native_resolution_*.json"))

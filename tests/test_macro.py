@@ -247,3 +247,109 @@ def test_buckled_load_steps_start_from_the_secant():
         assert abs(abs(k) - expect) < 0.1 * expect, (lam, k, expect)
     assert all(r["newton_iterations"] <= 5 for r in rec[2:]), [r["newton_iterations"]
                                                                for r in rec]
+
+
+def _twisted_stretch_energy(A, B, D, a, t, size, n=12):
+    """int 1/2 e.A.e + e.B.k + 1/2 k.D.k over [0, size]^2 for u = (a x, 0, -t x y), with the
+    exact Green strain and curvature of that field (Gauss-Legendre, n x n points)."""
+    g, w = np.polynomial.legendre.leggauss(n)
+    x, wx = 0.5 * size * (g + 1), 0.5 * size * w
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    W2 = np.outer(wx, wx)
+    t1 = np.stack([np.full_like(X, 1 + a), 0 * X, -t * Y])      # x_,1
+    t2 = np.stack([0 * X, np.ones_like(X), -t * X])             # x_,2
+    nrm = np.cross(t1, t2, axis=0)
+    n3 = nrm[2] / np.linalg.norm(nrm, axis=0)
+    e = np.stack([(np.sum(t1 * t1, 0) - 1) / 2, (np.sum(t2 * t2, 0) - 1) / 2,
+                  np.sum(t1 * t2, 0)])
+    k = np.stack([0 * X, 0 * X, 2 * t * n3])                    # kappa_12 = -n . x_,12
+    psi = (0.5 * np.einsum("i...,ij,j...", e, A, e) + np.einsum("i...,ij,j...", e, B, k)
+           + 0.5 * np.einsum("i...,ij,j...", k, D, k))
+    return float(np.sum(W2 * psi))
+
+
+def test_laminate_sheet_energy_is_classical_lamination_theory():
+    """The sandwich's closed-form sheet on the exactly represented field u = (a x, 0, -t x y)
+    (a stretch and a twist): the energy against laminate theory's A, B, D
+    (fenics_hom/laminate.py) integrated independently (_twisted_stretch_energy); E(t) - E(-t)
+    is the coupling term alone (every other term is even in t), so the coupling's sign and
+    factor are checked apart from the rest; the decoupled model (A, 0, D*) has no odd part."""
+    from dataclasses import replace
+
+    from fenics_hom.experiments.compression import laminate_stiffness
+
+    a, t, size = 0.01, 0.5, 0.02
+    base = strip(0.005, effects=("membrane", "bending"), geometry={"size": [size, size]})
+    for coupled in (True, False):
+        abd = laminate_stiffness("cells/sandwich.toml", coupled=coupled)
+        A, B, D = (np.array(m) for m in abd)
+        s = Sheet(replace(base, material=replace(base.material, laminate=abd)))
+        got = {}
+        for sign in (1, -1):
+            s.u.interpolate(lambda x, tt=sign * t: np.stack(
+                [a * x[0], 0 * x[0], -tt * x[0] * x[1]]))
+            got[sign] = s.energy()
+            assert got[sign] == pytest.approx(
+                _twisted_stretch_energy(A, B, D, a, sign * t, size), rel=1e-6)
+        odd = got[1] - got[-1]
+        if coupled:
+            assert abs(B[0, 2]) > 0.1          # the sandwich's +-45 faces: extension-twist
+            assert odd == pytest.approx(_twisted_stretch_energy(A, B, D, a, t, size)
+                                        - _twisted_stretch_energy(A, B, D, a, -t, size),
+                                        rel=1e-6)
+            # the coupling is far above the tolerance: a wrong sign or factor fails
+            assert abs(odd) > 1e-3 * abs(got[1])
+            Dfull = D
+        else:
+            assert not B.any() and abs(odd) < 1e-9 * abs(got[1])
+            assert D[2, 2] < 0.9 * Dfull[2, 2]  # relaxing the membrane softens the twist
+
+
+def test_relaxed_strain_map_is_lamination_theory():
+    """The sandwich's bending sweep leaves the macro stretch free; the strain it relaxes to is
+    eps* = -A^-1 B kappa by classical lamination theory (the +-45 faces couple twist to
+    stretch and bending to shear); symmetric cells relax nothing at first order."""
+    from fenics_hom.experiments.compression import laminate_stiffness
+    from fenics_hom.nn.data import relaxed_strain_map
+
+    A, B, _ = (np.array(m) for m in laminate_stiffness("cells/sandwich.toml"))
+    C_clt = -np.linalg.solve(A, B)
+    C = relaxed_strain_map("data/sandwich_bending.h5")
+    scale = np.abs(C_clt).max()
+    assert np.abs(C - C_clt).max() < 0.02 * scale, (C, C_clt)
+    for name in ("structured", "bimaterial"):
+        assert np.abs(relaxed_strain_map(f"data/{name}_bending.h5")).max() < 1e-3 * scale
+
+
+def test_coupled_networks_recover_the_laminate_coupling():
+    """The sandwich's bending and membrane networks on u = (a x, 0, -t x y): separately they
+    have no stretch-twist coupling (E(t) - E(-t) ~ 0), with the membrane network shifted by
+    the relaxed strain ([material] membrane_coupling) their odd part is laminate theory's
+    2 int e.B.k (_twisted_stretch_energy) within 3 %, the networks' own small-strain error."""
+    from dataclasses import replace
+
+    from fenics_hom.experiments.compression import laminate_stiffness
+
+    a, t, size = 0.01, 0.5, 0.02
+    A, B, D = (np.array(m) for m in laminate_stiffness("cells/sandwich.toml"))
+    clt = (_twisted_stretch_energy(A, B, D, a, t, size)
+           - _twisted_stretch_energy(A, B, D, a, -t, size))
+    base = strip(0.005, effects=("membrane", "bending"), geometry={"size": [size, size]},
+                 material={"bending_model": "models/sandwich-moment",
+                           "membrane_model": "models/sandwich-membrane"})
+    odd = {}
+    s = Sheet(replace(base, material=replace(base.material, membrane_coupling=True)))
+    C = s.model.coupling_constant.value.copy()
+    for coupled in (False, True):
+        # C = 0 is the uncoupled sheet (one compiled form for both; on this smooth field the
+        # facet terms, where C also enters, vanish)
+        s.model.coupling_constant.value[:] = C if coupled else 0.0
+        e = []
+        for tt in (t, -t):
+            s.u.interpolate(lambda x, tt=tt: np.stack([a * x[0], 0 * x[0], -tt * x[0] * x[1]]))
+            s.u.x.scatter_forward()
+            s.model.update_network()
+            e.append(s.energy())
+        odd[coupled] = e[0] - e[1]
+    assert abs(odd[False]) < 0.1 * abs(clt)
+    assert odd[True] == pytest.approx(clt, rel=0.03)

@@ -13,15 +13,16 @@ CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom
 
 def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
     """What a cached case's numbers depend on: the scene file, the model (its weights, or the
-    native cell file's content), the membrane network, the width and the code."""
+    native or laminate cell file's content), the membrane network, the width and the code."""
     from ..nn.data import file_hash
 
-    native = model.startswith("native")
+    # a native sample or a laminate's closed form: no membrane network; a cell file's content
+    cell_model = model.startswith(("native", "laminate"))
+    cell = model.split(":", 1)[1] if ":" in model and cell_model else None
     return {"scene_sha256": file_hash(scene_path), "model": model,
             "model_sha256": _model_hash(model), "width": width,
-            "membrane_sha256": None if native else _model_hash(membrane_model),
-            "native_cell_sha256": file_hash(model[len("native:"):])
-            if model.startswith("native:") else None,
+            "membrane_sha256": None if cell_model else _model_hash(membrane_model),
+            "native_cell_sha256": file_hash(cell) if cell else None,
             "code_sha256": code_hash()}
 
 
@@ -46,5 +47,6 @@ def _model_hash(model):
     """The weights' hash of a model directory (None for closed-form and native entries)."""
     from ..nn.data import file_hash
 
+    model = str(model).removeprefix("coupled:") if model else model
     f = Path(str(model)) / "model.pt" if model else None
     return file_hash(f) if f is not None and f.exists() else None

@@ -6,6 +6,17 @@ steps, imperfection) plus a [models] table, label -> one of
   "native:CELL.toml"   the cell tiled over the sample as a 3D solid (structured sheets)
   a model directory    the sheet with that bending network ([material] membrane_model, if
                        given, is the membrane network of every such label)
+  "coupled:DIR"        the sheet with that bending network and the membrane network
+                       shifted by its relaxed strain ([material] membrane_coupling, see
+                       macro/energy.py)
+  "laminate:CELL.toml" the sheet with a layered cell's classical-lamination energy
+                       1/2 e.A.e + e.B.k + 1/2 k.D.k (fenics_hom/laminate.py), membrane and
+                       bending coupled through B
+  "laminate-decoupled:CELL.toml"
+                       the same cell as homogenization by separate stretch and bending
+                       sweeps sees it: 1/2 e.A.e + 1/2 k.D*.k, D* = D - B A^-1 B (the
+                       bending sweep relaxes the membrane; paper Sec. 5.1: bending combined
+                       with net stretching is not modelled), no coupling term
 and [scene] experiment = "compression".  Optional tables: [native] mesh_size, layers, solver
 ("mumps" or "gamg"), frozen (modified Newton, default false) for the native samples, and
 [widths] values = [...] (m) to repeat everything at several sample widths (paper Fig. 8), or
@@ -37,6 +48,8 @@ from .cache import case_stamp
 from .compression_output import write
 
 NATIVE_KEYS = {"mesh_size", "layers", "solver", "frozen"}
+# [models] entries naming a cell file after the prefix
+CELL_MODELS = ("native:", "laminate:", "laminate-decoupled:")
 
 
 def fit_curvatures(P: np.ndarray, size, dL: float):
@@ -74,8 +87,10 @@ def load(path):
         raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
                           "width too)")
     for label, model in models.items():
-        if isinstance(model, str) and model.startswith("native:"):
-            cell = Path(model[len("native:"):])
+        prefix = next((p for p in CELL_MODELS if isinstance(model, str)
+                       and model.startswith(p)), None)
+        if prefix is not None:
+            cell = Path(model[len(prefix):])
             if not cell.exists():
                 raise ConfigError(f"{path}: [models] {label} = {model!r}: no such cell file")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
@@ -123,6 +138,21 @@ def _check_native(path, native: dict) -> None:
         check.boolean("native", native, "frozen", None)
 
 
+def laminate_stiffness(cell_path, coupled: bool = True) -> tuple:
+    """(A, B, D) of a layered cell file as nested tuples; coupled=False: (A, 0, D*)."""
+    from ..config import load as load_cell
+    from ..laminate import abd
+
+    config = load_cell(cell_path)
+    if config.cell.type != "layered":
+        raise ConfigError(f"{cell_path}: [cell] type = {config.cell.type!r}: a laminate "
+                          "model needs a 'layered' cell")
+    A, B, D = abd(config)
+    if not coupled:
+        D, B = D - B @ np.linalg.solve(A, B), np.zeros_like(B)
+    return tuple(tuple(tuple(float(x) for x in row) for row in M) for M in (A, B, D))
+
+
 def build(scene, model, native, comm):
     """The problem for one [models] entry."""
     if model == "native-tets":    # the plate as a 3D solid: the native-scale sample
@@ -147,8 +177,18 @@ def build(scene, model, native, comm):
                                   frozen=bool(native.get("frozen", False)))
     from ..macro.sheet import Sheet
 
+    if model.startswith(("laminate:", "laminate-decoupled:")):
+        prefix, cell = model.split(":", 1)
+        abd = laminate_stiffness(cell, coupled=prefix == "laminate")
+        sc = replace(scene, material=replace(scene.material, laminate=abd, bending_model=None,
+                                             membrane_model=None))
+        return Sheet(sc, comm=comm)
+    coupled = model.startswith("coupled:")
+    if coupled:
+        model = model[len("coupled:"):]
     sc = scene if model == "closed-form" else replace(
-        scene, material=replace(scene.material, bending_model=model))
+        scene, material=replace(scene.material, bending_model=model,
+                                membrane_coupling=coupled or scene.material.membrane_coupling))
     return Sheet(sc, comm=comm)
 
 

@@ -4,7 +4,10 @@ U is the mid-surface displacement (a 3-vector UFL expression of the unknown func
 itself, or (w1, w2, A x^2 + B y^2 + C x y) for the paraboloid disk).  Effects:
   membrane  int h/2 eps:C:eps                            (closed-form plane-stress SVK)
             or int Psi(eps)                              (a trained membrane network Psi)
+            or int 1/2 e.A.e                             (a laminate's A, Voigt)
   bending   int h^3/24 kappa:C:kappa, or int Phi(kappa)  (a trained network Phi)
+            or int 1/2 k.D.k (+ e.B.k with the membrane)  (a laminate: classical lamination
+                                                           theory's ABD, e, k Voigt)
             + interior facets: {M_nn} theta + alpha D / (2 h_F) theta^2,
               theta = -(n+ - n-) . n_F, M = D0 kappa and D = |D0| for a network
               (D0 = Phi's Hessian at 0: a linearised consistency term, exact for quadratic Phi;
@@ -14,6 +17,13 @@ and, for a scene with [load] perturbation = q, -int q sin(pi x / Lx) U3 (not ram
 A network is evaluated at the quadrature points (update_network): Phi, m = dPhi/dkappa and
 the tangent go into quadrature functions, and J = int (C dk[dw]) . dk[v] + m . d2k[v, dw] is
 the exact derivative of R = int m . dk[v] (the same for Psi with eps, n = dPsi/deps).
+With [material] membrane_coupling the membrane network is evaluated at eps - C kappa, C the
+bending sweep's relaxed strain map (nn/data.py: relaxed_strain_map; the bending probe leaves the
+macro stretch free): for a laminate, 1/2 (e - C k).A.(e - C k) + 1/2 k.D*.k with C = -A^-1 B
+is classical lamination theory's 1/2 e.A.e + e.B.k + 1/2 k.D.k exactly, so the two separately
+trained networks recover the membrane-bending coupling the paper leaves out (Sec. 5.1) to first
+order; a cell symmetric about its mid-plane has C = 0.  The facet term's moment is then
+D0 k - C^T A0 (e - C k) (A0 the membrane network's Hessian at rest).
 A membrane network is used relative to its rest state: Psi(eps) - Psi(0) - n(0) . eps, so a
 fit's small residual stress at eps = 0 (n(0) != 0 to ~1e-3 of the stress scale) does not make a
 flat, unloaded sheet move.
@@ -38,6 +48,26 @@ def voigt(t):
     import ufl
 
     return ufl.as_vector([t[0, 0], t[1, 1], 2 * t[0, 1]])
+
+
+def sweep_of(model_dir) -> str:
+    """The bending sweep a model was trained on (its model.json's data path), checked against
+    the sha256 recorded there."""
+    import json
+    from pathlib import Path
+
+    from ..nn.data import file_hash
+
+    meta = json.loads((Path(model_dir) / "model.json").read_text())
+    data = meta.get("data", {})
+    path = data.get("path")
+    if not path or not Path(path).exists():
+        raise FileNotFoundError(f"{model_dir}: its training data {path!r} is not there (the "
+                                "membrane coupling is fitted from that sweep's relaxed strain)")
+    if data.get("sha256") and file_hash(path) != data["sha256"]:
+        raise ValueError(f"{model_dir}: {path} is not the file the model was trained on "
+                         "(sha256 differs)")
+    return path
 
 
 class QuadratureNetwork:
@@ -116,15 +146,16 @@ class SheetEnergy:
         dS = ufl.Measure("dS", domain=mesh, metadata=md)
 
         def c(x):
-            return fem.Constant(mesh, np.array(x, dtype=default_scalar_type))
+            return fem.Constant(mesh, np.array(x, dtype=default_scalar_type, order="C"))
 
         mat = material
         h = c(mat.thickness)
         E, nu = mat.youngs_modulus, mat.poisson_ratio
         # the flat reference: the probe's mapped surface at zero curvature tensor
         eps, kappa, n = mapped_surface(U, ufl.as_matrix([[0.0] * 3] * 3), ufl.grad(U))
-        closed = (("membrane" in effects and not mat.membrane_model)
-                  or ("bending" in effects and not mat.bending_model))
+        lam = None if mat.laminate is None else [c(x) for x in mat.laminate]
+        closed = lam is None and (("membrane" in effects and not mat.membrane_model)
+                                  or ("bending" in effects and not mat.bending_model))
         if closed:
             if E is None:
                 raise ValueError("a closed-form membrane or bending energy needs "
@@ -137,14 +168,26 @@ class SheetEnergy:
         self.mesh, self.kappa, self.eps = mesh, kappa, eps
         Pi, R_extra, J_extra = 0, 0, 0
         self.terms, self.network, self.membrane = [], None, None
+        self.coupling = None
+        if mat.membrane_coupling and {"membrane", "bending"} <= set(effects):
+            from ..nn.data import relaxed_strain_map
+
+            self.coupling = relaxed_strain_map(sweep_of(mat.bending_model))
         if "membrane" in effects:
             if mat.membrane_model:
-                self.membrane = QuadratureNetwork(mesh, voigt(eps), w, v, dw,
+                q = voigt(eps)
+                if self.coupling is not None:
+                    self.coupling_constant = c(self.coupling)
+                    q = q - self.coupling_constant * voigt(kappa)
+                self.membrane = QuadratureNetwork(mesh, q, w, v, dw,
                                                   mat.membrane_model, "membrane", dx,
                                                   relative=True)
                 Pi += self.membrane.Pi
                 R_extra += self.membrane.R
                 J_extra += self.membrane.J
+            elif lam is not None:
+                ev = voigt(eps)
+                Pi += 0.5 * ufl.dot(ev, lam[0] * ev) * dx
             else:
                 Pi += 0.5 * h * ufl.inner(Cof(eps), eps) * dx
             self.terms.append("membrane")
@@ -158,8 +201,22 @@ class SheetEnergy:
                 J_extra += self.network.J
                 D0 = self.network.hessian0
                 Mv = c(D0) * kv
+                if self.coupling is not None and self.membrane is not None:
+                    Cm, A0 = self.coupling, self.membrane.hessian0
+                    Mv = Mv - c(Cm.T @ A0) * (voigt(eps) - c(Cm) * kv)
+                    D0 = D0 + Cm.T @ A0 @ Cm
                 M = ufl.as_matrix([[Mv[0], Mv[2]], [Mv[2], Mv[1]]])
                 Dpen = c(penalty_stiffness(D0))
+            elif lam is not None:
+                # the moment conjugate to k: D k, plus B^T e where the membrane is declared
+                Mv = lam[2] * kv
+                Pi += 0.5 * ufl.dot(kv, Mv) * dx
+                if "membrane" in effects:
+                    ev = voigt(eps)
+                    Pi += ufl.dot(ev, lam[1] * kv) * dx
+                    Mv = Mv + ufl.transpose(lam[1]) * ev
+                M = ufl.as_matrix([[Mv[0], Mv[2]], [Mv[2], Mv[1]]])
+                Dpen = c(penalty_stiffness(np.asarray(mat.laminate[2])))
             else:
                 Pi += h**3 / 24 * ufl.inner(Cof(kappa), kappa) * dx
                 M = h**3 / 12 * Cof(kappa)

@@ -19,6 +19,8 @@ Schema (keys not listed are refused; SI units)::
     # ... or trained energies (then youngs_modulus may be left out if both are networks):
     # bending_model = "models/structured-moment"
     # membrane_model = "models/structured-membrane"   (a stretch-sweep model)
+    # membrane_coupling = false          # true: the membrane network at eps - C kappa, C the
+                                         # bending sweep's relaxed strain (macro/energy.py)
     [boundary]
     pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
     pinned_span = 0.0107                 # m: only this much of each pinned edge, centred on
@@ -59,6 +61,13 @@ class SheetMaterial:
     density: float = 0.0
     bending_model: str | None = None
     membrane_model: str | None = None
+    # a laminate's closed-form stiffnesses (A, B, D), Voigt 3x3 each in (e11, e22, 2 e12) and
+    # (k11, k22, 2 k12): replaces the isotropic membrane and bending energies (set by the
+    # compression experiment's "laminate:CELL.toml" models, not by a scene's [material])
+    laminate: tuple | None = None
+    # the membrane network evaluated at eps - C kappa, C the bending sweep's relaxed strain
+    # map (nn.data.relaxed_strain_map): membrane-bending coupling to first order
+    membrane_coupling: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,7 +130,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                           "integer in [1, 8]")
     m = d.get("material", {})
     _keys(source, "material", m, {"thickness", "youngs_modulus", "poisson_ratio", "density",
-                                  "bending_model", "membrane_model"})
+                                  "bending_model", "membrane_model", "membrane_coupling"})
     networks_only = (("membrane" not in effects or m.get("membrane_model"))
                      and ("bending" not in effects or m.get("bending_model") or bending_network))
     mat = SheetMaterial(_num(source, "material", m, "thickness", required=True, lo=0.0),
@@ -129,7 +138,9 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                              required=not networks_only),
                         _num(source, "material", m, "poisson_ratio", 0.0, lo=-1.0, hi=0.5),
                         _num(source, "material", m, "density", 0.0, lo=-1e-300),
-                        m.get("bending_model"), m.get("membrane_model"))
+                        m.get("bending_model"), m.get("membrane_model"),
+                        membrane_coupling=TableChecks(source).boolean(
+                            "material", m, "membrane_coupling", False))
     for key, eff in (("bending_model", "bending"), ("membrane_model", "membrane")):
         model = getattr(mat, key)
         if model is not None and eff not in effects:
@@ -137,6 +148,11 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                               "[scene] effects")
         if model is not None:
             _check_model(source, key, model, eff)
+    if mat.membrane_coupling and not (mat.membrane_model and (mat.bending_model
+                                                              or bending_network)):
+        raise ConfigError(f"{source}: [material] membrane_coupling = true needs both a "
+                          "membrane_model and a bending network (it shifts the one by the "
+                          "other's relaxed strain)")
     if "gravity" in effects and mat.density <= 0:
         raise ConfigError(f"{source}: [material] density must be > 0 (kg/m^3) for the "
                           "'gravity' effect")

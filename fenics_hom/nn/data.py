@@ -106,6 +106,31 @@ def load_bending(path, moment_key: str = "auto", min_energy: float = 1e-12) -> B
                        slopes[keep], moment_key, file_hash(path), str(path))
 
 
+def relaxed_strain_map(path, share: float = 0.25) -> np.ndarray:
+    """C (3 x 3) of the bending sweep's relaxed mid-surface strain eps*(kappa) = C kappa + ...
+    (Voigt: eps = (E11, E22, 2 E12), kappa = (k11, k22, 2 k12)): the tangent at rest, fitted
+    by least squares with the quadratic monomials beside it (which absorb the even part) on
+    the samples within `share` of the largest |k|.  The bending probe leaves the macro stretch
+    free, so eps* is where the membrane relaxes under a curvature: -A^-1 B kappa in classical
+    lamination theory, zero for a cell symmetric about its mid-plane."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        if "green_strain" not in f["samples"]:
+            raise ValueError(f"{path}: no /samples/green_strain (not a bending sweep of "
+                             "fenics-hom)")
+        g = f["samples"]
+        kap, E, k = g["curvature"][()], g["green_strain"][()], g["curvature_magnitude"][()]
+    sel = np.abs(k) <= share * np.abs(k).max() + 1e-300
+    if sel.sum() < 9:
+        raise ValueError(f"{path}: too few samples within {share:g} of the largest curvature "
+                         "to fit the relaxed strain")
+    i, j = [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]
+    K = kap[sel]
+    coef, *_ = np.linalg.lstsq(np.hstack([K, K[:, i] * K[:, j]]), E[sel], rcond=None)
+    return np.ascontiguousarray(coef[:3].T)
+
+
 def conjugate_stress(F: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The macro second Piola-Kirchhoff stress S = d psi / d E, Voigt (S11, S22, S12), from
     the average first Piola-Kirchhoff stress p = sym(d psi / d F) (Voigt p11, p22, p12) at a
