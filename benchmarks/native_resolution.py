@@ -50,29 +50,34 @@ def main(argv=None):
             raise SystemExit(f"{a.scene}: no [models] entry {label!r}")
     if not str(models[a.label]).startswith("native"):
         raise SystemExit(f"{a.scene}: [models] {a.label!r} is not a native sample")
-    settings = [(float(h), int(n)) for h, n in (s.split(":") for s in a.settings)]
+    # "h:n" (mesh size, element layers) or "h" (the cell's own layers: laminates and shells
+    # set theirs in the cell file)
+    settings = [(float(s.split(":")[0]), int(s.split(":")[1]) if ":" in s else None)
+                for s in a.settings]
     path = Path(a.out) / f"native_resolution_{Path(a.scene).stem}.json"
     runs = json.loads(path.read_text())["runs"] if a.resume and path.exists() else []
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
-    jobs = [(a.label, h, n) for h, n in settings]
+    jobs = [(a.label, h, n, True) for h, n in settings]
     if a.sheet:
-        jobs += [(a.sheet, h, None) for h in dict.fromkeys(h for h, _ in settings)]
+        jobs += [(a.sheet, h, None, False) for h in dict.fromkeys(h for h, _ in settings)]
     for suffix, case in cases:
         if a.cases is not None and suffix not in a.cases:
             continue
-        for label, h, layers in jobs:
+        for label, h, layers, is_native in jobs:
             key = (suffix, label, h, layers)
             if any((r["case"], r["model"], r["mesh_size"], r["layers"]) == key for r in runs):
                 continue
-            if layers is None:        # the sheet: its own mesh size, the scene's native table
+            if not is_native:         # the sheet: its own mesh size, the scene's native table
                 ks, prob, _, solve = run_curvatures(replace(case, mesh_size=h), models[label],
                                                     native, MPI.COMM_WORLD)
             else:
-                ks, prob, _, solve = run_curvatures(
-                    case, models[label], {**native, "mesh_size": h, "layers": layers},
-                    MPI.COMM_WORLD)
+                opts = {**native, "mesh_size": h}
+                if layers is not None:
+                    opts["layers"] = layers
+                ks, prob, _, solve = run_curvatures(case, models[label], opts, MPI.COMM_WORLD)
             runs.append({"case": suffix, "width": case.size[1], "model": label,
+                         "native": is_native,
                          "mesh_size": h, "layers": layers, "unknowns": prob.n_unknowns(),
                          "solve_s": solve, "load_average": os.getloadavg()[0],
                          "commit": commit,
@@ -144,7 +149,8 @@ def _write(a, runs, settings) -> None:
     lines = [f"# Native sample resolution\n\nScene `{a.scene}`, native model `{a.label}`"
              f"{f', sheet model `{a.sheet}`' if a.sheet else ''}, machine {info}.  "
              "Differences: max over load steps of |kappa - kappa_ref| / |kappa_ref|, against "
-             f"the native sample at the finest setting ({finest[0] * 1e3:g} mm, {finest[1]} "
+             f"the native sample at the finest setting ({finest[0] * 1e3:g} mm, "
+             f"{finest[1] if finest[1] is not None else 'the cell file'} "
              "layers) and, for the sheet, against the native sample at the same in-plane mesh "
              "size with the most layers run.  Solve times exclude setup; load: the 1-minute "
              "load average at the run's end (above 1: other processes shared the cores).\n",
@@ -155,11 +161,12 @@ def _write(a, runs, settings) -> None:
     for r in runs:
         ref = native_at(r["case"], *finest)
         same = max((q for q in runs if q["case"] == r["case"] and q["model"] == a.label
-                    and q["mesh_size"] == r["mesh_size"]), key=lambda q: q["layers"],
+                    and q["mesh_size"] == r["mesh_size"]), key=lambda q: q["layers"] or 0,
                    default=None)
         fin = (f"{100 * _diff(r, ref, 0):.2f} %, {100 * _diff(r, ref, 1):.2f} %"
                if ref else "-")
-        here = (f"{100 * _diff(r, same, 1):.2f} %" if same and r["layers"] is None else "")
+        sheet = not r.get("native", r["layers"] is not None)
+        here = f"{100 * _diff(r, same, 1):.2f} %" if same and sheet else ""
         last = list(r["kappa"].values())[-1]
         lines.append(f"| {r['case']} | {r['model']} | {r['mesh_size'] * 1e3:g} | "
                      f"{r['layers'] if r['layers'] is not None else '-'} | {r['unknowns']} | "

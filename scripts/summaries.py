@@ -70,13 +70,13 @@ def reference_convergence(path: Path) -> list[str]:
     d = json.loads(path.read_text())
     scene, _, native, _ = load(ROOT / d["scene"])
     h0 = native.get("mesh_size", scene.mesh_size)
-    n0 = native.get("layers", 2)
+    n0 = native.get("layers", 2)       # None in a run: the cell file's own layers
     out = []
     for case in dict.fromkeys(r["case"] for r in d["runs"]):
         runs = [r for r in d["runs"] if r["case"] == case and r["model"] == d["label"]]
-        finest = min(runs, key=lambda r: (r["mesh_size"], -r["layers"]))
+        finest = min(runs, key=lambda r: (r["mesh_size"], -(r["layers"] or 0)))
         own = next((r for r in runs if abs(r["mesh_size"] - h0) < 1e-12
-                    and r["layers"] == n0), None)
+                    and r["layers"] in (n0, None)), None)
         if own is None or own is finest:
             continue
         err = []
@@ -84,8 +84,9 @@ def reference_convergence(path: Path) -> list[str]:
             err.append(max(abs(own["kappa"][k][i] - finest["kappa"][k][i])
                            / abs(finest["kappa"][k][i]) for k in own["kappa"]
                            if k in finest["kappa"]))
-        out.append(f"| {d['scene']} | {case or '-'} | {d['label']} | {h0 * 1e3:g}, {n0} | "
-                   f"{finest['mesh_size'] * 1e3:g}, {finest['layers']} | {100 * err[0]:.2f} % | "
+        out.append(f"| {d['scene']} | {case or '-'} | {d['label']} | {h0 * 1e3:g}, "
+                   f"{own['layers'] or 'cell'} | {finest['mesh_size'] * 1e3:g}, "
+                   f"{finest['layers'] or 'cell'} | {100 * err[0]:.2f} % | "
                    f"{100 * err[1]:.2f} % |")
     return out
 
