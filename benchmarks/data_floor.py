@@ -40,6 +40,8 @@ OUT = Path(__file__).parent / "results"
 MATERIALS = {name: (f"data/{name}_bending.h5", f"models/{name}-moment")
              for name in ("plate", "structured", "sandwich", "bimaterial", "rods")}
 MATERIALS["structured, 49 directions"] = ("data/structured_bending_49.h5", None)
+# the scaled sheet: 100 directions half a step off the lattice axes, contact from ~17 1/m
+MATERIALS["scaled"] = ("data/scaled_bending_offset.h5", "models/scaled-moment")
 DEGREES = (2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22)
 HARMONICS = (1, 2, 3, 4, 6, 8, 10, 12, 16)
 
@@ -151,11 +153,16 @@ def reprobe(config, kappa_mag, angle, tighten=1e-4):
     cfg = tomllib.loads(src.read_text())
     rtol = cfg.get("solver", {}).get("rtol", 1e-8) * tighten
     text = src.read_text()
-    if "[solver]" in text:
-        raise SystemExit(f"{src}: has its own [solver]; edit this benchmark to override it")
+    own = cfg.get("solver", {})
+    if "rtol" in own:
+        raise SystemExit(f"{src}: sets its own [solver] rtol; edit this benchmark to override it")
+    extra = f"rtol = {rtol:g}\n" + ("" if "max_iterations" in own else "max_iterations = 60\n")
+    # the cell's own [solver] table (stability, ...) gains the keys; else a new table
+    text = (text.replace("[solver]\n", "[solver]\n" + extra, 1) if "solver" in cfg
+            else text + "\n[solver]\n" + extra)
     with tempfile.TemporaryDirectory() as tmp:
         cell = Path(tmp) / src.name
-        cell.write_text(text + f"\n[solver]\nrtol = {rtol:g}\nmax_iterations = 60\n")
+        cell.write_text(text)
         # relative paths in the cell (a mesh file, say) resolve against the original folder
         res = subprocess.run([sys.executable, "-m", "fenics_hom", "probe", str(cell),
                               "--curvature", repr(float(kappa_mag)), "--angle",

@@ -91,6 +91,29 @@ def reference_convergence(path: Path) -> list[str]:
     return out
 
 
+def refined_sheet(path: Path) -> list[str]:
+    """The homogenized sheet's errors against native at the scene's own mesh size and at the
+    finest one run (benchmarks/macro_settings.py): where they differ, the scene's agreement
+    is partly discretization error and the finest is the model's own."""
+    from fenics_hom.experiments.compression import load
+
+    d = json.loads(path.read_text())
+    scene = load(ROOT / d["scene"])[0]
+    out = []
+    for model, case in dict.fromkeys((r["model"], r["case"]) for r in d["rows"]):
+        rows = [r for r in d["rows"] if (r["model"], r["case"]) == (model, case)]
+        own = next((r for r in rows if abs(r["mesh_size"] - scene.mesh_size) < 1e-12
+                    and r["quadrature_degree"] == scene.quadrature_degree), None)
+        finest = min(rows, key=lambda r: (r["mesh_size"], -r["quadrature_degree"]))
+        if own is None or own is finest:
+            continue
+        out.append(f"| {d['scene']} | {case or '-'} | {model} | {own['mesh_size'] * 1e3:g} | "
+                   f"{100 * own['err_kappa1']:.2f} %, {100 * own['err_kappa2']:.2f} % | "
+                   f"{finest['mesh_size'] * 1e3:g} | {100 * finest['err_kappa1']:.2f} %, "
+                   f"{100 * finest['err_kappa2']:.2f} % |")
+    return out
+
+
 def paraboloid(path: Path) -> list[str]:
     rows = json.loads(path.read_text())["rows"]
     native = {(r["diameter"], r["A"]): r["B"] for r in rows if r["model"] == "native"}
@@ -128,6 +151,18 @@ def main() -> int:
                "layers) | kappa1 | kappa2 |", "|---|---|---|---|---|---|---|"]
         for p in conv:
             md += reference_convergence(p)
+    refined = sorted(ROOT.glob("benchmarks/results/macro_settings_*.json"))
+    if refined:
+        md += ["", "## Is the homogenized sheet converged? "
+               "(benchmarks/results/macro_settings_*.json)", "",
+               "The homogenized sheet's max errors against the native rows at the scene's mesh "
+               "size and at the finest size run.  Where they differ, the compression table's "
+               "agreement above is partly the sheet's discretization error; the finest is the "
+               "model's own.", "",
+               "| scene | case | model | scene's mesh (mm) | kappa1, kappa2 | finest mesh (mm) | "
+               "kappa1, kappa2 |", "|---|---|---|---|---|---|---|"]
+        for p in refined:
+            md += refined_sheet(p)
     par = ROOT / "docs" / "paraboloid" / "paraboloid.json"
     if par.exists():
         md += ["", "## Paraboloid disk (docs/paraboloid/paraboloid.json)", "",
