@@ -42,6 +42,10 @@ MATERIALS = {name: (f"data/{name}_bending.h5", f"models/{name}-moment")
 MATERIALS["structured, 49 directions"] = ("data/structured_bending_49.h5", None)
 # the scaled sheet: 100 directions half a step off the lattice axes, contact from ~17 1/m
 MATERIALS["scaled"] = ("data/scaled_bending_offset.h5", "models/scaled-moment")
+# the symmetries of a cell (a square lattice with a square-symmetric motif): the images of a
+# sample there are states at other curvatures of the same energy, so the data must agree with
+# them; "mirror": y -> -y (k12 -> -k12), "quarter": a quarter turn (k11 <-> k22, k12 -> -k12)
+SYMMETRIES = {"plate": ("mirror", "quarter"), "scaled": ("mirror", "quarter")}
 DEGREES = (2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22)
 HARMONICS = (1, 2, 3, 4, 6, 8, 10, 12, 16)
 
@@ -134,6 +138,33 @@ def angular_fits(d, harmonics):
     return {"energy": e_max, "moment": m_max} if fitted else {"energy": None, "moment": None}
 
 
+def symmetry_gaps(d, ops):
+    """Max relative differences between each sample and the image of its partner under the
+    cell's symmetries (the sample at the mirrored or turned direction and the same signed |k|):
+    energy over the larger psi, moment over |m|; the number of pairs and of those whose moment
+    differs by more than 1 %.  A sweep whose states are the energy's minimizers agrees with
+    its images to its solver tolerance; a larger gap means the two rays reached different
+    equilibria (branches)."""
+    deg = np.round(np.degrees(d["angle"]), 6)
+    at = {(a, round(float(k), 9)): i for i, (a, k) in enumerate(zip(deg, d["k"]))}
+    image = {"mirror": (lambda a: (180.0 - a) % 180.0, lambda m: m * [1, 1, -1]),
+             "quarter": (lambda a: (a + 90.0) % 180.0, lambda m: m[[1, 0, 2]] * [1, 1, -1])}
+    de = dm = 0.0
+    pairs = far = 0
+    for i in range(len(d["psi"])):
+        for op in ops:
+            turn, act = image[op]
+            j = at.get((round(turn(deg[i]), 6), round(float(d["k"][i]), 9)))
+            if j is None or j == i:
+                continue
+            pairs += 1
+            de = max(de, abs(d["psi"][i] - d["psi"][j]) / max(d["psi"][i], d["psi"][j]))
+            gap = np.linalg.norm(d["m"][i] - act(d["m"][j])) / np.linalg.norm(d["m"][i])
+            dm, far = max(dm, gap), far + (gap > 0.01)
+    return {"pairs": pairs, "energy_max": float(de), "moment_max": float(dm),
+            "moment_above_1pct": int(far)}
+
+
 def network_errors(d, model_dir):
     """Per-sample relative errors of a trained model (energy, moment)."""
     from fenics_hom.nn.model import evaluate
@@ -182,6 +213,9 @@ def study(name, worst_n, probe):
                                              / np.linalg.norm(d["m"], axis=1))),
            "ray": {str(g): ray_fits(d, g) for g in DEGREES},
            "angular": {str(h): angular_fits(d, h) for h in HARMONICS}}
+    if name in SYMMETRIES:
+        res["symmetry"] = {"operations": list(SYMMETRIES[name]),
+                           **symmetry_gaps(d, SYMMETRIES[name])}
     model_dir = ROOT / model_path if model_path else None
     if model_dir is not None and (model_dir / "model.json").exists():
         e, m = network_errors(d, model_dir)
@@ -242,6 +276,20 @@ def write(results, machine):
         lines.append(f"| {name} | " + " | ".join(
             f"{pct(r['angular'][str(h)]['energy'])} / {pct(r['angular'][str(h)]['moment'])}"
             for h in HARMONICS) + " |")
+    lines += ["", "## The cell's symmetries", "",
+              "Samples against the images of their partners under the cell's symmetries "
+              "(mirror y -> -y, quarter turn; the same signed |k|): a minimizing sweep agrees "
+              "with its images to solver tolerance, a gap above it means the two rays reached "
+              "different equilibria.  Moment gaps relative to |m|, energy gaps to the larger "
+              "psi; a network can fit both sides only by not being symmetric.", "",
+              "| material | operations | pairs | energy gap (max) | moment gap (max) | pairs "
+              "with moment gap > 1 % |", "|---|---|---|---|---|---|"]
+    for name, r in results["materials"].items():
+        if "symmetry" in r:
+            y = r["symmetry"]
+            lines.append(f"| {name} | {', '.join(y['operations'])} | {y['pairs']} | "
+                         f"{pct(y['energy_max'])} | {pct(y['moment_max'])} | "
+                         f"{y['moment_above_1pct']} |")
     lines += ["", "## Newton tolerance at the network's worst samples", "",
               "| material | k (1/m) | angle | network moment error | rtol | energy change | "
               "moment change |", "|---|---|---|---|---|---|---|"]
