@@ -126,6 +126,21 @@ def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, 
     assert cache.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]
 
 
+def test_compression_cache_stamp_ignores_other_models_not_settings(tmp_path):
+    """Another [models] entry leaves the cases already run valid (their stamp unchanged); a
+    changed setting (the load) makes them stale."""
+    from fenics_hom.experiments import cache
+
+    scene = tmp_path / "c.toml"
+    scene.write_text(COMPRESSION)
+    model = str(ROOT / "models" / "plate-moment")
+    a = cache.case_stamp(scene, model, None, 0.05)
+    scene.write_text(COMPRESSION + 'extra = "laminate:cells/sandwich.toml"\n')
+    assert cache.case_stamp(scene, model, None, 0.05) == a
+    scene.write_text(COMPRESSION.replace("steps = 1", "steps = 2"))
+    assert cache.case_stamp(scene, model, None, 0.05)["scene_sha256"] != a["scene_sha256"]
+
+
 def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
     """[native] and [paraboloid] values are checked with the field and its valid range named
     (before: a float layers count or a string diameter went through to a traceback, exit 1)."""

@@ -12,18 +12,31 @@ CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom
 
 
 def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
-    """What a cached case's numbers depend on: the scene file, the model (its weights, or the
-    native or laminate cell file's content), the membrane network, the width and the code."""
+    """What a cached case's numbers depend on: the scene's settings (all but [models]), the
+    model (its weights, or the native or laminate cell file's content), the membrane network,
+    the width and the code."""
     from ..nn.data import file_hash
 
     # a native sample or a laminate's closed form: no membrane network; a cell file's content
     cell_model = model.startswith(("native", "laminate"))
     cell = model.split(":", 1)[1] if ":" in model and cell_model else None
-    return {"scene_sha256": file_hash(scene_path), "model": model,
+    return {"scene_sha256": scene_hash(scene_path), "model": model,
             "model_sha256": _model_hash(model), "width": width,
             "membrane_sha256": None if cell_model else _model_hash(membrane_model),
             "native_cell_sha256": file_hash(cell) if cell else None,
             "code_sha256": code_hash()}
+
+
+def scene_hash(scene_path) -> str:
+    """sha256 of the scene's tables without [models]: another [models] entry (or a comment)
+    does not make the cases already run stale, any other setting does."""
+    import hashlib
+    import json
+
+    from ..macro.scene import read_toml
+
+    d = {k: v for k, v in read_toml(scene_path).items() if k != "models"}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
 def code_hash() -> str:

@@ -220,9 +220,9 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
             from ..macro.output import StepWriter
 
             key = label + suffix
-            # a finished case is kept in DIR/cases/KEY.json and reused while the scene file
-            # and the models are the same, on any number of ranks (long runs resume where they
-            # stopped; the timing record keeps the ranks it was measured on)
+            # a finished case is kept in DIR/cases/KEY.json and reused while the scene's
+            # settings (all but [models]) and its model are the same, on any number of ranks
+            # (long runs resume where they stopped; the timing record keeps its ranks)
             stamp = case_stamp(scene_path, model, sc.material.membrane_model, width)
             cached = out / "cases" / f"{key}.json"
             if cached.exists():

@@ -202,9 +202,9 @@ class SheetEnergy:
                 D0 = self.network.hessian0
                 Mv = c(D0) * kv
                 if self.coupling is not None and self.membrane is not None:
-                    Cm, A0 = self.coupling, self.membrane.hessian0
-                    Mv = Mv - c(Cm.T @ A0) * (voigt(eps) - c(Cm) * kv)
-                    D0 = D0 + Cm.T @ A0 @ Cm
+                    Cc, A0 = self.coupling_constant, self.membrane.hessian0
+                    Mv = Mv - ufl.transpose(Cc) * c(A0) * (voigt(eps) - Cc * kv)
+                    D0 = D0 + self.coupling.T @ A0 @ self.coupling
                 M = ufl.as_matrix([[Mv[0], Mv[2]], [Mv[2], Mv[1]]])
                 Dpen = c(penalty_stiffness(D0))
             elif lam is not None:
