@@ -16,13 +16,15 @@ def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
     model (its weights, or the native or laminate cell file's content), the membrane network,
     the width and the code."""
     from ..nn.data import file_hash
+    from .compression import CELL_MODELS, split_model
 
     # a native sample or a laminate's closed form: no membrane network; a cell file's content
-    cell_model = model.startswith(("native", "laminate"))
-    cell = model.split(":", 1)[1] if ":" in model and cell_model else None
+    prefix, target = split_model(model)
+    cell = target if prefix in CELL_MODELS else None
     return {"scene_sha256": scene_hash(scene_path), "model": model,
-            "model_sha256": _model_hash(model), "width": width,
-            "membrane_sha256": None if cell_model else _model_hash(membrane_model),
+            "model_sha256": _model_hash(target), "width": width,
+            "membrane_sha256": None if cell or model == "native-tets"
+            else _model_hash(membrane_model),
             "native_cell_sha256": file_hash(cell) if cell else None,
             "code_sha256": code_hash()}
 
@@ -60,6 +62,5 @@ def _model_hash(model):
     """The weights' hash of a model directory (None for closed-form and native entries)."""
     from ..nn.data import file_hash
 
-    model = str(model).removeprefix("coupled:") if model else model
     f = Path(str(model)) / "model.pt" if model else None
     return file_hash(f) if f is not None and f.exists() else None

@@ -48,8 +48,17 @@ from .cache import case_stamp
 from .compression_output import write
 
 NATIVE_KEYS = {"mesh_size", "layers", "solver", "frozen"}
-# [models] entries naming a cell file after the prefix
-CELL_MODELS = ("native:", "laminate:", "laminate-decoupled:")
+# [models] entries "PREFIX:TARGET": a cell file after these, a model directory after "coupled"
+CELL_MODELS = ("native", "laminate", "laminate-decoupled")
+MODEL_PREFIXES = CELL_MODELS + ("coupled",)
+
+
+def split_model(model: str) -> tuple[str | None, str]:
+    """A [models] entry as (prefix, target): ("laminate", "cells/sandwich.toml"),
+    ("coupled", "models/x"), or (None, entry) for a model directory, "closed-form" and
+    "native-tets"."""
+    prefix, sep, target = str(model).partition(":")
+    return (prefix, target) if sep and prefix in MODEL_PREFIXES else (None, str(model))
 
 
 def fit_curvatures(P: np.ndarray, size, dL: float):
@@ -87,10 +96,9 @@ def load(path):
         raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
                           "width too)")
     for label, model in models.items():
-        prefix = next((p for p in CELL_MODELS if isinstance(model, str)
-                       and model.startswith(p)), None)
-        if prefix is not None:
-            cell = Path(model[len(prefix):])
+        prefix, target = split_model(model)
+        if prefix in CELL_MODELS:
+            cell = Path(target)
             if not cell.exists():
                 raise ConfigError(f"{path}: [models] {label} = {model!r}: no such cell file")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
@@ -141,7 +149,7 @@ def _check_native(path, native: dict) -> None:
 def laminate_stiffness(cell_path, coupled: bool = True) -> tuple:
     """(A, B, D) of a layered cell file as nested tuples; coupled=False: (A, 0, D*)."""
     from ..config import load as load_cell
-    from ..laminate import abd
+    from ..laminate import abd, bending_stiffness
 
     config = load_cell(cell_path)
     if config.cell.type != "layered":
@@ -149,7 +157,7 @@ def laminate_stiffness(cell_path, coupled: bool = True) -> tuple:
                           "model needs a 'layered' cell")
     A, B, D = abd(config)
     if not coupled:
-        D, B = D - B @ np.linalg.solve(A, B), np.zeros_like(B)
+        D, B = bending_stiffness(config, free_macro=True), np.zeros_like(B)
     return tuple(tuple(tuple(float(x) for x in row) for row in M) for M in (A, B, D))
 
 
@@ -166,28 +174,26 @@ def build(scene, model, native, comm):
                             poisson_ratio=m.poisson_ratio, thickness=m.thickness, comm=comm,
                             solver=native.get("solver", "mumps"),
                             frozen=bool(native.get("frozen", False)))
-    if model.startswith("native:"):
+    prefix, target = split_model(model)
+    if prefix == "native":
         from ..config import load as load_cell
         from ..macro.native import native_cell_sample
 
-        return native_cell_sample(scene, load_cell(model[len("native:"):]),
+        return native_cell_sample(scene, load_cell(target),
                                   mesh_size=native.get("mesh_size"),
                                   layers=native.get("layers"), comm=comm,
                                   solver=native.get("solver", "mumps"),
                                   frozen=bool(native.get("frozen", False)))
     from ..macro.sheet import Sheet
 
-    if model.startswith(("laminate:", "laminate-decoupled:")):
-        prefix, cell = model.split(":", 1)
-        abd = laminate_stiffness(cell, coupled=prefix == "laminate")
+    if prefix in ("laminate", "laminate-decoupled"):
+        abd = laminate_stiffness(target, coupled=prefix == "laminate")
         sc = replace(scene, material=replace(scene.material, laminate=abd, bending_model=None,
                                              membrane_model=None))
         return Sheet(sc, comm=comm)
-    coupled = model.startswith("coupled:")
-    if coupled:
-        model = model[len("coupled:"):]
+    coupled = prefix == "coupled"
     sc = scene if model == "closed-form" else replace(
-        scene, material=replace(scene.material, bending_model=model,
+        scene, material=replace(scene.material, bending_model=target,
                                 membrane_coupling=coupled or scene.material.membrane_coupling))
     return Sheet(sc, comm=comm)
 

@@ -172,6 +172,10 @@ class SheetEnergy:
         if mat.membrane_coupling and {"membrane", "bending"} <= set(effects):
             from ..nn.data import relaxed_strain_map
 
+            if not (mat.membrane_model and mat.bending_model):
+                raise ValueError("membrane_coupling shifts a membrane network by a bending "
+                                 "network's relaxed strain: both models are needed")
+
             self.coupling = relaxed_strain_map(sweep_of(mat.bending_model))
         if "membrane" in effects:
             if mat.membrane_model:
