@@ -16,6 +16,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 SUBCOMMANDS = {
     "probe": "one periodic bending test of a unit cell",
     "sweep": "a bending (or stretch) sweep of a unit cell into an HDF5 dataset",
+    "symmetrize": "a bending sweep made consistent with the cell's in-plane symmetries",
     "train": "fit a neural energy density to a sweep dataset",
     "energy": "evaluate a trained energy density, its moments and Hessian",
     "report": "validation errors and plots of a trained model against a dataset",

@@ -32,11 +32,10 @@ def closed_form(D: np.ndarray, gamma: float = 0.0, k_max: float = 150.0):
     return energy
 
 
-def make_dataset(path, D, gamma: float = 0.0, angles: int = 25, max_curvature: float = 150.0,
-                 steps: int = 15) -> None:
-    from ..io import write_dataset
-
-    plan = bending_plan(angles, max_curvature, steps)
+def closed_form_columns(D, gamma: float = 0.0, angles: int = 25, max_curvature: float = 150.0,
+                        steps: int = 15, angle_offset: float = 0.0):
+    """(columns in the sweep schema, plan) of the closed form on the sweep's uniaxial rays."""
+    plan = bending_plan(angles, max_curvature, steps, angle_offset)
     energy = closed_form(D, gamma, max_curvature)
     rows = []
     for ray in plan.rays:
@@ -53,6 +52,14 @@ def make_dataset(path, D, gamma: float = 0.0, angles: int = 25, max_curvature: f
             "angle": np.array([r[3] for r in rows]), "moment": m, "moment_conjugate": m,
             "energy_density": psi, "dpsi_dk": (m * u).sum(1),
             "ray": np.array([r[0] for r in rows]), "step": np.array([r[1] for r in rows])}
+    return cols, plan
+
+
+def make_dataset(path, D, gamma: float = 0.0, angles: int = 25, max_curvature: float = 150.0,
+                 steps: int = 15) -> None:
+    from ..io import write_dataset
+
+    cols, plan = closed_form_columns(D, gamma, angles, max_curvature, steps)
     attrs = {"mode": "bending", "complete": True, "planned_samples": plan.n_samples,
              "sweep": {"mode": "bending", "plan": plan.settings},
              "synthetic": {"D": np.asarray(D).tolist(), "gamma": gamma}}
