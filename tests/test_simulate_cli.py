@@ -87,10 +87,26 @@ def test_compression_models_from_the_command_line_and_reuse(tmp_path):
     for t in d["timing"].values():
         assert {"unknowns", "nodes", "wall_time_s", "steps", "ranks"} <= set(t)
     assert (out / "native.xdmf").exists() and (out / "moment.xdmf").exists()
+    # the network's rows say how far the sheet's curvature goes against the network's data:
+    # the largest principal curvature bounds the fitted midpoint curvature of the sin-shaped
+    # buckle from above (to the fit's discretization), and the range is the model's own
+    meta = json.loads((model / "model.json").read_text())
+    for r in d["rows"]:
+        if r["model"] == "moment":
+            assert 0.9 * abs(r["kappa1"]) <= r["max_curvature"] <= 3.0 * abs(r["kappa1"])
+            assert r["training_range"] == meta["training_range"]["max_principal_curvature"]
+        else:
+            assert "max_curvature" not in r
     # a rerun reuses the finished cases (same scene file, same models) and says so
     p2 = simulate(scene, "--out", out, "--model", f"moment={model}")
     assert p2.returncode == 0 and p2.stderr.count("reused") == 2, p2.stderr
     assert json.loads((out / "compression.json").read_text())["rows"] == d["rows"]
+    # --only runs the named entries alone; the others are not run and not reported
+    p3 = simulate(scene, "--out", tmp_path / "only", "--model", f"moment={model}",
+                  "--only", "moment")
+    assert p3.returncode == 0 and "native: not run (--only moment)" in p3.stderr, p3.stderr
+    d3 = json.loads((tmp_path / "only" / "compression.json").read_text())
+    assert {r["model"] for r in d3["rows"]} == {"moment"} and set(d3["timing"]) == {"moment"}
 
 
 def test_compression_cli_errors_are_clear(tmp_path):
@@ -105,6 +121,8 @@ def test_compression_cli_errors_are_clear(tmp_path):
     bad.write_text(COMPRESSION.replace('[models]', '[native]\ncells = 3\n[models]'))
     p = simulate(bad, "--out", tmp_path / "o")
     assert p.returncode == 2 and "[native] unknown key" in p.stderr, p.stderr
+    p = simulate(scene, "--out", tmp_path / "o", "--only", "nosuch")
+    assert p.returncode == 2 and "--only nosuch: not a [models] label" in p.stderr, p.stderr
 
 
 def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, monkeypatch):

@@ -16,6 +16,9 @@ def add_args(p):
                    help="compression scenes: add or replace a [models] entry (repeatable)")
     p.add_argument("--membrane-model", metavar="DIR",
                    help="compression scenes: replace [material] membrane_model")
+    p.add_argument("--only", nargs="+", metavar="LABEL",
+                   help="compression scenes: run only these [models] entries (the others' "
+                        "finished cases are still reported)")
 
 
 def run(args) -> int:
@@ -39,10 +42,11 @@ def run(args) -> int:
             if bad:
                 raise ConfigError(f"{args.scene}: --model {bad[0]!r}: use LABEL=DIR")
             extra = {"models": dict(m.split("=", 1) for m in args.model),
-                     "membrane_model": args.membrane_model, "verbose": args.verbose}
-        elif args.model or args.membrane_model:
-            raise ConfigError(f"{args.scene}: --model/--membrane-model are for compression "
-                              f"scenes (this scene's experiment: {kind})")
+                     "membrane_model": args.membrane_model, "verbose": args.verbose,
+                     "only": args.only}
+        elif args.model or args.membrane_model or args.only:
+            raise ConfigError(f"{args.scene}: --model/--membrane-model/--only are for "
+                              f"compression scenes (this scene's experiment: {kind})")
         with stdout_to_stderr(args.json):
             rows = exp.run(args.scene, out, **extra)
         if args.json:

@@ -30,8 +30,11 @@ points, with z = A cos(pi x/L') + B y^2 cos(pi x/L') + D (x, y from the sheet's 
 L' = Lx - dL the current length); at the midpoint kappa1 = -A (pi/L')^2 (along the
 compression), kappa2 = 2 B, Gaussian curvature kappa1 kappa2.  Writes DIR/compression.csv,
 DIR/compression.json (rows and Table-2 timings: unknowns, nodes, wall time per model and
-width), DIR/compression.png (kappa1, kappa2 against dL), DIR/<label>[-w<mm>].xdmf (the
-displacement per step) and, with several widths, DIR/gaussian_vs_width.png.
+width; a network model's rows also carry max_curvature, the sheet's largest principal
+curvature at the network's quadrature points, and training_range, the network's, both in 1/m:
+where the first exceeds the second the network extrapolates), DIR/compression.png (kappa1,
+kappa2 against dL), DIR/<label>[-w<mm>].xdmf (the displacement per step) and, with several
+widths, DIR/gaussian_vs_width.png.
 """
 from __future__ import annotations
 
@@ -198,10 +201,12 @@ def build(scene, model, native, comm):
     return Sheet(sc, comm=comm)
 
 
-def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=False):
+def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=False,
+        only=None):
     """models: {label: model} entries that replace or extend the scene's [models];
     membrane_model: replaces [material] membrane_model (e.g. a pipeline's own training);
-    verbose: Newton's residuals on stderr."""
+    verbose: Newton's residuals on stderr; only: the labels to run (the others' finished
+    cases are reported, their missing ones skipped)."""
     from mpi4py import MPI
 
     comm = MPI.COMM_WORLD
@@ -209,6 +214,12 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
     log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
     scene, scene_models, native, cases = load(scene_path)
     models = {**scene_models, **(models or {})}
+    unknown = sorted(set(only or ()) - set(models))
+    if unknown:
+        from ..config import ConfigError
+
+        raise ConfigError(f"{scene_path}: --only {' '.join(unknown)}: not a [models] label "
+                          f"(labels: {', '.join(models)})")
     if membrane_model:
         from ..macro.scene import _check_model
 
@@ -238,6 +249,9 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                     timing[key] = old["timing"]
                     log(f"{key}: reused {cached}")
                     continue
+            if only and label not in only:
+                log(f"{key}: not run (--only {' '.join(only)})")
+                continue
             n_rows = len(rows)
             tic = time.perf_counter()
             problem = build(sc, model, native, comm)
@@ -251,6 +265,11 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                 contact = getattr(problem, "contact_report", None)
                 if contact is not None:        # samples with contact: min_distance, pairs
                     row.update(contact())
+                energy = getattr(problem, "model", None)
+                if energy is not None and energy.network is not None:
+                    # where the sheet leaves the bending network's data (1/m)
+                    row.update(max_curvature=energy.max_curvature_seen,
+                               training_range=energy.trained_range)
                 rows.append(row)
                 writer.write(dL)
                 log(f"{key:>16s} dL = {dL * 1e3:6.2f} mm  kappa1 = {fit['kappa1']:8.3f}  "
@@ -275,5 +294,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                 atomic_write_text(cached, json.dumps({"stamp": stamp, "rows": rows[n_rows:],
                                                       "timing": timing[key]}, indent=1))
     if root:
-        write(rows, timing, models, out, len(cases) > 1)
+        ran = {r["model"] for r in rows}
+        write(rows, timing, {k: v for k, v in models.items() if k in ran}, out,
+              len(cases) > 1)
     return rows, timing

@@ -48,12 +48,19 @@ def tables(rows, timing, models) -> str:
             r0 = sel.get((ref, d))
             for l in labels:
                 r = sel.get((l, d))
-                cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" if r else "-")
+                beyond = r is not None and r.get("max_curvature", 0.0) > r.get(
+                    "training_range", float("inf"))
+                cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" + (" (x)" if beyond else "")
+                             if r else "-")
                 if ref and l != ref:
                     errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
                                 f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
                                 if r and r0 else "-")
             out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
+        if any(r.get("max_curvature", 0.0) > r.get("training_range", float("inf"))
+               for r in sel.values()):
+            out.append("\n(x): the sheet's largest principal curvature is beyond its bending "
+                       "network's training range there (rows' max_curvature, training_range)")
         out.append("")
     out += ["Timings (Table 2).  wall: the whole case, setup (mesh, forms, networks; the forms' "
             "JIT compilation when the cache is cold) included; solve: wall minus setup, what "

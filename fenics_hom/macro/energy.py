@@ -243,7 +243,13 @@ class SheetEnergy:
 
     @property
     def max_curvature_seen(self) -> float:
-        return self.network.max_seen if self.network is not None else 0.0
+        """The largest principal curvature (1/m) at the bending network's quadrature points at
+        the last update, over all ranks (collective)."""
+        if self.network is None:
+            return 0.0
+        from mpi4py import MPI
+
+        return self.mesh.comm.allreduce(self.network.max_seen, op=MPI.MAX)
 
     @property
     def trained_range(self) -> float:

@@ -308,9 +308,10 @@ def step_loads(problem, x0=None, log=None, on_step=None):
             on_step(rec)
         log(f"load {lam:.4g}: {res.iterations} Newton iterations, residual "
             f"{res.relative_residual:.2e}")
-        if model is not None and model.max_curvature_seen > model.trained_range:
-            log(f"warning: curvature {model.max_curvature_seen:.3g} 1/m beyond the "
-                f"network's training range ({model.trained_range:g} 1/m)")
+        seen = model.max_curvature_seen if model is not None else 0.0
+        if model is not None and seen > model.trained_range:
+            log(f"warning: curvature {seen:.3g} 1/m beyond the network's training range "
+                f"({model.trained_range:g} 1/m)")
     problem.x = x
     return records
 

@@ -687,6 +687,8 @@ def _plot_losses(path, history, title):
 
 
 def load_model(model_dir):
+    """(model, meta) of a trained model directory, for inference: eval mode, weights frozen
+    (so the rest terms are computed once, EnergyMLP.rest_terms)."""
     d = Path(model_dir)
     if not (d / "model.json").exists():
         raise FileNotFoundError(f"{d}: no model.json (not a fenics-hom model directory)")
@@ -698,6 +700,7 @@ def load_model(model_dir):
                       convex=arch.get("convex", False))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
+    model.requires_grad_(False)
     return model, meta
 
 

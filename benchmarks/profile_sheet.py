@@ -1,0 +1,74 @@
+#!/usr/bin/env python3
+"""Where a homogenized sheet's solve goes: one compression case (a scene's first width, one
+model) solved under cProfile, its time split into the networks' evaluations at the quadrature
+points (energy and moments after each state update; with the Hessians before each Jacobian),
+the Jacobian's assembly, the residual's, the linear solves and the rest (Newton's and the load
+stepping's own Python, output excluded: the experiment's XDMF writer is not attached here).
+
+    docker/run python3 benchmarks/profile_sheet.py [--scene S] [--model LABEL]
+
+Writes benchmarks/results/profile_sheet.{md,json}; run it alone (the shares are what it
+measures, and another job on the machine changes them).
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import pstats
+import time
+from pathlib import Path
+
+
+def cumulative(stats: pstats.Stats, name: str) -> float:
+    return sum(v[3] for (f, line, fn), v in stats.stats.items() if fn == name)  # type: ignore
+
+
+def main(argv=None):
+    from mpi4py import MPI
+
+    from fenics_hom.experiments.compression import build, load
+    from fenics_hom.io import machine
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default="scenes/compression_structured.toml")
+    p.add_argument("--model", default="moment", help="a [models] label of a sheet model")
+    p.add_argument("--out", default="benchmarks/results")
+    a = p.parse_args(argv)
+    scene, models, native, cases = load(a.scene)
+    prob = build(cases[0][1], models[a.model], native, MPI.COMM_WORLD)
+    prof = cProfile.Profile()
+    tic = time.perf_counter()
+    prof.enable()
+    records = prob.solve()
+    prof.disable()
+    total = time.perf_counter() - tic
+    st = pstats.Stats(prof)
+    hess = cumulative(st, "forward_derivatives")
+    parts = {"network, with Hessians": hess,
+             "network, energy and moments": cumulative(st, "update_network") - hess,
+             "Jacobian assembly": cumulative(st, "assemble_matrix_mat"),
+             "residual assembly": cumulative(st, "assemble_vector"),
+             "linear solves (MUMPS)": cumulative(st, "_solve")}
+    parts["the rest (Newton, load steps, energies)"] = total - sum(parts.values())
+    res = {"machine": machine(), "scene": a.scene, "model": a.model,
+           "width": cases[0][1].size[1], "unknowns": prob.n_unknowns(), "solve_s": total,
+           "newton_iterations": sum(r["newton_iterations"] for r in records),
+           "load_steps": len(records), "parts_s": parts}
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "profile_sheet.json").write_text(json.dumps(res, indent=1))
+    lines = ["# Where the homogenized sheet's solve goes", "",
+             f"Scene `{a.scene}`, first width ({res['width'] * 1e3:.1f} mm), model "
+             f"`{a.model}`: {res['unknowns']} unknowns, {res['load_steps']} load steps, "
+             f"{res['newton_iterations']} Newton iterations, {total:.2f} s under cProfile, one "
+             f"rank; machine {res['machine']}.  Written by `docker/run python3 "
+             "benchmarks/profile_sheet.py`.", "", "| part | s | share |", "|---|---|---|"]
+    for k, v in parts.items():
+        lines.append(f"| {k} | {v:.2f} | {v / total:.0%} |")
+    (out / "profile_sheet.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
