@@ -19,7 +19,7 @@ per dataset, independent of any network:
 
 Against these, the default network's errors at the same samples (models/<material>-moment).
 
-    docker/run python3 benchmarks/data_floor.py [--no-reprobe]
+    docker/run python3 benchmarks/data_floor.py [--no-reprobe] [--only NAME ...]
 
 writes benchmarks/results/data_floor.{json,md,png}.
 """
@@ -42,10 +42,14 @@ MATERIALS = {name: (f"data/{name}_bending.h5", f"models/{name}-moment")
 MATERIALS["structured, 49 directions"] = ("data/structured_bending_49.h5", None)
 # the scaled sheet: 100 directions half a step off the lattice axes, contact from ~17 1/m
 MATERIALS["scaled"] = ("data/scaled_bending_offset.h5", "models/scaled-moment")
+# the same made consistent with the cell's symmetries (fenics-hom symmetrize), which
+# models/scaled-moment is trained on
+MATERIALS["scaled, symmetrized"] = ("data/scaled_bending_symmetric.h5", "models/scaled-moment")
 # the symmetries of a cell (a square lattice with a square-symmetric motif): the images of a
 # sample there are states at other curvatures of the same energy, so the data must agree with
 # them; "mirror": y -> -y (k12 -> -k12), "quarter": a quarter turn (k11 <-> k22, k12 -> -k12)
-SYMMETRIES = {"plate": ("mirror", "quarter"), "scaled": ("mirror", "quarter")}
+SYMMETRIES = {"plate": ("mirror", "quarter"), "scaled": ("mirror", "quarter"),
+              "scaled, symmetrized": ("mirror", "quarter")}
 DEGREES = (2, 4, 6, 8, 10, 12, 14, 16, 18, 20, 22)
 HARMONICS = (1, 2, 3, 4, 6, 8, 10, 12, 16)
 
@@ -338,10 +342,19 @@ def main(argv=None):
                    "(no dolfinx needed)")
     p.add_argument("--worst", type=int, default=3,
                    help="worst samples listed (and re-probed) per material")
+    p.add_argument("--only", nargs="+", choices=sorted(MATERIALS), metavar="NAME",
+                   help="study these datasets again, keep the others' results from "
+                        "data_floor.json (default: all)")
     args = p.parse_args(argv)
     results = {"materials": {}}
+    old = OUT / "data_floor.json"
+    kept = json.loads(old.read_text())["materials"] if args.only and old.exists() else {}
     for name, (data_path, _) in MATERIALS.items():
         if not (ROOT / data_path).exists():
+            continue
+        if args.only and name not in args.only:
+            if name in kept:
+                results["materials"][name] = kept[name]
             continue
         print(f"{name} ...", file=sys.stderr, flush=True)
         results["materials"][name] = study(name, args.worst, not args.no_reprobe)
