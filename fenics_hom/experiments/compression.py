@@ -255,6 +255,10 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
             n_rows = len(rows)
             tic = time.perf_counter()
             problem = build(sc, model, native, comm)
+            # setup: all of build() (the modules it imports on first use, mesh, forms,
+            # networks), not only the problem's own constructor: a first case's imports are a
+            # cost of the process, like the forms' JIT compilation
+            setup = time.perf_counter() - tic
             problem.verbose = verbose
 
             def on_step(rec, problem=problem, label=label, sc=sc, width=width):
@@ -280,7 +284,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                 records = problem.solve(on_step=on_step)
             timing[key] = {"model": label, "width": width, "length": sc.size[0],
                            "wall_time_s": time.perf_counter() - tic,
-                           "setup_time_s": problem.setup_time,
+                           "setup_time_s": max(setup, problem.setup_time),
                            "unknowns": problem.n_unknowns(),
                            "nodes": int(problem.V.dofmap.index_map.size_global),
                            "steps": len(records), "ranks": comm.size,

@@ -62,8 +62,9 @@ def tables(rows, timing, models) -> str:
             out.append("\n(x): the sheet's largest principal curvature is beyond its bending "
                        "network's training range there (rows' max_curvature, training_range)")
         out.append("")
-    out += ["Timings (Table 2).  wall: the whole case, setup (mesh, forms, networks; the forms' "
-            "JIT compilation when the cache is cold) included; solve: wall minus setup, what "
+    out += ["Timings (Table 2).  wall: the whole case, setup (the modules imported on first "
+            "use, mesh, forms, networks; the forms' JIT compilation when the cache is cold) "
+            "included; solve: wall minus setup, what "
             "the speed-up compares\n", "| case | ranks | nodes | unknowns | load steps | "
             "Newton iterations | factorizations | wall (s) | solve (s) | speed-up vs native |",
             "|---" * 10 + "|"]

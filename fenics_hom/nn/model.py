@@ -153,24 +153,27 @@ class EnergyMLP(nn.Module):
     def rest_terms(self):
         """(g(0), grad g(0)) as differentiable tensors (zeros without `rest`).  Where no
         gradient can flow to the weights (no grad mode, or frozen weights: the macro sheet's
-        evaluations) they are constants of the weights, kept until a weight changes in place
-        (an optimizer step, a state load): they cost 12 % of a homogenized sheet's solve when
-        recomputed at every evaluation (benchmarks/profile_sheet.py)."""
+        evaluations) they are constants of the weights, kept with a copy of the weights they
+        belong to and recomputed when any weight differs (comparing the copy costs far less
+        than the Taylor terms; a version counter would not do: vector_to_parameters, as the
+        LM polish sets weights, assigns .data without bumping it).  Recomputed at every
+        evaluation they cost 12 % of a homogenized sheet's solve (benchmarks/profile_sheet.py)."""
         from .taylor import directional
 
         if not self.rest:
             return torch.zeros((), dtype=torch.float64), torch.zeros(3, dtype=torch.float64)
         params = list(self.parameters())
         constant = not torch.is_grad_enabled() or not any(p.requires_grad for p in params)
-        key = tuple(p._version for p in params)
-        cached = getattr(self, "_rest_cache", None)
-        if constant and cached is not None and cached[0] == key:
-            return cached[1]
+        if constant:
+            weights = torch.cat([p.detach().reshape(-1) for p in params])
+            cached = getattr(self, "_rest_cache", None)
+            if cached is not None and torch.equal(cached[0], weights):
+                return cached[1]
         z = torch.zeros(3, 3, dtype=torch.float64)
         f = directional(self, z, torch.eye(3, dtype=torch.float64), order=1)
         out = f[0][0], f[1]
         if constant:
-            self._rest_cache = (key, (out[0].detach(), out[1].detach()))
+            self._rest_cache = (weights.clone(), (out[0].detach(), out[1].detach()))
         return out
 
     def forward(self, kappa: torch.Tensor) -> torch.Tensor:
