@@ -353,3 +353,24 @@ def test_coupled_networks_recover_the_laminate_coupling():
         odd[coupled] = e[0] - e[1]
     assert abs(odd[False]) < 0.1 * abs(clt)
     assert odd[True] == pytest.approx(clt, rel=0.03)
+
+
+def test_sheet_reports_its_largest_principal_curvature_and_strain():
+    """What compression rows compare with the networks' training ranges: on a pure stretch
+    u = (a x, 0, 0) the Green strain is a + a^2/2 exactly and the curvature zero; on a twist
+    u3 = -t x y (kappa12 = t, Voigt 2t) the principal curvatures are +-t, so the largest is t,
+    not the Voigt entry 2t."""
+    s = Sheet(strip(0.005, effects=("membrane", "bending"), geometry={"size": [0.02, 0.02]},
+                    material={"bending_model": "models/sandwich-moment",
+                              "membrane_model": "models/sandwich-membrane"}))
+    a, t = 0.01, 0.5
+    s.u.interpolate(lambda x: np.stack([a * x[0], 0 * x[0], 0 * x[0]]))
+    s.u.x.scatter_forward()
+    s.model.update_network()
+    assert s.model.max_strain_seen == pytest.approx(a + a * a / 2, rel=1e-9)
+    assert s.model.max_curvature_seen < 1e-9
+    s.u.interpolate(lambda x: np.stack([0 * x[0], 0 * x[0], -t * x[0] * x[1]]))
+    s.u.x.scatter_forward()
+    s.model.update_network()
+    # the deformed surface's curvature: t to the slopes' order (|t x| <= 1e-2 here)
+    assert s.model.max_curvature_seen == pytest.approx(t, rel=1e-3)

@@ -112,6 +112,22 @@ def test_rest_model_has_no_energy_or_moment_at_rest():
     m = EnergyMLP(input_scale=10.0, energy_scale=3.0, output="linear", rest=True)
     phi, mom, _ = evaluate(m, np.zeros((1, 3)))
     assert abs(phi[0]) < 1e-15 and np.abs(mom).max() < 1e-15
+    # still after the weights change the way the LM polish sets them (vector_to_parameters
+    # assigns .data: the rest terms kept for frozen or no-grad evaluations must follow), in
+    # every evaluation path, and frozen as load_model leaves a model
+    from torch.nn.utils import vector_to_parameters
+
+    for frozen in (False, True):
+        m.requires_grad_(not frozen)
+        for _ in range(2):
+            flat = torch.cat([p.detach().reshape(-1) for p in m.parameters()])
+            with torch.no_grad():
+                vector_to_parameters(flat + 0.1 * torch.randn_like(flat), m.parameters())
+            for method in ("forward", "autograd"):
+                phi, mom, _ = evaluate(m, np.zeros((1, 3)), hessian=False, method=method)
+                assert abs(phi[0]) < 1e-14 and np.abs(mom).max() < 1e-14, (frozen, method)
+            with torch.no_grad():
+                assert abs(float(m(torch.zeros(1, 3, dtype=torch.float64))[0])) < 1e-14
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},

@@ -31,8 +31,9 @@ L' = Lx - dL the current length); at the midpoint kappa1 = -A (pi/L')^2 (along t
 compression), kappa2 = 2 B, Gaussian curvature kappa1 kappa2.  Writes DIR/compression.csv,
 DIR/compression.json (rows and Table-2 timings: unknowns, nodes, wall time per model and
 width; a network model's rows also carry max_curvature, the sheet's largest principal
-curvature at the network's quadrature points, and training_range, the network's, both in 1/m:
-where the first exceeds the second the network extrapolates), DIR/compression.png (kappa1,
+curvature at the network's quadrature points, and training_range, the network's, both in 1/m,
+and with a membrane network max_strain and strain_range, the same for the principal Green
+strain: where one exceeds its range the network extrapolates), DIR/compression.png (kappa1,
 kappa2 against dL), DIR/<label>[-w<mm>].xdmf (the displacement per step) and, with several
 widths, DIR/gaussian_vs_width.png.
 """
@@ -274,6 +275,10 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                     # where the sheet leaves the bending network's data (1/m)
                     row.update(max_curvature=energy.max_curvature_seen,
                                training_range=energy.trained_range)
+                if energy is not None and energy.membrane is not None:
+                    # and the membrane network's (principal Green strain, 1)
+                    row.update(max_strain=energy.max_strain_seen,
+                               strain_range=energy.membrane.trained_range)
                 rows.append(row)
                 writer.write(dL)
                 log(f"{key:>16s} dL = {dL * 1e3:6.2f} mm  kappa1 = {fit['kappa1']:8.3f}  "

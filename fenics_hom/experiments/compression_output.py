@@ -21,6 +21,13 @@ def write(rows, timing, models, out, widths):
     (out / "compression.md").write_text(tables(rows, timing, models))
 
 
+def extrapolates(row: dict) -> bool:
+    """Whether a row's sheet is beyond a network's training range somewhere."""
+    inf = float("inf")
+    return (row.get("max_curvature", 0.0) > row.get("training_range", inf)
+            or row.get("max_strain", 0.0) > row.get("strain_range", inf))
+
+
 def solve_time(t: dict) -> float:
     """A case's time without its setup (JIT compilation is a one-time cost of the code, not of
     the model: a warm cache makes it vanish)."""
@@ -48,8 +55,7 @@ def tables(rows, timing, models) -> str:
             r0 = sel.get((ref, d))
             for l in labels:
                 r = sel.get((l, d))
-                beyond = r is not None and r.get("max_curvature", 0.0) > r.get(
-                    "training_range", float("inf"))
+                beyond = r is not None and extrapolates(r)
                 cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" + (" (x)" if beyond else "")
                              if r else "-")
                 if ref and l != ref:
@@ -57,10 +63,10 @@ def tables(rows, timing, models) -> str:
                                 f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
                                 if r and r0 else "-")
             out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
-        if any(r.get("max_curvature", 0.0) > r.get("training_range", float("inf"))
-               for r in sel.values()):
-            out.append("\n(x): the sheet's largest principal curvature is beyond its bending "
-                       "network's training range there (rows' max_curvature, training_range)")
+        if any(extrapolates(r) for r in sel.values()):
+            out.append("\n(x): the sheet's largest principal curvature or strain is beyond "
+                       "its network's training range there (rows' max_curvature, "
+                       "training_range, max_strain, strain_range)")
         out.append("")
     out += ["Timings (Table 2).  wall: the whole case, setup (the modules imported on first "
             "use, mesh, forms, networks; the forms' JIT compilation when the cache is cold) "

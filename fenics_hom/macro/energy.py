@@ -255,6 +255,16 @@ class SheetEnergy:
     def trained_range(self) -> float:
         return self.network.trained_range if self.network is not None else float("inf")
 
+    @property
+    def max_strain_seen(self) -> float:
+        """The largest principal strain (of the membrane network's input, Green-Lagrange) at its
+        quadrature points at the last update, over all ranks (collective)."""
+        if self.membrane is None:
+            return 0.0
+        from mpi4py import MPI
+
+        return self.mesh.comm.allreduce(self.membrane.max_seen, op=MPI.MAX)
+
     def update_network(self, hessian: bool = False):
         """Network energies and gradients at the quadrature points (and the tangents with
         hessian=True: 10x the cost, so only before a Jacobian assembly, not in line
