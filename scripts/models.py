@@ -109,7 +109,8 @@ def table1(names):
         rep = json.loads((ROOT / report / "report.json").read_text())
         meta = json.loads((ROOT / "models" / name / "model.json").read_text())
         paper = PAPER_TABLE1.get(rep.get("cell_type"))
-        rows.append({"model": name, "preset": meta.get("preset"), "variant": meta["variant"],
+        rows.append({"model": name, "data": data, "preset": meta.get("preset"),
+                     "variant": meta["variant"],
                      "validation": rep["validation"], "all_samples": rep["all_samples"],
                      "paper": rep.get("paper_table1"), "train_time_s": meta["train_time_s"],
                      "train_conditions": _conditions(meta), "machine": meta.get("machine"),
@@ -143,6 +144,7 @@ def table1(names):
                   f"{_convex_text(r['data_first_order'])} | "
                   f"{r['non_psd']['training_range']:.3f} / {r['non_psd']['beyond']:.3f} | "
                   f"{r['train_time_s']:.0f} {r['train_conditions']} |")
+    md += ["", "Datasets: " + "; ".join(f"{r['model']} `{r['data']}`" for r in rows) + "."]
     mem = membranes(names)
     md += ["", "## Membrane networks", "",
            "Max relative errors of energy and stress (the conjugate stress d psi/dE) over the "
