@@ -29,10 +29,13 @@ MODELS = {
     "sandwich-membrane": ("data/sandwich_stretch.h5", [], None),
     "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
     "rods-membrane": ("data/rods_stretch.h5", [], None),
-    # 8,000 samples at batch 128, as the paper (scripts/scaled.py: half a step off the axes,
-    # then made consistent with the square cell's symmetries: `fenics-hom symmetrize`)
-    "scaled-moment": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
+    # 8,000 samples at batch 128, as the paper (scripts/scaled.py: half a step off the axes)
+    "scaled-moment": ("data/scaled_bending_offset.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
+    # the same sweep made consistent with the square cell's symmetries (`fenics-hom
+    # symmetrize`): a study, not the default (docs/results.md, scaled sheet)
+    "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
+                                "models/scaled-moment-symmetric/report"),
     "scaled-membrane": ("data/scaled_stretch.h5", [], None),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
     "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],

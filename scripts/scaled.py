@@ -2,10 +2,8 @@
 """The scaled sheet (cells/scaled.toml: quasi-rigid scales on a thin substrate, IPC contact
 between neighbouring scales), end to end: bending sweep (the paper's protocol: 8,000 samples,
 100 directions x 40 steps per sign to +-25 1/m, the directions half a step off the lattice's
-mirror lines, states checked for stability) -> the sweep made consistent with the square
-cell's symmetries (each curvature's lowest branch among its mirror and quarter-turn images,
-`fenics-hom symmetrize`) -> ParaView files (before contact, in full contact, and the opening
-side) -> neural bending energy (batch 128, as the paper) ->
+mirror lines, states checked for stability) -> ParaView files (before contact, in full
+contact, and the opening side) -> neural bending energy (batch 128, as the paper) ->
 validation report -> stretch sweep (|s| <= 6.4 %: the gaps stay open in-plane) -> neural
 membrane energy -> the compression of strips 2 and 4 cells wide (scenes/compression_scaled.toml,
 native scaled strips with contact vs homogenized).
@@ -24,6 +22,5 @@ if __name__ == "__main__":
                            sweep_args=("--angles", "100", "--steps", "40",
                                        "--angle-offset", "0.5"),
                            train_args=("--batch-size", "128"),
-                           symmetries=("mirror", "quarter"),
                            xdmf_loads=((0.5, 0.0), (-0.5, 0.0), (-1.0, 0.0),
                                        (-1.0, 0.785398))))
