@@ -150,21 +150,23 @@ def symmetry_gaps(d, ops):
     differs by more than 1 %.  A sweep whose states are the energy's minimizers agrees with
     its images to its solver tolerance; a larger gap means the two rays reached different
     equilibria (branches)."""
+    from fenics_hom.symmetry import GENERATORS, angle_image, voigt_image
+
     deg = np.round(np.degrees(d["angle"]), 6)
     at = {(a, round(float(k), 9)): i for i, (a, k) in enumerate(zip(deg, d["k"]))}
-    image = {"mirror": (lambda a: (180.0 - a) % 180.0, lambda m: m * [1, 1, -1]),
-             "quarter": (lambda a: (a + 90.0) % 180.0, lambda m: m[[1, 0, 2]] * [1, 1, -1])}
     de = dm = 0.0
     pairs = far = 0
     for i in range(len(d["psi"])):
         for op in ops:
-            turn, act = image[op]
-            j = at.get((round(turn(deg[i]), 6), round(float(d["k"][i]), 9)))
+            Q = GENERATORS[op]      # its inverse acts on tensors alike (Q^-1 = +-Q here)
+            turn = round(np.degrees(angle_image(Q, d["angle"][i])), 6) % 180.0
+            j = at.get((turn, round(float(d["k"][i]), 9)))
             if j is None or j == i:
                 continue
             pairs += 1
             de = max(de, abs(d["psi"][i] - d["psi"][j]) / max(d["psi"][i], d["psi"][j]))
-            gap = np.linalg.norm(d["m"][i] - act(d["m"][j])) / np.linalg.norm(d["m"][i])
+            gap = (np.linalg.norm(d["m"][i] - voigt_image(Q, d["m"][j]))
+                   / np.linalg.norm(d["m"][i]))
             dm, far = max(dm, gap), far + (gap > 0.01)
     return {"pairs": pairs, "energy_max": float(de), "moment_max": float(dm),
             "moment_above_1pct": int(far)}

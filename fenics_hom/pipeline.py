@@ -25,15 +25,13 @@ def add_args(p, cell: str, out: str):
 
 
 def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=False,
-        scenes=(), stretch_args=(), sweep_args=(), train_args=(), symmetries=()) -> int:
+        scenes=(), stretch_args=(), sweep_args=(), train_args=()) -> int:
     """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
     membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
     this run's networks (paths, or (path, label) pairs: the [models] label whose model is
     replaced, "moment" by default; membrane_model replaced too with membrane=True);
     stretch_args, sweep_args, train_args: extra flags of the stretch sweep (e.g. a smaller
-    --strain-step), of the bending sweep (--angles, --steps) and of the bending training;
-    symmetries: the cell's in-plane symmetries (`fenics-hom symmetrize --operations`): the
-    network is trained on the sweep made consistent with them."""
+    --strain-step), of the bending sweep (--angles, --steps) and of the bending training."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -50,10 +48,6 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         sweep += list(sweep_args)
     mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
     sh(*mpi, *exe, *sweep)
-    if symmetries:
-        raw, data = data, out / "bending_symmetric.h5"
-        sh(*exe, "symmetrize", raw, "--out", data, "--operations", *symmetries)
-        train[1] = data
     for frac, theta in xdmf_loads:
         k = frac * args.max_curvature
         sh(*exe, "probe", args.cell, "--curvature", k, "--angle", theta,
@@ -80,7 +74,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
 
 
 def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
-         scenes=(), stretch_args=(), sweep_args=(), train_args=(), symmetries=(),
+         scenes=(), stretch_args=(), sweep_args=(), train_args=(),
          max_curvature: float = 150.0, xdmf_loads=None) -> int:
     """The whole command line of a material's script (scripts/<material>.py)."""
     import argparse
@@ -94,5 +88,4 @@ def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
     args = p.parse_args(argv)
     extra = {} if xdmf_loads is None else {"xdmf_loads": xdmf_loads}
     return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes,
-               stretch_args=stretch_args, sweep_args=sweep_args, train_args=train_args,
-               symmetries=symmetries, **extra)
+               stretch_args=stretch_args, sweep_args=sweep_args, train_args=train_args, **extra)

@@ -245,11 +245,7 @@ class SheetEnergy:
     def max_curvature_seen(self) -> float:
         """The largest principal curvature (1/m) at the bending network's quadrature points at
         the last update, over all ranks (collective)."""
-        if self.network is None:
-            return 0.0
-        from mpi4py import MPI
-
-        return self.mesh.comm.allreduce(self.network.max_seen, op=MPI.MAX)
+        return self._global_max_seen(self.network)
 
     @property
     def trained_range(self) -> float:
@@ -259,11 +255,14 @@ class SheetEnergy:
     def max_strain_seen(self) -> float:
         """The largest principal strain (of the membrane network's input, Green-Lagrange) at its
         quadrature points at the last update, over all ranks (collective)."""
-        if self.membrane is None:
+        return self._global_max_seen(self.membrane)
+
+    def _global_max_seen(self, q) -> float:
+        if q is None:
             return 0.0
         from mpi4py import MPI
 
-        return self.mesh.comm.allreduce(self.membrane.max_seen, op=MPI.MAX)
+        return self.mesh.comm.allreduce(q.max_seen, op=MPI.MAX)
 
     def update_network(self, hessian: bool = False):
         """Network energies and gradients at the quadrature points (and the tangents with
