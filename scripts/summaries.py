@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from fenics_hom.experiments.compression_output import solve_time
+from fenics_hom.experiments.compression_output import curvature_errors, solve_time
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,23 +31,24 @@ def compression(path: Path) -> list[str]:
         return [f"| {path.parent.name} | {m} | (no native model) | | | |" for m in models]
     out = []
     for ref in refs:
-        out += _against(path, rows, timing, models, ref)
+        out += _against(path, rows, timing, models, ref, d.get("mirror_symmetric", ()))
     return out
 
 
-def _against(path, rows, timing, models, ref) -> list[str]:
+def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
     base = {(r["width"], round(r["dL"], 9)): r for r in rows if r["model"] == ref}
     out = []
     for m in models:
         if m == ref or (m.startswith("native") and models.index(m) < models.index(ref)):
             continue
         e1 = e2 = 0.0
+        mirror, flipped = m in mirror_labels, False
         for r in rows:
             b = base.get((r["width"], round(r["dL"], 9)))
             if r["model"] != m or b is None:
                 continue
-            e1 = max(e1, abs(r["kappa1"] - b["kappa1"]) / abs(b["kappa1"]))
-            e2 = max(e2, abs(r["kappa2"] - b["kappa2"]) / abs(b["kappa2"]))
+            r1, r2, flip = curvature_errors(r, b, mirror)
+            e1, e2, flipped = max(e1, r1), max(e2, r2), flipped or flip
         speed = []
         for t in timing.values():
             if t["model"] != m:
@@ -58,7 +59,8 @@ def _against(path, rows, timing, models, ref) -> list[str]:
         sp = (f"{min(speed):.1f}-{max(speed):.1f}x" if len(speed) > 1 else
               f"{speed[0]:.1f}x" if speed else "-")
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
-        out.append(f"| {path.parent.name} | {m} (vs {ref}) | {100 * e1:.2f} % | "
+        name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
+        out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | "
                    f"{100 * e2:.2f} % | {sp} | {', '.join(map(str, ranks))} |")
     return out
 

@@ -243,3 +243,28 @@ def test_square_patches_compressed_by_the_same_fraction(tmp_path):
     bad.write_text(scene.read_text().replace("[models]", "[widths]\nvalues = [0.02]\n[models]"))
     p = simulate(bad, "--out", tmp_path / "o")
     assert p.returncode == 2 and "exclude each other" in p.stderr, p.stderr
+
+
+def test_mirror_image_compared_only_for_a_mid_plane_symmetric_sheet(tmp_path):
+    """A sample of a sheet symmetric about its mid-plane (an even bending network) that
+    buckled to the other side from native is compared with native's mirror image (-k1, -k2)
+    and marked; a sheet not declared symmetric keeps the plain error (here about 200 %)."""
+    from fenics_hom.experiments.compression_output import curvature_errors, tables
+
+    for name, even in (("even", True), ("odd", False)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "model.json").write_text(
+            json.dumps({"architecture": {"even": even}}))
+    ref = {"model": "native", "width": 0.1, "dL": 0.002, "kappa1": 10.5, "kappa2": -2.1}
+    rows = [ref] + [dict(ref, model=m, kappa1=-10.0, kappa2=2.0) for m in ("even", "odd")]
+    models = {"native": "native:cells/structured.toml", "even": str(tmp_path / "even"),
+              "odd": str(tmp_path / "odd")}
+    e1, e2, flip = curvature_errors(rows[1], ref, mirror=True)
+    assert flip and e1 == pytest.approx(0.5 / 10.5) and e2 == pytest.approx(0.1 / 2.1)
+    e1, e2, flip = curvature_errors(rows[2], ref, mirror=False)
+    assert not flip and e1 == pytest.approx(20.5 / 10.5) and e2 == pytest.approx(4.1 / 2.1)
+    # the same side: never mirrored
+    assert curvature_errors(ref, dict(ref, kappa1=10.0), mirror=True)[2] is False
+    line = next(ln for ln in tables(rows, {}, models).splitlines() if ln.startswith("| 2.0"))
+    assert line.endswith(f"| {0.5 / 10.5:.1%} / {0.1 / 2.1:.1%} (m) | "
+                         f"{20.5 / 10.5:.1%} / {4.1 / 2.1:.1%} |")

@@ -13,8 +13,9 @@ def write(rows, timing, models, out, widths):
                             extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows)
-    (out / "compression.json").write_text(json.dumps({"rows": rows, "timing": timing},
-                                                     indent=1))
+    mirror = sorted(label for label, m in models.items() if mirror_symmetric(m))
+    (out / "compression.json").write_text(json.dumps(
+        {"rows": rows, "timing": timing, "mirror_symmetric": mirror}, indent=1))
     plot(rows, models, out / "compression.png")
     if widths:
         plot_widths(rows, models, out / "gaussian_vs_width.png")
@@ -26,6 +27,30 @@ def extrapolates(row: dict) -> bool:
     inf = float("inf")
     return (row.get("max_curvature", 0.0) > row.get("training_range", inf)
             or row.get("max_strain", 0.0) > row.get("strain_range", inf))
+
+
+def mirror_symmetric(model) -> bool:
+    """Whether a sheet model is symmetric about its mid-plane: a bending network trained as
+    even (psi(-kappa) = psi(kappa), nn/model.py, chosen from the data by nn/data.is_even).  A
+    native sample or a closed form is not declared so (nothing to read it from)."""
+    from pathlib import Path
+
+    meta = Path(str(model)) / "model.json"
+    if not meta.is_file():
+        return False
+    return bool(json.loads(meta.read_text()).get("architecture", {}).get("even", False))
+
+
+def curvature_errors(row: dict, ref: dict, mirror: bool = False) -> tuple[float, float, bool]:
+    """(|dk1| / |k1|, |dk2| / |k2|, mirrored) of a row against the reference row.  For a
+    sheet symmetric about its mid-plane (mirror) every state's mirror image z -> -z is a state
+    of the same energy up to the small lateral nudge, so which side a sample buckles to is
+    the solver's path, not the material: where the two buckled to opposite sides (kappa1 of
+    opposite sign) the row is compared with the reference's mirror image (-k1, -k2)."""
+    flip = mirror and row["kappa1"] * ref["kappa1"] < 0
+    s = -1.0 if flip else 1.0
+    return (abs(row["kappa1"] - s * ref["kappa1"]) / abs(ref["kappa1"]),
+            abs(row["kappa2"] - s * ref["kappa2"]) / abs(ref["kappa2"]), flip)
 
 
 def solve_time(t: dict) -> float:
@@ -41,10 +66,12 @@ def tables(rows, timing, models) -> str:
     # errors only against a native-scale model (a closed-form sheet is not ground truth)
     ref = next((l for l in labels if str(models[l]).startswith("native")), None)
     others = [l for l in labels if l != ref] if ref else []
+    mirror = {l: mirror_symmetric(models[l]) for l in others}
     out = []
     for w in sorted({r["width"] for r in rows}):
         sel = {(r["model"], round(r["dL"], 9)): r for r in rows if r["width"] == w}
         steps = sorted({d for (l, d) in sel if l == (ref or labels[0])})
+        flipped = False
         out += [f"Width {w * 1e2:.2f} cm: kappa1 / kappa2 (1/m)" + (
                     f", and relative errors against '{ref}' (|dk1| / |k1|, |dk2| / |k2|)"
                     if ref else " (no native-scale model: no errors)") + "\n",
@@ -59,10 +86,17 @@ def tables(rows, timing, models) -> str:
                 cells.append(f"{r['kappa1']:.3f} / {r['kappa2']:.3f}" + (" (x)" if beyond else "")
                              if r else "-")
                 if ref and l != ref:
-                    errs.append(f"{abs(r['kappa1'] - r0['kappa1']) / abs(r0['kappa1']):.1%} / "
-                                f"{abs(r['kappa2'] - r0['kappa2']) / abs(r0['kappa2']):.1%}"
-                                if r and r0 else "-")
+                    if r and r0:
+                        e1, e2, flip = curvature_errors(r, r0, mirror[l])
+                        flipped |= flip
+                        errs.append(f"{e1:.1%} / {e2:.1%}" + (" (m)" if flip else ""))
+                    else:
+                        errs.append("-")
             out.append(f"| {d * 1e3:.1f} | " + " | ".join(cells + errs) + " |")
+        if flipped:
+            out.append(f"\n(m): buckled to the other side from '{ref}'; the sheet is "
+                       "symmetric about its mid-plane (an even bending network), so the "
+                       f"error is against '{ref}''s mirror image (-kappa1, -kappa2)")
         if any(extrapolates(r) for r in sel.values()):
             out.append("\n(x): the sheet's largest principal curvature or strain is beyond "
                        "its network's training range there (rows' max_curvature, "
