@@ -35,6 +35,7 @@ def main(argv=None):
     from curvature_runs import run_curvatures
 
     from fenics_hom.experiments.compression import load
+    from fenics_hom.experiments.compression_output import curvature_errors, mirror_symmetric
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -65,22 +66,26 @@ def main(argv=None):
             nt = next((t for (w, L), t in ntiming.items() if abs(w - case.size[1]) < 1e-9
                        and (L is None or abs(L - case.size[0]) < 1e-9)), None)
             base = None
+            # a mid-plane symmetric sheet that buckled to the other side: native's mirror
+            mirror = mirror_symmetric(model)
             for h, q in settings:
                 ks, prob, _, solve = run_curvatures(
                     replace(case, mesh_size=h, quadrature_degree=q), model, native,
                     MPI.COMM_WORLD)
                 base = base or solve
                 common = [d for d in ks if d in ref]
-                e1 = max(abs(ks[d][0] - ref[d]["kappa1"]) / abs(ref[d]["kappa1"])
-                         for d in common) if common else float("nan")
-                e2 = max(abs(ks[d][1] - ref[d]["kappa2"]) / abs(ref[d]["kappa2"])
-                         for d in common) if common else float("nan")
+                errs = [curvature_errors({"kappa1": ks[d][0], "kappa2": ks[d][1]}, ref[d],
+                                         mirror) for d in common]
+                nan = float("nan")
+                e1 = max((e[0] for e in errs), default=nan)
+                e2 = max((e[1] for e in errs), default=nan)
                 native_solve = (nt["wall_time_s"] - nt.get("setup_time_s", 0.0)) if nt else None
                 rows.append({"model": label, "case": suffix, "width": case.size[1],
                              "length": case.size[0], "mesh_size": h, "quadrature_degree": q,
                              "unknowns": prob.n_unknowns(), "solve_s": solve,
                              "time_ratio": solve / base, "err_kappa1": e1, "err_kappa2": e2,
                              "steps_compared": len(common),
+                             "mirrored_steps": sum(e[2] for e in errs),
                              "native_solve_s": native_solve,
                              "speedup_vs_recorded_native": (native_solve / solve
                                                             if native_solve else None)})
@@ -98,17 +103,20 @@ def main(argv=None):
     lines = [f"# Homogenized sheet settings against the native sheet\n\nScene `{a.scene}`, "
              f"reference rows (`{a.reference}`) and times from `{ndir / 'compression.json'}`; "
              f"machine {info}.  "
-             "Errors: max over load steps of |kappa - kappa_native| / |kappa_native|; solve "
+             "Errors: max over load steps of |kappa - kappa_native| / |kappa_native| (against "
+             "native's mirror image, -kappa, at steps where a mid-plane symmetric sheet "
+             "buckled to the other side: the 'mirrored' column); solve "
              "times exclude setup; the speed-up divides the native solve time recorded there "
              "(another process) by this one.\n",
              "| model | case | mesh size (mm) | quadrature degree | unknowns | err kappa1 | "
-             "err kappa2 | solve (s) | time / first | speed-up vs recorded native |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "err kappa2 | mirrored | solve (s) | time / first | speed-up vs recorded native |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         sp = r["speedup_vs_recorded_native"]
         lines.append(f"| {r['model']} | {r['case']} | {r['mesh_size'] * 1e3:g} | "
                      f"{r['quadrature_degree']} | {r['unknowns']} | {100 * r['err_kappa1']:.2f} % "
-                     f"| {100 * r['err_kappa2']:.2f} % | {r['solve_s']:.1f} | "
+                     f"| {100 * r['err_kappa2']:.2f} % | {r.get('mirrored_steps', 0)} | "
+                     f"{r['solve_s']:.1f} | "
                      f"{r['time_ratio']:.2f} | {'' if sp is None else f'{sp:.1f}x'} |")
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
 
