@@ -5,10 +5,11 @@ points (energy and moments after each state update; with the Hessians before eac
 the Jacobian's assembly, the residual's, the linear solves and the rest (Newton's and the load
 stepping's own Python, output excluded: the experiment's XDMF writer is not attached here).
 
-    docker/run python3 benchmarks/profile_sheet.py [--scene S] [--model LABEL]
+    docker/run [mpirun -n N] python3 benchmarks/profile_sheet.py [--scene S] [--model LABEL]
+        [--case I] [--out DIR]
 
-Writes benchmarks/results/profile_sheet.{md,json}; run it alone (the shares are what it
-measures, and another job on the machine changes them).
+Writes benchmarks/results/profile_sheet.{md,json} (profile_sheet_nN.* on N ranks); run it
+alone (the shares are what it measures, and another job on the machine changes them).
 """
 from __future__ import annotations
 
@@ -33,10 +34,15 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="scenes/compression_structured.toml")
     p.add_argument("--model", default="moment", help="a [models] label of a sheet model")
+    p.add_argument("--case", type=int, default=0,
+                   help="which of the scene's cases (widths or sizes, from 0)")
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
-    prob = build(cases[0][1], models[a.model], native, MPI.COMM_WORLD)
+    if not 0 <= a.case < len(cases):
+        p.error(f"--case {a.case}: the scene has cases 0 to {len(cases) - 1}")
+    comm = MPI.COMM_WORLD
+    prob = build(cases[a.case][1], models[a.model], native, comm)
     prof = cProfile.Profile()
     tic = time.perf_counter()
     prof.enable()
@@ -52,21 +58,27 @@ def main(argv=None):
              "linear solves (MUMPS)": cumulative(st, "_solve")}
     parts["the rest (Newton, load steps, energies)"] = total - sum(parts.values())
     res = {"machine": machine(), "scene": a.scene, "model": a.model,
-           "width": cases[0][1].size[1], "unknowns": prob.n_unknowns(), "solve_s": total,
+           "case": a.case, "width": cases[a.case][1].size[1], "ranks": comm.size,
+           "unknowns": prob.n_unknowns(), "solve_s": total,
            "newton_iterations": sum(r["newton_iterations"] for r in records),
            "load_steps": len(records), "parts_s": parts}
+    if comm.rank:        # the shares are rank 0's (the ranks hold equal parts of the sheet)
+        return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "profile_sheet.json").write_text(json.dumps(res, indent=1))
+    stem = "profile_sheet" + (f"_n{comm.size}" if comm.size > 1 else "")
+    (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
     lines = ["# Where the homogenized sheet's solve goes", "",
-             f"Scene `{a.scene}`, first width ({res['width'] * 1e3:.1f} mm), model "
+             f"Scene `{a.scene}`, case {a.case} (width {res['width'] * 1e3:.1f} mm), model "
              f"`{a.model}`: {res['unknowns']} unknowns, {res['load_steps']} load steps, "
-             f"{res['newton_iterations']} Newton iterations, {total:.2f} s under cProfile, one "
-             f"rank; machine {res['machine']}.  Written by `docker/run python3 "
-             "benchmarks/profile_sheet.py`.", "", "| part | s | share |", "|---|---|---|"]
+             f"{res['newton_iterations']} Newton iterations, {total:.2f} s under cProfile, "
+             f"{comm.size} rank(s) (rank 0's profile); machine {res['machine']}.  Written by "
+             f"`docker/run {'mpirun -n %d ' % comm.size if comm.size > 1 else ''}python3 "
+             f"benchmarks/profile_sheet.py{' --case %d' % a.case if a.case else ''}`.", "",
+             "| part | s | share |", "|---|---|---|"]
     for k, v in parts.items():
         lines.append(f"| {k} | {v:.2f} | {v / total:.0%} |")
-    (out / "profile_sheet.md").write_text("\n".join(lines) + "\n")
+    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
