@@ -23,10 +23,10 @@ def main(argv=None):
     from mpi4py import MPI
 
     import ufl
-    from dolfinx import fem
     from dolfinx.fem.petsc import assemble_matrix, create_matrix
 
     from fenics_hom.experiments.compression import build, load
+    from fenics_hom.forms import jit
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -47,7 +47,7 @@ def main(argv=None):
                "cells": prob.mesh.topology.index_map(2).size_local,
                "facets": prob.mesh.topology.index_map(1).size_local}
         for kind in ("cell", "interior_facet"):
-            form = fem.form(ufl.Form(prob.model.J.integrals_by_type(kind)))
+            form = jit.form(ufl.Form(prob.model.J.integrals_by_type(kind)))
             A = create_matrix(form)
             tic = time.perf_counter()
             for _ in range(a.repeat):

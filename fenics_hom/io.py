@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .forms import jit
+
 SCHEMA_VERSION = 1
 
 UNITS = {
@@ -183,8 +185,8 @@ class CellWriter:
                 T = fem.functionspace(mesh, basix.ufl.element("DG", cell, 0, shape=shape))
                 q = ufl.TestFunction(T)
                 form = stress_form(forms, q) if expr is None else ufl.inner(expr, q) * forms.dx
-                compiled.append((name, T, fem.form(form)))
-            vol = fem.assemble_vector(fem.form(ufl.TestFunction(Q0) * ufl.dx(domain=mesh))).array
+                compiled.append((name, T, jit.form(form)))
+            vol = fem.assemble_vector(jit.form(ufl.TestFunction(Q0) * ufl.dx(domain=mesh))).array
             probe._output_forms = (compiled, vol)
         compiled, self.vol = probe._output_forms
         self.fields = [(fem.Function(T, name=name), form) for name, T, form in compiled]

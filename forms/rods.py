@@ -40,6 +40,7 @@ import math
 
 import ufl
 
+from . import jit
 from .solid import QUANTITIES, CellForms
 
 COWPER = "cowper"
@@ -167,9 +168,9 @@ def build_cell(cell_mesh, config) -> CellForms:
 
     R = ufl.derivative(Pi, U, v)
     J = ufl.derivative(R, U, dU)
-    forms = CellForms(V, U, k_c, cs, S, fem.form(Pi), fem.form(R), fem.form(J),
-                       fem.form(q_terms), Qs, dx, block=6)
-    forms.u3_weights = fem.form(v[2] * dx)
+    forms = CellForms(V, U, k_c, cs, S, jit.form(Pi), jit.form(R), jit.form(J),
+                       jit.form(q_terms), Qs, dx, block=6)
+    forms.u3_weights = jit.form(v[2] * dx)
     forms.output_fields = (("axial_force", ufl.diff(W, Gamma)[2]),
                            ("bending_moment", M1), ("in_plane_moment", S["EI2"] * kappa[1]),
                            ("torque", M3), ("shear_force", ufl.as_vector(

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import ufl
 
+from . import jit
 from .elastic import interior_penalty, plane_stress_lame, plate_law
 from .solid import QUANTITIES, CellForms
 
@@ -158,7 +159,7 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int,
     N3 = ufl.as_matrix([[N[0, 0], N[0, 1], 0.0], [N[1, 0], N[1, 1], 0.0], [0.0, 0.0, 0.0]])
     forms = CellForms(V, u, k_c, cs, {"lambda_s": lam_s, "mu": mu, "penalty": alpha,
                                           "thickness": h},
-                       fem.form(Pi), fem.form(R), fem.form(J), fem.form(q_terms), Qs, dx)
+                       jit.form(Pi), jit.form(R), jit.form(J), jit.form(q_terms), Qs, dx)
     forms.stress_terms = ((dxc, N3),)
-    forms.u3_weights = fem.form(v[2] * dxc)     # the cell's own triangles, not the ghosts
+    forms.u3_weights = jit.form(v[2] * dxc)     # the cell's own triangles, not the ghosts
     return forms

@@ -29,6 +29,7 @@ from typing import Any
 
 import ufl
 
+from . import jit
 from .materials import energy, material_constants
 
 QUANTITIES = ("energy", "m11", "m22", "m12", "n11", "n22", "n12", "p11", "p22", "p12", "dW_dk",
@@ -114,9 +115,9 @@ def build(cell_mesh, materials, degree: int, quadrature_degree: int) -> CellForm
 
     R = ufl.derivative(Pi, u, v)
     J = ufl.derivative(R, u, du)
-    return CellForms(V, u, k_c, cs, lame, fem.form(Pi), fem.form(R), fem.form(J),
-                      fem.form(q_terms), Qs, dx, E, tuple(densities),
-                      u3_weights=fem.form(v[2] * dx))
+    return CellForms(V, u, k_c, cs, lame, jit.form(Pi), jit.form(R), jit.form(J),
+                      jit.form(q_terms), Qs, dx, E, tuple(densities),
+                      u3_weights=jit.form(v[2] * dx))
 
 
 def stress_form(forms: CellForms, q):

@@ -107,13 +107,21 @@ class QuadratureNetwork:
         self.J = ufl.derivative(R, w, dw) + ufl.inner(self.C_q * ufl.derivative(q, w, dw),
                                                       dq_v) * dx
         self.max_seen = 0.0
+        self._evaluated = (None, False)     # (inputs, with tangents) of the last evaluation
 
     def update(self, hessian: bool = False):
+        """Evaluate at the current w, unless the network's inputs are those of the last
+        evaluation (a Newton line search's accepted state is evaluated again before its
+        Jacobian, a load step's first guess before its Newton solve)."""
         from ..nn.data import principal_curvatures_max
         from ..nn.model import evaluate
 
         ncell = self.mesh.topology.index_map(2).size_local
         q = self.expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
+        last, had_tangents = self._evaluated
+        if last is not None and (had_tangents or not hessian) and np.array_equal(q, last):
+            return
+        self._evaluated = (q, hessian)
         self.max_seen = float(principal_curvatures_max(q).max()) if len(q) else 0.0
         phi, m, Hs = evaluate(self.network, q, hessian=hessian)
         phi = phi.ravel() - self.offset[0] - q @ self.offset[1]

@@ -23,6 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..forms import jit
 from ..solve import LinearSolver
 from .sheet import DirichletProblem
 
@@ -103,10 +104,10 @@ class NativeSolid(DirichletProblem):
             from .energy import perturbation_load
 
             one = fem.Constant(mesh, default_scalar_type(1.0))
-            vol = comm.allreduce(fem.assemble_scalar(fem.form(one * dx)))
+            vol = comm.allreduce(fem.assemble_scalar(jit.form(one * dx)))
             Pi += -(Lx * Ly / vol) * perturbation_load(mesh, scene.perturbation, Lx) * u[2] * dx
         R = ufl.derivative(Pi, u, v)
-        self.forms = [fem.form(f) for f in (Pi, R, ufl.derivative(R, u, du))]
+        self.forms = [jit.form(f) for f in (Pi, R, ufl.derivative(R, u, du))]
         X = V.tabulate_dof_coordinates()
         self.X = X
         mid = np.abs(X[:, 2] - 0.5 * (z_levels[0] + z_levels[-1])) < 1e-9 * thickness
@@ -227,10 +228,10 @@ class NativeRods(DirichletProblem):
 
             Lx, Ly = scene.size
             one = fem.Constant(mesh, default_scalar_type(1.0))
-            length = comm.allreduce(fem.assemble_scalar(fem.form(one * dx)))
+            length = comm.allreduce(fem.assemble_scalar(jit.form(one * dx)))
             Pi += -(Lx * Ly / length) * perturbation_load(mesh, scene.perturbation, Lx) * u[2] * dx
         R = ufl.derivative(Pi, U, v)
-        self.forms = [fem.form(f) for f in (Pi, R, ufl.derivative(R, U, dU))]
+        self.forms = [jit.form(f) for f in (Pi, R, ufl.derivative(R, U, dU))]
         self.X = X = V.tabulate_dof_coordinates()
         fixed = self._pin_edges(X, np.ones(len(X), bool))
         if not comm.allreduce(int(fixed.sum())):
@@ -400,7 +401,6 @@ class NativeTiled(DirichletProblem):
         from mpi4py import MPI
 
         import ufl
-        from dolfinx import fem
 
         from ..forms import build_cell
         from ..meshing import tiled_cell_mesh
@@ -427,7 +427,7 @@ class NativeTiled(DirichletProblem):
             per_volume = 1.0 if cm.mesh.topology.dim == 2 else 1.0 / cm.thickness
             Pi_q = -per_volume * perturbation_load(self.mesh, scene.perturbation,
                                                    scene.size[0]) * f.u[2] * f.dx
-            self._nudge = (fem.form(Pi_q), fem.form(ufl.derivative(Pi_q, f.u,
+            self._nudge = (jit.form(Pi_q), jit.form(ufl.derivative(Pi_q, f.u,
                                                                    ufl.TestFunction(f.V))))
         X = self.V.tabulate_dof_coordinates()
         self.X = X

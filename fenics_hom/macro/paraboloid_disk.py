@@ -17,6 +17,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+from ..forms import jit
 from ..solve import LinearSolver, newton
 from .energy import SheetEnergy
 
@@ -66,7 +67,7 @@ class ParaboloidDisk:
         self.model = SheetEnergy(mesh, U, w, ufl.TestFunction(W), ufl.TrialFunction(W),
                                  material, {"membrane", "bending"}, (0.0, 0.0, 0.0),
                                  fem.Constant(mesh, default_scalar_type(0.0)))
-        self.forms = [fem.form(f) for f in (self.model.Pi, self.model.R, self.model.J)]
+        self.forms = [jit.form(f) for f in (self.model.Pi, self.model.R, self.model.J)]
         self.P = self._prolongation(diameter)
         from petsc4py import PETSc
 

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..forms import jit
 from ..solve import ConvergenceError, LinearSolver, newton
 from .energy import SheetEnergy
 
@@ -216,7 +217,7 @@ class Sheet(DirichletProblem):
                                  scene.perturbation, Lx, scene.quadrature_degree)
         self.terms, self.network = self.model.terms, self.model.network
         Pi, R, J = self.model.Pi, self.model.R, self.model.J
-        self.forms = [fem.form(f) for f in (Pi, R, J)]
+        self.forms = [jit.form(f) for f in (Pi, R, J)]
         self._free_dofs(eff)
         self.setup_time = time.perf_counter() - tic
         self.lu = LinearSolver(prefix=f"fenics_hom_sheet_{id(self)}_", comm=comm)
@@ -239,12 +240,27 @@ class Sheet(DirichletProblem):
         return float(self.load_factor.value)
 
     def _after_update(self):
-        if self.model.networks:
+        # the networks are evaluated when an energy or gradient is asked for, not at every
+        # state update (a load step's bookkeeping moves the state without assembling there)
+        self._networks_current = not self.model.networks
+
+    def _current_networks(self):
+        if not getattr(self, "_networks_current", True):
             self.model.update_network()
+            self._networks_current = True
+
+    def energy(self):
+        self._current_networks()
+        return super().energy()
+
+    def gradient(self):
+        self._current_networks()
+        return super().gradient()
 
     def _before_hessian(self):
         if self.model.networks:
             self.model.update_network(hessian=True)
+            self._networks_current = True
 
     def displacement_at(self, points):
         """u at points (n, 2) (serial; via dolfinx geometry search)."""
