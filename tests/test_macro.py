@@ -374,3 +374,38 @@ def test_sheet_reports_its_largest_principal_curvature_and_strain():
     s.model.update_network()
     # the deformed surface's curvature: t to the slopes' order (|t x| <= 1e-2 here)
     assert s.model.max_curvature_seen == pytest.approx(t, rel=1e-3)
+
+
+def test_lazy_network_passes_never_leave_stale_energies():
+    """The sheet evaluates its networks only when an energy, gradient or Hessian is asked for,
+    and skips a pass whose inputs equal the last one's: energies and gradients must still be
+    those of the current state, whatever the order of updates (a stale pass would return the
+    previous state's), and a repeated state must give the same numbers to round-off (a pass with
+    tangents computes the moments by the forward sweep, one without by autograd)."""
+    s = Sheet(strip(0.005, effects=("membrane", "bending"), geometry={"size": [0.02, 0.02]},
+                    material={"bending_model": "models/sandwich-moment",
+                              "membrane_model": "models/sandwich-membrane"}))
+    rng = np.random.default_rng(1)
+    x1 = 1e-4 * rng.standard_normal(len(s.free))
+    x2 = 1.5 * x1 + 2e-5 * rng.standard_normal(len(s.free))
+    s.update(x1)
+    e1, g1 = s.energy(), s.gradient()
+    s.update(x2)
+    s.update(x2)                          # no request in between: nothing evaluated yet
+    e2, g2 = s.energy(), s.gradient()
+    assert abs(e2 - e1) > 1e-3 * abs(e1)  # the two states differ, so staleness would show
+    s.update(x1)
+    s.hessian()                           # tangents (and values) at x1
+    def same(g, ref):
+        np.testing.assert_allclose(g, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+    assert s.energy() == pytest.approx(e1, rel=1e-13)
+    same(s.gradient(), g1)
+    s.update(x2)
+    assert s.energy() == pytest.approx(e2, rel=1e-13)
+    same(s.gradient(), g2)
+    # a fresh sheet at x2 agrees: nothing of x1 is left in the networks' fields
+    t = Sheet(s.scene)
+    t.update(x2)
+    assert t.energy() == pytest.approx(e2, rel=1e-13)
+    same(t.gradient(), g2)
