@@ -21,6 +21,8 @@ One factor at a time around the default preset, each run a full training:
            Hessian is indefinite on ~18 % of the grid), every fifth ray of its sweep at
            batch 128: the default, the convexity loss at weight 1, and an input-convex
            network (`--convex icnn`): non-PSD fraction against accuracy.
+- capacity: on the scaled sheet (its validation maxima above the paper's Table 1 row), every
+           fifth ray of the committed model's sweep: the default's width and depth and larger.
 - symmetry: the even network (quadratic monomials of z as inputs, `--parity auto`, the
            default since) against the same training without it, on the structured sheet.
            Every row of the other sections was measured before the even inputs became the
@@ -214,6 +216,15 @@ def plan(quick: bool):
         batch_size=128, weight_convex=1.0)
     add("convexity", "scaled, every 5th ray, input-convex network", scaled5, parity="auto",
         batch_size=128, convex="icnn")
+    # is the scaled sheet's fit limited by the network's size?  The committed model's sweep
+    # (the offset directions), every fifth ray, batch 128, at the default's size and larger
+    offset5 = {"kind": "rays", "name": "scaled_bending_offset.h5", "every": 5}
+    add("capacity", "scaled offset sweep, every 5th ray, width 32, depth 4 (default)", offset5,
+        parity="auto", batch_size=128)
+    add("capacity", "scaled offset sweep, every 5th ray, width 64", offset5, parity="auto",
+        batch_size=128, width=64)
+    add("capacity", "scaled offset sweep, every 5th ray, depth 6", offset5, parity="auto",
+        batch_size=128, depth=6)
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)
