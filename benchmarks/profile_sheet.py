@@ -25,6 +25,10 @@ def cumulative(stats: pstats.Stats, name: str) -> float:
     return sum(v[3] for (f, line, fn), v in stats.stats.items() if fn == name)  # type: ignore
 
 
+def calls(stats: pstats.Stats, name: str) -> int:
+    return sum(v[1] for (f, line, fn), v in stats.stats.items() if fn == name)  # type: ignore
+
+
 def main(argv=None):
     from mpi4py import MPI
 
@@ -61,7 +65,11 @@ def main(argv=None):
            "case": a.case, "width": cases[a.case][1].size[1], "ranks": comm.size,
            "unknowns": prob.n_unknowns(), "solve_s": total,
            "newton_iterations": sum(r["newton_iterations"] for r in records),
-           "load_steps": len(records), "parts_s": parts}
+           "load_steps": len(records), "parts_s": parts,
+           # the networks' passes (each network's evaluations; those with tangents run the
+           # forward sweep, the others autograd)
+           "network_passes": calls(st, "evaluate"),
+           "network_passes_with_hessians": calls(st, "forward_derivatives")}
     if comm.rank:        # the shares are rank 0's (the ranks hold equal parts of the sheet)
         return
     out = Path(a.out)
@@ -71,7 +79,9 @@ def main(argv=None):
     lines = ["# Where the homogenized sheet's solve goes", "",
              f"Scene `{a.scene}`, case {a.case} (width {res['width'] * 1e3:.1f} mm), model "
              f"`{a.model}`: {res['unknowns']} unknowns, {res['load_steps']} load steps, "
-             f"{res['newton_iterations']} Newton iterations, {total:.2f} s under cProfile, "
+             f"{res['newton_iterations']} Newton iterations, {res['network_passes']} network "
+             f"passes ({res['network_passes_with_hessians']} with Hessians), {total:.2f} s "
+             "under cProfile, "
              f"{comm.size} rank(s) (rank 0's profile); machine {res['machine']}.  Written by "
              f"`docker/run {'mpirun -n %d ' % comm.size if comm.size > 1 else ''}python3 "
              f"benchmarks/profile_sheet.py{' --case %d' % a.case if a.case else ''}`.", "",
