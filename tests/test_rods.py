@@ -399,3 +399,11 @@ def test_macro_rod_output_is_readable_by_meshio(tmp_path):
     assert [t for t, _, _ in steps] == [0.5, 1.0]
     u_last = steps[-1][1]["u"]
     assert np.allclose(u_last[:, 0], points[:, 0]) and np.allclose(u_last[:, 2], points[:, 1])
+    # a case that fails while writing leaves the earlier run's files as they were, and no
+    # partial files behind
+    before = {f.name: f.read_bytes() for f in tmp_path.iterdir()}
+    with pytest.raises(RuntimeError):
+        with StepWriter(SimpleNamespace(mesh=mesh, u=u, block=6), tmp_path / "rods.xdmf") as w:
+            w.write(0.25)
+            raise RuntimeError("the solve failed")
+    assert {f.name: f.read_bytes() for f in tmp_path.iterdir()} == before
