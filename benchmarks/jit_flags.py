@@ -61,8 +61,7 @@ def main(argv=None):
         prob = build(case, models[label], native, MPI.COMM_WORLD)
         jit.form = plain_form
         prob.update(prob.initial_guess())
-        if hasattr(prob, "_before_hessian"):
-            prob._before_hessian()          # the networks' tangents at that state
+        prob._before_hessian()              # a sheet's network tangents at that state
         ufl_forms = compiled[-2:]            # the residual and the Jacobian
         mats = []
         o2 = ["-O2"] + [f for f in COMPILE_ARGS if f != "-O3"]

@@ -14,10 +14,9 @@ COMPILE_ARGS = ["-O3", "-g0", "-fno-math-errno", "-fno-trapping-math", "-fno-sig
                 "-fassociative-math", "-freciprocal-math"]
 
 
-def form(f, compile_args: list[str] | None = None):
-    """dolfinx.fem.form(f) compiled with COMPILE_ARGS (or compile_args); the user's other JIT
-    options (cache, timeout: dolfinx_jit_options.json) still apply."""
+def form(f):
+    """dolfinx.fem.form(f) compiled with COMPILE_ARGS; the user's other JIT options (cache,
+    timeout: dolfinx_jit_options.json) still apply."""
     from dolfinx import fem
 
-    args = COMPILE_ARGS if compile_args is None else compile_args
-    return fem.form(f, jit_options={"cffi_extra_compile_args": list(args)})
+    return fem.form(f, jit_options={"cffi_extra_compile_args": list(COMPILE_ARGS)})
