@@ -30,6 +30,12 @@ from typing import Any, Protocol
 import numpy as np
 
 MAX_SHIFTED = 60      # shifted (indefinite-Hessian) iterations per Newton solve, at most
+# MUMPS INFOG(1) codes of a work array too small for the factorization or the solve: the
+# analysis estimates the workspace from the pattern it saw, and an indefinite Hessian's delayed
+# pivots (a buckling sheet, symbolic factorization reused across Newton iterations) can need
+# more; the remedy is a larger ICNTL(14) (percentage added to the estimate), MUMPS guide 5.x
+MUMPS_WORKSPACE_ERRORS = (-8, -9, -11, -14, -15, -17, -20)
+MAX_WORKSPACE_RETRIES = 3
 
 
 class ConvergenceError(RuntimeError):
@@ -91,6 +97,7 @@ class LinearSolver:
             merged.pop("pc_factor_mat_solver_type", None)
         for key, val in merged.items():
             opts[prefix + key] = val
+        self.prefix = prefix
         self.ksp = PETSc.KSP().create(PETSc.COMM_SELF if comm is None else comm)
         self.ksp.setOptionsPrefix(prefix)
         self.ksp.setFromOptions()
@@ -101,6 +108,7 @@ class LinearSolver:
         self._M: Any = None
         self.factorizations = 0
         self.krylov_iterations = 0
+        self.workspace_retries = 0   # factorizations redone with a larger MUMPS workspace
 
     def _factor(self, A):
         from petsc4py import PETSc
@@ -130,12 +138,51 @@ class LinearSolver:
         if self._b is None or self._b.getLocalSize() != A.getLocalSize()[0]:
             self._x, self._b = A.createVecs()
         self.ksp.setUp()
+        while self._mumps_infog1() in MUMPS_WORKSPACE_ERRORS \
+                and self.workspace_retries < MAX_WORKSPACE_RETRIES:
+            self._grow_workspace()
+            self.ksp.setUp()
 
     def resolve(self, b: np.ndarray) -> np.ndarray:
         """Another right-hand side with the operators of the last solve (no refactoring)."""
         self._b.array[:] = b
-        self.ksp.solve(self._b, self._x)
+        self._ksp_solve()
         return self._x.array.copy()
+
+    def _ksp_solve(self) -> None:
+        """ksp.solve, refactoring with a larger MUMPS workspace where MUMPS ran out of it."""
+        self.ksp.solve(self._b, self._x)
+        while self.ksp.getConvergedReason() < 0 \
+                and self._mumps_infog1() in MUMPS_WORKSPACE_ERRORS \
+                and self.workspace_retries < MAX_WORKSPACE_RETRIES:
+            self._grow_workspace()
+            self.ksp.solve(self._b, self._x)
+
+    def _mumps_infog1(self) -> int:
+        from petsc4py import PETSc
+
+        if self.ksp.getPC().getType() not in ("cholesky", "lu"):
+            return 0
+        try:
+            return int(self.ksp.getPC().getFactorMatrix().getMumpsInfog(1))
+        except PETSc.Error:   # not MUMPS, or nothing factored yet
+            return 0
+
+    def _grow_workspace(self) -> None:
+        """Double ICNTL(14) and redo analysis and factorization of the current operators.
+        The KSP is reset because PETSc does not refactor an operator whose state it has seen
+        (and a failed factorization keeps its too-small arrays); the next analysis sees the
+        current, indefinite values, and later refactorizations keep the larger margin."""
+        from petsc4py import PETSc
+
+        A, P = self.ksp.getOperators()
+        percent = max(40, 2 * int(self.ksp.getPC().getFactorMatrix().getMumpsIcntl(14)))
+        PETSc.Options()[self.prefix + "mat_mumps_icntl_14"] = percent
+        self.ksp.reset()
+        self.ksp.setFromOptions()
+        self.ksp.setOperators(A, P)
+        self.workspace_retries += 1
+        self.factorizations += 1
 
     def negative_pivots(self) -> int | None:
         """Negative pivots of the last LDL^T factorization (MUMPS INFOG(12)); None when the
@@ -161,7 +208,7 @@ class LinearSolver:
             if self._b is None or self._b.getLocalSize() != len(b):
                 self._x, self._b = self._M.createVecs()
             self._b.array[:] = b
-            self.ksp.solve(self._b, self._x)
+            self._ksp_solve()
             return self._x.array.copy()
         if self._b is None or self._b.getLocalSize() != len(b):
             self._x, self._b = A.createVecs()
@@ -173,12 +220,12 @@ class LinearSolver:
             self._factor(A)
         else:
             self.ksp.setOperators(A, self._M)
-        self.ksp.solve(self._b, self._x)
+        self._ksp_solve()
         if self.reuse:
             self.krylov_iterations += self.ksp.getIterationNumber()
             if self.ksp.getConvergedReason() < 0:   # stale factorization: refresh once
                 self._factor(A)
-                self.ksp.solve(self._b, self._x)
+                self._ksp_solve()
                 self.krylov_iterations += self.ksp.getIterationNumber()
         if self.ksp.getConvergedReason() < 0:
             raise ConvergenceError(f"linear solve failed (reason {self.ksp.getConvergedReason()}"

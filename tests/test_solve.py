@@ -96,3 +96,52 @@ def test_shifted_steps_are_expanded_along_a_slow_instability():
                  linear=LinearSolver(prefix="test_valley_"), minimize=True)
     assert abs(abs(res.x[0]) - 1.0) < 1e-8 and abs(res.x[1]) < 1e-12
     assert res.iterations <= 25
+
+
+def _grid_matrix(m, diagonal, coupling):
+    """A symmetric matrix with the pattern of the 5-point stencil on an m x m grid."""
+    from petsc4py import PETSc
+
+    n = m * m
+    A = PETSc.Mat().createAIJ((n, n), nnz=5, comm=PETSc.COMM_SELF)
+    fill_grid_matrix(A, m, diagonal, coupling)
+    return A
+
+
+def fill_grid_matrix(A, m, diagonal, coupling):
+    A.zeroEntries()
+    for i in range(m):
+        for j in range(m):
+            r = i * m + j
+            A.setValue(r, r, diagonal[r])
+            for c in ([(i + 1) * m + j] if i + 1 < m else []) + ([r + 1] if j + 1 < m else []):
+                A.setValue(r, c, coupling[r])
+                A.setValue(c, r, coupling[r])
+    A.assemble()
+
+
+def test_linear_solver_refactors_when_delayed_pivots_exhaust_the_mumps_workspace():
+    """The analysis of a positive definite Hessian sizes MUMPS's workspace without delayed
+    pivots; the same pattern turned strongly indefinite (a buckling sheet, symbolic
+    factorization reused) needs more (INFOG(1) = -9).  The solver must refactor with a larger
+    ICNTL(14) and return the solution, not fail the Newton step."""
+    from fenics_hom.solve import LinearSolver
+
+    m = 50
+    n = m * m
+    rng = np.random.default_rng(0)
+    A = _grid_matrix(m, np.full(n, 4.0), np.full(n, -1.0))
+    # no margin on the estimate, so the first indefinite factorization runs out of workspace
+    solver = LinearSolver(prefix="test_mumps_workspace_", options={"mat_mumps_icntl_14": 0})
+    b = rng.standard_normal(n)
+    solver.solve(A, b)
+    assert solver.workspace_retries == 0
+    fill_grid_matrix(A, m, 1e-8 * rng.standard_normal(n), 1.0 + rng.random(n))
+    x = solver.solve(A, b)
+    assert solver.workspace_retries >= 1
+    y = A.createVecLeft()
+    xv = A.createVecRight()
+    xv.array[:] = x
+    A.mult(xv, y)
+    assert np.linalg.norm(y.array - b) <= 1e-8 * np.linalg.norm(b)
+    assert solver.negative_pivots() > n // 10      # it did factor the indefinite matrix
