@@ -1,5 +1,5 @@
-"""Why is the homogenized strip's kappa2 low on the wide structured strips?  Two measurements
-of the membrane side, which the wide strips' kappa2 depends on most:
+"""Why is a homogenized strip's kappa2 off native's (the wide structured strips, the rod
+network)?  Two measurements of the membrane side, which the strips' kappa2 depends on most:
 
 1. Sensitivity: the widest strip's homogenized kappa1, kappa2 with the membrane network's
    energy scaled by s (a copy of the model directory with energy_scale * s), against the
@@ -11,10 +11,11 @@ of the membrane side, which the wide strips' kappa2 depends on most:
    network at the Green strains of the same stretches (the homogenized sheet adds the bending
    network, which does not depend on h).
 
-    docker/run python3 benchmarks/kappa2_causes.py [--scene S] [--case=-w75]
-        [--scales 0.9 1.0 1.1] [--curvatures 0 -15 -29] [--delta 1e-3]
+    docker/run python3 benchmarks/kappa2_causes.py [--scene S] [--case=-w75] [--label moment]
+        [--cell CELL.toml] [--scales 0.9 1.0 1.1] [--curvatures 0 -15 -29] [--delta 1e-3]
 
-Writes benchmarks/results/kappa2_causes.{md,json}.
+--case is the scene's case suffix ('' for a scene of one strip), --cell defaults to the cell
+of the scene's `native` model.  Writes benchmarks/results/kappa2_causes_<scene>.{md,json}.
 """
 from __future__ import annotations
 
@@ -42,7 +43,7 @@ def scaled_model(src: Path, s: float, dest: Path) -> Path:
     return dest
 
 
-def sensitivity(scene_path, case, scales, comm):
+def sensitivity(scene_path, case, label, scales, comm):
     from curvature_runs import run_curvatures
 
     from fenics_hom.experiments.compression import load
@@ -57,7 +58,7 @@ def sensitivity(scene_path, case, scales, comm):
         for s in scales:
             mdir = scaled_model(Path(sc.material.membrane_model), s, Path(tmp) / f"m{s}")
             run = replace(sc, material=replace(sc.material, membrane_model=str(mdir)))
-            ks, *_ = run_curvatures(run, models["moment"], native, comm)
+            ks, *_ = run_curvatures(run, models[label], native, comm)
             for dL, (k1, k2) in ks.items():
                 n1, n2 = nat[dL]
                 rows.append({"scale": s, "dL": dL, "kappa1": k1, "kappa2": k2,
@@ -124,28 +125,39 @@ def stiffness(cell_path, membrane_model, curvatures, delta):
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.experiments.compression import load
+    from fenics_hom.experiments.compression import load, split_model
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="scenes/compression_structured.toml")
     p.add_argument("--case", default="-w75")
-    p.add_argument("--cell", default="cells/structured.toml")
+    p.add_argument("--label", default="moment", help="the [models] label of the sheet")
+    p.add_argument("--cell", default=None, help="default: the cell of [models] native")
     p.add_argument("--scales", type=float, nargs="+", default=[0.9, 1.0, 1.1])
     p.add_argument("--curvatures", type=float, nargs="+", default=[0.0, -15.0, -29.0])
     p.add_argument("--delta", type=float, default=1e-3)
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
-    scene, *_ = load(a.scene)
+    scene, models, _, cases = load(a.scene)
+    if a.case not in dict(cases):
+        raise SystemExit(f"{a.scene}: no case {a.case!r} (cases: {[k for k, _ in cases]})")
+    if a.label not in models:
+        raise SystemExit(f"{a.scene}: no [models] entry {a.label!r}")
+    if a.cell is None:
+        prefix, a.cell = split_model(str(models.get("native", "")))
+        if prefix != "native":
+            raise SystemExit(f"{a.scene}: no native:CELL.toml model; give --cell")
     membrane = scene.material.membrane_model
-    sens = sensitivity(a.scene, a.case, a.scales, MPI.COMM_SELF)
+    sens = sensitivity(a.scene, a.case, a.label, a.scales, MPI.COMM_SELF)
     stiff = stiffness(a.cell, membrane, a.curvatures, a.delta)
-    res = {"scene": a.scene, "case": a.case, "cell": a.cell, "membrane_model": membrane,
+    res = {"scene": a.scene, "case": a.case, "label": a.label, "cell": a.cell,
+           "membrane_model": membrane,
            "delta": a.delta, "machine": machine(), "sensitivity": sens, "stiffness": stiff}
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "kappa2_causes.json").write_text(json.dumps(res, indent=1))
-    (out / "kappa2_causes.md").write_text(report(res))
+    stem = f"kappa2_causes_{Path(a.scene).stem}"
+    (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
+    (out / f"{stem}.md").write_text(report(res))
     print(report(res))
 
 
@@ -153,8 +165,9 @@ def report(res) -> str:
     sens = res["sensitivity"]
     scales = sorted({r["scale"] for r in sens})
     dLs = sorted({r["dL"] for r in sens})
-    lines = ["# What sets the wide strip's kappa2: the membrane side", "",
-             f"Scene `{res['scene']}`, case `{res['case']}`, membrane network "
+    lines = ["# What sets the strip's kappa2: the membrane side", "",
+             f"Scene `{res['scene']}`, case `{res['case']}`, model "
+             f"`{res.get('label', 'moment')}`, cell `{res['cell']}`, membrane network "
              f"`{res['membrane_model']}`; machine {res['machine']}.  Written by "
              "`benchmarks/kappa2_causes.py`.", "",
              "## Sensitivity to the membrane network's scale s", "",

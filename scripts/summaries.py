@@ -28,7 +28,7 @@ def compression(path: Path) -> list[str]:
     models = list(dict.fromkeys(r["model"] for r in rows))
     refs = [m for m in models if m.startswith("native")]
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | | |" for m in models]
+        return [f"| {path.parent.name} | {m} | (no native model) | | | | |" for m in models]
     out = []
     for ref in refs:
         out += _against(path, rows, timing, models, ref, d.get("mirror_symmetric", ()))
@@ -41,7 +41,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
     for m in models:
         if m == ref or (m.startswith("native") and models.index(m) < models.index(ref)):
             continue
-        e1 = e2 = 0.0
+        e1 = e2 = g2 = 0.0
         mirror, flipped = m in mirror_labels, False
         for r in rows:
             b = base.get((r["width"], round(r["dL"], 9)))
@@ -49,6 +49,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
                 continue
             r1, r2, flip = curvature_errors(r, b, mirror)
             e1, e2, flipped = max(e1, r1), max(e2, r2), flipped or flip
+            g2 = max(g2, r2 * abs(b["kappa2"]) / abs(b["kappa1"]))
         speed = []
         for t in timing.values():
             if t["model"] != m:
@@ -61,7 +62,8 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
         out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | "
-                   f"{100 * e2:.2f} % | {sp} | {', '.join(map(str, ranks))} |")
+                   f"{100 * e2:.2f} % | {100 * g2:.2f} % | {sp} | "
+                   f"{', '.join(map(str, ranks))} |")
     return out
 
 
@@ -136,9 +138,13 @@ def main() -> int:
           "table.  Errors are relative to each native model of the scene (native-tets: the 3D "
           "solid; native: the closed-form sheet or the native-scale cell sample).", "",
           "## Compression (docs/compression-*/compression.json)", "",
-          "| experiment | model | max kappa1 error | max kappa2 error | speed-up (Table 2) | "
-          "MPI ranks |",
-          "|---|---|---|---|---|---|"]
+          "The kappa2 gap on the scale of the bending (max of abs(dk2) / abs(k1)) beside the "
+          "relative "
+          "kappa2 error: where kappa2 is a small fraction of kappa1 (a strip whose transverse "
+          "curvature the membrane suppresses), a large relative error can be a small gap.", "",
+          "| experiment | model | max kappa1 error | max kappa2 error | max kappa2 gap over "
+          "kappa1 | speed-up (Table 2) | MPI ranks |",
+          "|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     conv = sorted(ROOT.glob("benchmarks/results/native_resolution_*.json"))
