@@ -64,6 +64,26 @@ def cylinder_map(w: np.ndarray, k: float, theta: float, second: bool = False):
     return x, J, H, dxf @ R
 
 
+def central_share(col, is_central: np.ndarray, edges, faces) -> None:
+    """Scale each collision's weight by the central copy's share of the pair.  A collision
+    pairs two primitives (vertex-face, vertex-edge, vertex-vertex: the vertex first;
+    edge-edge), each within one copy of the scales.  A contact between the central scale and
+    an image is found twice, once from each side (the central vertex on the image's face, and
+    the image's vertex on the central face, its periodic translate), so each counts 1/2;
+    pairs within the central copy count once, pairs between images not at all.  The share
+    depends on the primitives' copies only, not on the collision's type: ipctk's own weight,
+    which it multiplies, is the number of vertex-face pairs a collision stands for (a vertex
+    over an edge two faces share counts twice, which keeps the barrier continuous as the
+    closest feature moves from a face onto the edge), and round-off can merge one side's
+    pairs a step before its translate's.  (A share by the mean over the collision's vertices
+    instead, 1/4 + 3/4 for vertex-face and 1/3 + 2/3 for vertex-edge, made the barrier jump
+    at such merges: found at full contact in the scaled sweep.)"""
+    for i in range(len(col)):
+        ids = col[i].vertex_ids(edges, faces)
+        second = ids[2] if col.is_edge_edge(i) else ids[1]
+        col[i].weight = col[i].weight * 0.5 * float(is_central[ids[0]] + is_central[second])
+
+
 class PeriodicBarrier:
     """The IPC barrier of a probe's scaled cell; adds to the probe's energy, gradient and
     Hessian in its reduced unknowns."""
@@ -136,9 +156,7 @@ class PeriodicBarrier:
 
         col = ipctk.NormalCollisions()
         col.build(self.mesh, np.asfortranarray(x), self.dhat)
-        for i in range(len(col)):
-            ids = [j for j in col[i].vertex_ids(self.edges, self.faces) if j >= 0]
-            col[i].weight = float(np.mean(self.is_central[ids]))
+        central_share(col, self.is_central, self.edges, self.faces)
         return col
 
     def energy(self) -> float:

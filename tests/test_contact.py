@@ -239,3 +239,38 @@ def test_a_step_that_collision_detection_must_cut(capsys):
     assert "step bounded by collision detection" in err
     assert r.contact_pairs > 0 and r.min_distance > 0 and np.isfinite(r.energy_density)
     assert r.relative_residual < 1e-6
+
+
+def test_periodic_weights_keep_the_barrier_continuous_across_a_shared_edge():
+    """A vertex passing over the edge two faces share, as a periodic cell sees it: the central
+    scale's vertex over an image's faces, and its translate, the image's vertex over the
+    central faces.  ipctk merges a vertex's two vertex-face pairs into one vertex-edge
+    collision of weight 2 over the edge; the central share must multiply that weight, or the
+    barrier jumps there (found at full contact in the scaled sweep: +1.3e-7 J within a
+    Newton step of 1e-4)."""
+    import ipctk
+
+    from fenics_hom.contact import central_share
+
+    quad = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float) * 1e-3
+    far = np.array([5e-3, 0.0, 0.0])     # the translate, beyond the barrier's reach
+    V = np.vstack([quad, [[0, 0, 0]], quad + far, [far]])
+    F = np.array([[0, 1, 2], [1, 3, 2], [5, 6, 7], [6, 8, 7]], np.int32)
+    E = ipctk.edges(F)
+    mesh = ipctk.CollisionMesh(V, E, F)
+    # vertices 0-3 an image's faces, 4 the central vertex; 5-8 the central faces, 9 the
+    # image's vertex
+    central = np.array([False] * 4 + [True] + [True] * 4 + [False])
+    dhat = 1e-5
+    barrier = ipctk.BarrierPotential(dhat, 1.0)
+    energies = []
+    for dx in (-1e-10, 0.0, 1e-10):     # over the shared edge's midpoint, and either side
+        X = V.copy()
+        X[4] = [0.5e-3 + dx, 0.5e-3, 1e-6]
+        X[9] = X[4] + far
+        col = ipctk.NormalCollisions()
+        col.build(mesh, np.asfortranarray(X), dhat)
+        central_share(col, central, E, F)
+        energies.append(barrier(col, mesh, np.asfortranarray(X)))
+    assert energies[1] > 0
+    assert max(energies) - min(energies) < 1e-6 * energies[1]
