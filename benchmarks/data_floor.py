@@ -42,10 +42,6 @@ MATERIALS = {name: (f"data/{name}_bending.h5", f"models/{name}-moment")
 MATERIALS["structured, 49 directions"] = ("data/structured_bending_49.h5", None)
 # the scaled sheet: 100 directions half a step off the lattice axes, contact from ~17 1/m
 MATERIALS["scaled"] = ("data/scaled_bending_offset.h5", "models/scaled-moment")
-# the same made consistent with the cell's symmetries (fenics-hom symmetrize), which
-# models/scaled-moment-symmetric is trained on
-MATERIALS["scaled, symmetrized"] = ("data/scaled_bending_symmetric.h5",
-                                   "models/scaled-moment-symmetric")
 # the symmetries of a cell (a square lattice with a square-symmetric motif): the images of a
 # sample there are states at other curvatures of the same energy, so the data must agree with
 # them; "mirror": y -> -y (k12 -> -k12), "quarter": a quarter turn (k11 <-> k22, k12 -> -k12)

@@ -32,10 +32,6 @@ MODELS = {
     # 8,000 samples at batch 128, as the paper (scripts/scaled.py: half a step off the axes)
     "scaled-moment": ("data/scaled_bending_offset.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
-    # the same sweep made consistent with the square cell's symmetries (`fenics-hom
-    # symmetrize`): a study, not the default (docs/results.md, scaled sheet)
-    "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
-                                "models/scaled-moment-symmetric/report"),
     "scaled-membrane": ("data/scaled_stretch.h5", [], None),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
     "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],
@@ -112,7 +108,8 @@ def table1(names):
         rep = json.loads((ROOT / report / "report.json").read_text())
         meta = json.loads((ROOT / "models" / name / "model.json").read_text())
         paper = PAPER_TABLE1.get(rep.get("cell_type"))
-        rows.append({"model": name, "data": data, "preset": meta.get("preset"),
+        rows.append({"model": name, "data": data, "stale": _stale(meta, data),
+                     "preset": meta.get("preset"),
                      "variant": meta["variant"],
                      "validation": rep["validation"], "all_samples": rep["all_samples"],
                      "paper": rep.get("paper_table1"), "train_time_s": meta["train_time_s"],
@@ -141,7 +138,9 @@ def table1(names):
         v, a, p = r["validation"], r["all_samples"], r["paper"]
         pe = f"{100 * p['energy_max']:.3f} %" if p else "-"
         pm = f"{100 * p['moment_max']:.2f} %" if p else "-"
-        md.append(f"| {r['model']} | {r['preset']}, {r['variant']} | "
+        name = r["model"] + (" (trained on an earlier version of its data: retrain)"
+                             if r["stale"] else "")
+        md.append(f"| {name} | {r['preset']}, {r['variant']} | "
                   f"{100 * v['energy_max']:.4f} % | {100 * v['moment_max']:.4f} % | {pe} | {pm} | "
                   f"{100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % | "
                   f"{_convex_text(r['data_first_order'])} | "
@@ -173,6 +172,13 @@ def table1(names):
     (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
     (ROOT / "docs" / "table1_membrane.json").write_text(json.dumps(mem, indent=1))
     (ROOT / "docs" / "table1.md").write_text("\n".join(md) + "\n")
+
+
+def _stale(meta, data) -> bool:
+    """Whether the dataset changed since the model was trained on it (its sha256)."""
+    from fenics_hom.nn.data import file_hash
+
+    return meta.get("data", {}).get("sha256") != file_hash(ROOT / data)
 
 
 def _machines(rows) -> str:
