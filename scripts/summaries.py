@@ -57,8 +57,8 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
             nat = [u for u in timing.values() if u["model"] == ref and u["width"] == t["width"]]
             if nat:
                 speed.append(solve_time(nat[0]) / solve_time(t))
-        sp = (f"{min(speed):.1f}-{max(speed):.1f}x" if len(speed) > 1 else
-              f"{speed[0]:.1f}x" if speed else "-")
+        lo, hi = (f"{min(speed):.1f}", f"{max(speed):.1f}") if speed else ("", "")
+        sp = f"{lo}-{hi}x" if lo != hi else f"{lo}x" if speed else "-"
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
         out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | "
