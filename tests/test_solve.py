@@ -145,3 +145,62 @@ def test_linear_solver_refactors_when_delayed_pivots_exhaust_the_mumps_workspace
     A.mult(xv, y)
     assert np.linalg.norm(y.array - b) <= 1e-8 * np.linalg.norm(b)
     assert solver.negative_pivots() > n // 10      # it did factor the indefinite matrix
+
+
+DISTRIBUTED_WORKSPACE = """
+import json
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+from fenics_hom.solve import LinearSolver
+
+comm = MPI.COMM_WORLD
+m = 50
+n = m * m
+A = PETSc.Mat().createAIJ((n, n), nnz=(5, 4), comm=comm)
+A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
+lo, hi = A.getOwnershipRange()
+
+
+def fill(diagonal, coupling):
+    A.zeroEntries()
+    for r in range(lo, hi):
+        i, j = divmod(r, m)
+        A.setValue(r, r, diagonal[r])
+        for c in [r - m, r + m] + ([r - 1] if j > 0 else []) + ([r + 1] if j + 1 < m else []):
+            if 0 <= c < n:
+                a, b = min(r, c), max(r, c)
+                A.setValue(r, c, coupling[a] if b == a + m else coupling[a] * 0.5 + 0.5)
+    A.assemble()
+
+
+rng = np.random.default_rng(0)
+fill(np.full(n, 4.0), np.full(n, -1.0))
+solver = LinearSolver(prefix="test_mumps_workspace_mpi_", options={"mat_mumps_icntl_14": 0},
+                      comm=comm)
+b = rng.standard_normal(n)[lo:hi]
+solver.solve(A, b)
+first = solver.workspace_retries
+fill(1e-8 * rng.standard_normal(n), 1.0 + rng.random(n))
+x = solver.solve(A, b)
+xv, y = A.createVecs()
+xv.array[:] = x
+A.mult(xv, y)
+res = comm.allreduce(float(np.sum((y.array - b) ** 2)))
+nb = comm.allreduce(float(np.sum(b ** 2)))
+if comm.rank == 0:
+    print("RESULT " + json.dumps({"first": first, "retries": solver.workspace_retries,
+                                  "relres": (res / nb) ** 0.5,
+                                  "neg": solver.negative_pivots()}))
+"""
+
+
+def test_linear_solver_grows_the_mumps_workspace_on_two_ranks():
+    """The same recovery with the matrix distributed (the native samples' solves): MUMPS's
+    INFOG is global, so both ranks refactor together and the step is solved."""
+    from .mpi import run_result
+
+    out = run_result(DISTRIBUTED_WORKSPACE, 2)
+    assert out["first"] == 0 and out["retries"] >= 1
+    assert out["relres"] < 1e-8
+    assert out["neg"] > 50 * 50 // 10
