@@ -138,8 +138,7 @@ class LinearSolver:
         if self._b is None or self._b.getLocalSize() != A.getLocalSize()[0]:
             self._x, self._b = A.createVecs()
         self.ksp.setUp()
-        while self._mumps_infog1() in MUMPS_WORKSPACE_ERRORS \
-                and self.workspace_retries < MAX_WORKSPACE_RETRIES:
+        while self._out_of_workspace():
             self._grow_workspace()
             self.ksp.setUp()
 
@@ -152,21 +151,27 @@ class LinearSolver:
     def _ksp_solve(self) -> None:
         """ksp.solve, refactoring with a larger MUMPS workspace where MUMPS ran out of it."""
         self.ksp.solve(self._b, self._x)
-        while self.ksp.getConvergedReason() < 0 \
-                and self._mumps_infog1() in MUMPS_WORKSPACE_ERRORS \
-                and self.workspace_retries < MAX_WORKSPACE_RETRIES:
+        while self.ksp.getConvergedReason() < 0 and self._out_of_workspace():
             self._grow_workspace()
             self.ksp.solve(self._b, self._x)
 
-    def _mumps_infog1(self) -> int:
+    def _out_of_workspace(self) -> bool:
+        """MUMPS's last factorization or solve ran out of a work array, and a retry is left."""
+        return (self._mumps_infog(1) in MUMPS_WORKSPACE_ERRORS
+                and self.workspace_retries < MAX_WORKSPACE_RETRIES)
+
+    def _mumps_infog(self, i: int) -> int | None:
+        """MUMPS's INFOG(i) of the last factorization (global over the ranks); None when the
+        preconditioner is not a factorization by MUMPS (e.g. GAMG) or nothing was factored."""
         from petsc4py import PETSc
 
-        if self.ksp.getPC().getType() not in ("cholesky", "lu"):
-            return 0
+        pc = self.ksp.getPC()
+        if pc.getType() not in ("cholesky", "lu"):
+            return None
         try:
-            return int(self.ksp.getPC().getFactorMatrix().getMumpsInfog(1))
-        except PETSc.Error:   # not MUMPS, or nothing factored yet
-            return 0
+            return int(pc.getFactorMatrix().getMumpsInfog(i))
+        except PETSc.Error:
+            return None
 
     def _grow_workspace(self) -> None:
         """Double ICNTL(14) and redo analysis and factorization of the current operators.
@@ -187,15 +192,7 @@ class LinearSolver:
     def negative_pivots(self) -> int | None:
         """Negative pivots of the last LDL^T factorization (MUMPS INFOG(12)); None when the
         solver has no factorization to ask (an iterative solver such as GAMG)."""
-        from petsc4py import PETSc
-
-        pc = self.ksp.getPC()
-        if pc.getType() not in ("cholesky", "lu"):
-            return None
-        try:
-            return int(pc.getFactorMatrix().getMumpsInfog(12))
-        except PETSc.Error:   # a factorization that is not MUMPS's: no inertia reported
-            return None
+        return self._mumps_infog(12)
 
     @property
     def has_factor(self) -> bool:
@@ -235,13 +232,10 @@ class LinearSolver:
     def _mumps_status(self) -> str:
         """MUMPS's own error code (INFOG(1), INFOG(2): e.g. -9 workspace too small, -10
         numerically singular), when MUMPS factored."""
-        from petsc4py import PETSc
-
-        try:
-            F = self.ksp.getPC().getFactorMatrix()
-            return f"; MUMPS INFOG(1) = {F.getMumpsInfog(1)}, INFOG(2) = {F.getMumpsInfog(2)}"
-        except PETSc.Error:
+        code = self._mumps_infog(1)
+        if code is None:
             return ""
+        return f"; MUMPS INFOG(1) = {code}, INFOG(2) = {self._mumps_infog(2)}"
 
 
 def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_iterations: int = 30,

@@ -52,13 +52,11 @@ def run(cmd, log):
 
 
 def up_to_date(name, data, flags) -> bool:
-    from fenics_hom.nn.data import file_hash
-
     meta_path = ROOT / "models" / name / "model.json"
     if not meta_path.exists():
         return False
     meta = json.loads(meta_path.read_text())
-    return (meta.get("data", {}).get("sha256") == file_hash(ROOT / data)
+    return (not _stale(meta, data)
             and meta.get("command") == flags
             and meta.get("settings") == expected_settings(data, flags, meta.get("kind")))
 
