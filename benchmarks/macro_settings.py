@@ -9,7 +9,8 @@ the scene's own compression.json (written by `fenics-hom simulate`).
 Times are the solve (setup excluded, as compression.md's speed-up), as ratios to the first
 setting's in this process, and against the native case's solve time recorded in
 compression.json (another process: indicative; the Table 2 ratio proper comes from one
-`fenics-hom simulate` run).  Writes benchmarks/results/macro_settings_<scene>.{md,json}.
+`fenics-hom simulate` run).  Writes benchmarks/results/macro_settings_<scene>.{md,json} (the
+JSON with every run's kappa1, kappa2 by load step dL, m).
 """
 from __future__ import annotations
 
@@ -88,8 +89,9 @@ def main(argv=None):
                              "mirrored_steps": sum(e[2] for e in errs),
                              "native_solve_s": native_solve,
                              "speedup_vs_recorded_native": (native_solve / solve
-                                                            if native_solve else None)})
-                print(rows[-1], flush=True)
+                                                            if native_solve else None),
+                             "kappa": {f"{d:.9g}": list(k) for d, k in sorted(ks.items())}})
+                print({k: v for k, v in rows[-1].items() if k != "kappa"}, flush=True)
     info = machine()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

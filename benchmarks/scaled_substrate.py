@@ -12,8 +12,9 @@ or a thin layer of 10-node tets.  This measures, on `cells/scaled.toml`, what ea
   the gap g = L - a between scales; in cylindrical bending the moment is the same along x, and
   the mean curvature is the gap's times g / L: D = D_sub L / g with D_sub = E t^3 / (12 (1 -
   nu^2)) (Timoshenko & Woinowsky-Krieger, Theory of Plates and Shells, 1959, Sec. 1-2).
-  Scales far stiffer than the substrate (here 400x) make "rigid" a good approximation, so a
-  tied shell can only be stiffer than this estimate, never softer;
+  The scales' own bending adds the compliance (a / g) D_sub / D_scale to the gap's (a the
+  scale's length, D_scale = E_s h^3 / (12 (1 - nu_s^2)) of the scale alone): reported, it is
+  what "rigid" neglects;
 - the substrate's share of the tets' unknowns: what a shell (one surface of nodes instead of
   the layers' 2 n + 1 levels of quadratic nodes) could save at most.
 
@@ -44,8 +45,11 @@ def kirchhoff_tied(config) -> dict:
     E, nu, t = mat.youngs_modulus, mat.poisson_ratio, sc.substrate_thickness
     L, a = cell.size[0], sc.size[0]
     d_sub = E * t**3 / (12.0 * (1.0 - nu**2))
-    return {"D_substrate": d_sub, "gap": L - a, "D_tied": d_sub * L / (L - a),
-            "gap_over_thickness": (L - a) / t}
+    ms = config.materials[sc.material]
+    d_scale = ms.youngs_modulus * sc.height**3 / (12.0 * (1.0 - ms.poisson_ratio**2))
+    return {"D_substrate": d_sub, "D_scale": d_scale, "gap": L - a,
+            "D_tied": d_sub * L / (L - a), "gap_over_thickness": (L - a) / t,
+            "scale_compliance_share": (a / (L - a)) * d_sub / d_scale}
 
 
 def probe_setting(base, size: float, layers: int, k: float) -> dict:
@@ -107,7 +111,9 @@ def main(argv=None):
                   f"{r['solve_s']:.1f} |")
     md += ["", f"Kirchhoff substrate: D_sub = {ref['D_substrate']:.4e} N m, gap g = "
            f"{1e3 * ref['gap']:.2f} mm ({ref['gap_over_thickness']:.2f} substrate "
-           f"thicknesses), tied under rigid scales D = {ref['D_tied']:.4e} N m.", ""]
+           f"thicknesses), tied under rigid scales D = {ref['D_tied']:.4e} N m (the scales' own "
+           f"bending would add {100 * ref['scale_compliance_share']:.2f} % to its "
+           "compliance).", ""]
     atomic_write_text(OUT / "scaled_substrate.md", "\n".join(md))
     print("\n".join(md))
 
