@@ -225,6 +225,49 @@ def test_pinned_span_holds_only_the_middle_of_each_end():
     assert h.all()
 
 
+def test_pinned_depth_holds_a_footprint_through_the_thickness():
+    """[boundary] pinned_depth: every point within the depth of a pinned edge and within the
+    span is held and moved with its edge, the sheet's and a native sample's alike (the native
+    one at every height, not only its mid-plane); a depth reaching half the sheet is refused."""
+    import tomllib
+    from types import SimpleNamespace
+
+    from fenics_hom.config import ConfigError
+    from fenics_hom.macro.scene import parse
+    from fenics_hom.macro.sheet import DirichletProblem
+
+    g = np.linspace(0.0, 1.0, 11)
+    x, y, z = (a.ravel() for a in np.meshgrid(0.06 * g, 0.02 * g, [-0.001, 0.0, 0.001]))
+    X = np.stack([x, y, z], 1)
+
+    def parsed(text):
+        d = tomllib.loads(text)
+        d.pop("models")
+        d["scene"].pop("experiment")
+        return parse(d, "c.toml")
+
+    scene = parsed(COMPRESSION.replace('pinned = ["left", "right"]',
+                                       'pinned = ["left", "right"]\npinned_span = 0.01\n'
+                                       'pinned_depth = 0.012'))
+    assert scene.pinned_depth == 0.012
+    fake = SimpleNamespace(scene=scene, block=3, X=X, comm=None)
+    fake._pin_edges = lambda X, support: DirichletProblem._pin_edges(fake, X, support)
+    fake._set_free = lambda fixed: setattr(fake, "fixed", fixed)
+    fake.V = SimpleNamespace(mesh=SimpleNamespace(comm=SimpleNamespace(allreduce=lambda v: v)))
+    DirichletProblem._support_on(fake, np.abs(z) < 1e-12)       # a native sample's support
+    fixed = fake.fixed[:, 0]
+    u = fake.u_bc.reshape(-1, 3)[:, 0]
+    left = (x <= 0.012 + 1e-12) & (np.abs(y - 0.01) <= 0.005 + 1e-12)
+    right = (x >= 0.048 - 1e-12) & (np.abs(y - 0.01) <= 0.005 + 1e-12)
+    assert np.array_equal(fixed, left | right)
+    assert set(np.unique(z[fixed])) == {-0.001, 0.0, 0.001}     # through the thickness
+    assert np.allclose(u[left], 0.001) and np.allclose(u[right], -0.001)
+    assert np.all(u[~fixed] == 0)
+    with pytest.raises(ConfigError, match="pinned_depth"):
+        parsed(COMPRESSION.replace('pinned = ["left", "right"]',
+                                   'pinned = ["left", "right"]\npinned_depth = 0.03'))
+
+
 def test_square_patches_compressed_by_the_same_fraction(tmp_path):
     """[sizes]: square patches (paper Fig. 7), each compressed by the scene's fraction of its
     length; rows carry the patch's width and length."""

@@ -26,6 +26,11 @@ Schema (keys not listed are refused; SI units)::
     pinned_span = 0.0107                 # m: only this much of each pinned edge, centred on
                                          # the edge's midpoint, is held (default: all of it;
                                          # paper Fig. 7 holds the central tile of each end)
+    pinned_depth = 0.0107                # m: hold a footprint, not a line: every point within
+                                         # this distance of the edge (and within the span),
+                                         # through the thickness, moves with the edge; both
+                                         # models then clamp the same area (paper Fig. 7 fixes
+                                         # the central tile).  Default: the edge line only
     [load]
     gravity = [0.0, 0.0, -9.81]          # m/s^2, ramped over the steps
     compression = 0.0                    # m: the left and right edges move together by this
@@ -88,6 +93,7 @@ class Scene:
     imperfection: float = 0.0
     perturbation: float = 0.0
     pinned_span: float | None = None
+    pinned_depth: float | None = None   # m: the held footprint's depth (None: the edge line)
     quadrature_degree: int = 4          # of the sheet's energy (its network's sample points)
 
 
@@ -157,12 +163,17 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
         raise ConfigError(f"{source}: [material] density must be > 0 (kg/m^3) for the "
                           "'gravity' effect")
     b = d.get("boundary", {})
-    _keys(source, "boundary", b, {"pinned", "pinned_span"})
+    _keys(source, "boundary", b, {"pinned", "pinned_span", "pinned_depth"})
     pinned = b.get("pinned", [])
     if any(e not in EDGES for e in pinned):
         raise ConfigError(f"{source}: [boundary] pinned = {pinned!r}: edges from {list(EDGES)}")
     span = (None if "pinned_span" not in b else
             _num(source, "boundary", b, "pinned_span", lo=1e-300, hi=float(max(size))))
+    # a footprint reaching half across the sheet would meet the opposite end's
+    across = [float(size[0] if e in ("left", "right") else size[1]) for e in pinned]
+    depth = (None if "pinned_depth" not in b else
+             _num(source, "boundary", b, "pinned_depth", lo=1e-300,
+                  hi=0.5 * min(across or [0.0])))
     ld = d.get("load", {})
     _keys(source, "load", ld, {"gravity", "steps", "compression", "imperfection",
                                "perturbation"})
@@ -186,7 +197,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                  int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
                  source, compression=comp, imperfection=imp, perturbation=pert,
-                 pinned_span=span, quadrature_degree=qd)
+                 pinned_span=span, pinned_depth=depth, quadrature_degree=qd)
 
 
 def _check_model(source, key, model, kind):

@@ -51,8 +51,11 @@ class DirichletProblem:
 
     def _support_on(self, mid):
         """A native sample held at its dof points `mid` (its mid-plane) along the pinned
-        edges: the free dofs and the mid-surface mask; a sample no edge holds is refused."""
-        fixed = self._pin_edges(self.X, mid)
+        edges, or at every point of the footprint when the scene holds one (pinned_depth: a
+        clamp, as the sheet's held area): the free dofs and the mid-surface mask; a sample no
+        edge holds is refused."""
+        support = mid if self.scene.pinned_depth is None else np.ones(len(self.X), bool)
+        fixed = self._pin_edges(self.X, support)
         if not self.V.mesh.comm.allreduce(int(fixed.sum())):
             raise ValueError("native sample: no pinned edge, the sample floats")
         self._set_free(fixed)
@@ -71,10 +74,12 @@ class DirichletProblem:
         half = 0.5 * (self.scene.pinned_span or 2 * max(Lx, Ly)) + tol
         across_x = np.abs(X[:, 1] - 0.5 * Ly) <= half
         across_y = np.abs(X[:, 0] - 0.5 * Lx) <= half
-        on = {"left": (np.abs(X[:, 0]) < tol) & across_x,
-              "right": (np.abs(X[:, 0] - Lx) < tol) & across_x,
-              "bottom": (np.abs(X[:, 1]) < tol) & across_y,
-              "top": (np.abs(X[:, 1] - Ly) < tol) & across_y}
+        # scene.pinned_depth: the points within that distance of the edge (a footprint)
+        depth = (self.scene.pinned_depth or 0.0) + tol
+        on = {"left": (X[:, 0] < depth) & across_x,
+              "right": (X[:, 0] > Lx - depth) & across_x,
+              "bottom": (X[:, 1] < depth) & across_y,
+              "top": (X[:, 1] > Ly - depth) & across_y}
         fixed = np.zeros((len(X), self.block), bool)
         for edge in self.scene.pinned:
             fixed[on[edge] & support, :3] = True
