@@ -43,7 +43,7 @@ def kirchhoff_tied(config) -> dict:
     cell, sc = config.cell, config.cell.scales
     mat = config.materials[cell.base]
     E, nu, t = mat.youngs_modulus, mat.poisson_ratio, sc.substrate_thickness
-    L, a = cell.size[0], sc.size[0]
+    L, a = cell.lattice[0][0], sc.size[0]   # a rectangular lattice: t1 = (L, 0)
     d_sub = E * t**3 / (12.0 * (1.0 - nu**2))
     ms = config.materials[sc.material]
     d_scale = ms.youngs_modulus * sc.height**3 / (12.0 * (1.0 - ms.poisson_ratio**2))
