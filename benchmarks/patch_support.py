@@ -1,16 +1,18 @@
 #!/usr/bin/env python3
 """How much the Fig. 7 patch's curvature owes to its support (issue: macro experiments, Fig. 7).
 
-The square patches of scenes/compression_structured_patches.toml are held only over the
-middle of each end (`[boundary] pinned_span`, the central tile's width), on the mid-plane,
-free to rotate.  Two measurements:
+The square patches of scenes/compression_structured_patches.toml were first held only over
+the middle of each end (`[boundary] pinned_span`, the central tile's width), on the
+mid-plane, free to rotate; the scene now clamps the central tile's footprint
+(`pinned_depth`).  Two measurements:
 
 - the homogenized patch (first size, the scene's sheet mesh, quadrature degree 2) compressed
-  with several held spans, the whole edge included: kappa1, kappa2 at the first and the last
-  load step, against the native patch's rows in docs/<scene>/compression.json;
-- which points the native sample actually holds: its mid-plane dof points on each end within
-  the span (the cell's walls and holes decide where the mid-plane has material), their number
-  and their extent across the end.
+  with several spans held on the mid-line, the whole edge included, and with the scene's own
+  footprint: kappa1, kappa2 at the first and the last load step, against the native patch's
+  rows in docs/<scene>/compression.json (held as the scene holds it);
+- which points a native sample held on the mid-line only would hold: its mid-plane dof
+  points on each end within the span (the cell's walls and holes decide where the mid-plane
+  has material), their number and their extent across the end.
 
     docker/run python3 benchmarks/patch_support.py [--scene S] [--spans M ...]
 
@@ -70,14 +72,19 @@ def main(argv=None):
         ref = {round(r["dL"], 9): r for r in rows if r["model"] == native_label
                and abs(r["width"] - case.size[1]) < 1e-9}
     runs = []
-    for span in list(a.spans) + [None]:
-        sc = replace(case, quadrature_degree=2, pinned_span=span)
+    # held on the mid-line over each span, then the whole edge, then the scene's own support
+    # (its footprint, when it clamps one)
+    supports = [(span, None) for span in list(a.spans) + [None]]
+    if case.pinned_depth is not None:
+        supports.append((case.pinned_span, case.pinned_depth))
+    for span, depth in supports:
+        sc = replace(case, quadrature_degree=2, pinned_span=span, pinned_depth=depth)
         ks, _, _, solve = run_curvatures(sc, models[a.model], native, MPI.COMM_WORLD)
         first, last = min(ks), max(ks)
-        runs.append({"span": span, "first_dL": first, "first": ks[first], "last_dL": last,
-                     "last": ks[last], "solve_s": solve})
+        runs.append({"span": span, "depth": depth, "first_dL": first, "first": ks[first],
+                     "last_dL": last, "last": ks[last], "solve_s": solve})
         print(runs[-1], flush=True)
-    holds = native_holds(case, models[native_label], native)
+    holds = native_holds(replace(case, pinned_depth=None), models[native_label], native)
     res = {"machine": machine(), "scene": a.scene, "case": suffix, "scene_span":
            case.pinned_span, "mesh_size": case.mesh_size, "runs": runs, "native_holds": holds,
            "native": {str(k): (r["kappa1"], r["kappa2"]) for k, r in ref.items()}}
@@ -94,10 +101,14 @@ def main(argv=None):
              "| solve (s) |", "|---|---|---|---|"]
     for r in runs:
         span = "whole edge" if r["span"] is None else f"{r['span'] * 1e3:g}"
+        if r["depth"] is not None:
+            span += f" x {r['depth'] * 1e3:g} footprint (the scene's)"
         lines.append(f"| {span} | {r['first'][0]:.3f} / {r['first'][1]:.3f} | "
                      f"{r['last'][0]:.3f} / {r['last'][1]:.3f} | {r['solve_s']:.1f} |")
     if all(n is not None for n in nat):
-        lines.append(f"| native (recorded, {case.pinned_span * 1e3:g} mm) | "
+        held = (f"{case.pinned_span * 1e3:g} mm" if case.pinned_depth is None else
+                f"{case.pinned_span * 1e3:g} x {case.pinned_depth * 1e3:g} mm footprint")
+        lines.append(f"| native (recorded, {held}) | "
                      f"{nat[0]['kappa1']:.3f} / {nat[0]['kappa2']:.3f} | "
                      f"{nat[1]['kappa1']:.3f} / {nat[1]['kappa2']:.3f} | |")
     lines += ["", "The native sample's held points (mid-plane dof points on each end within "
