@@ -9,13 +9,16 @@ grow as r^(lambda - 1) with the distance r from the corner, lambda = 0.5445 the 
 of sin(lambda alpha) = lambda sin(alpha) at alpha = 3 pi / 2 (Williams, J. Appl. Mech. 19,
 1952: clamped-clamped bending and free-free extension share the equation), so on a mesh of
 size h the corner's curvature would grow as h^-0.456 without bound, past any network's range.
-This measures whether that, or something else, is what takes the sheet there.
+The in-plane state has such corners too (a clamped re-entrant corner in plane elasticity),
+where the membrane network's strain range can run out first.  This measures which of them,
+or something else, takes the sheet out of its networks' data.
 
 For each sheet mesh size the first patch's homogenized case is solved as the scene sets it
 (quadrature degree included).  At every converged load step: the midpoint curvatures
 compression.md reports, the largest principal curvature at the network's quadrature points,
 where it is (its cell's midpoint) and how far from the nearest footprint corner, and the
-largest one farther than --far from every corner.  A case whose Newton fails is recorded up to
+largest one farther than --far from every corner, and the membrane network's largest principal
+Green strain and its distance from a corner.  A case whose Newton fails is recorded up to
 its last converged step, with the error.
 
     docker/run python3 benchmarks/patch_corner.py [--scene S] [--mesh-sizes M ...] [--far R]
@@ -50,7 +53,7 @@ def run_case(case, model, native, comm, far):
     from fenics_hom.solve import ConvergenceError
 
     prob = build(case, model, native, comm)
-    net = prob.model.network
+    net, membrane = prob.model.network, prob.model.membrane
     mesh = net.mesh
     ncell = mesh.topology.index_map(2).size_local
     mid = compute_midpoints(mesh, 2, np.arange(ncell, dtype=np.int32))[:, :2]
@@ -65,10 +68,16 @@ def run_case(case, model, native, comm, far):
         away = to_corner > far
         dL = rec["load_factor"] * case.compression
         fit = fit_curvatures(prob.mid_surface(), case.size, dL)
-        steps.append({"dL": dL, "kappa1": fit["kappa1"], "kappa2": fit["kappa2"],
-                      "max_curvature": float(k[i]), "at": mid[i].tolist(),
-                      "to_corner": float(to_corner[i]),
-                      "max_curvature_far": float(k[away].max()) if away.any() else None})
+        row = {"dL": dL, "kappa1": fit["kappa1"], "kappa2": fit["kappa2"],
+               "max_curvature": float(k[i]), "at": mid[i].tolist(),
+               "to_corner": float(to_corner[i]),
+               "max_curvature_far": float(k[away].max()) if away.any() else None}
+        if membrane is not None:       # its largest principal Green strain, and where
+            e = principal_curvatures_max(membrane._evaluated[0]).reshape(ncell, -1).max(axis=1)
+            j = int(np.argmax(e))
+            row.update(max_strain=float(e[j]), strain_at=mid[j].tolist(),
+                       strain_to_corner=float(to_corner[j]))
+        steps.append(row)
 
     tic = time.perf_counter()
     error = None
@@ -78,6 +87,7 @@ def run_case(case, model, native, comm, far):
         error = str(exc).split("; residual history")[0]
     return {"mesh_size": case.mesh_size, "unknowns": prob.n_unknowns(), "steps": steps,
             "error": error, "trained_range": net.trained_range,
+            "strain_range": None if membrane is None else membrane.trained_range,
             "solve_s": time.perf_counter() - tic}
 
 
@@ -155,15 +165,18 @@ def main(argv=None):
     for r in runs:
         lines += ["", f"Sheet mesh {r['mesh_size'] * 1e3:g} mm, every converged step:", "",
                   "| dL (mm) | kappa1 / kappa2 (1/m) | max curvature (1/m) | at x, y (mm) | "
-                  "to a corner (mm) | max farther away (1/m) | native kappa1 / kappa2 (1/m) |",
-                  "|---|---|---|---|---|---|---|"]
+                  "to a corner (mm) | max farther away (1/m) | max membrane strain (its range "
+                  f"{r['strain_range'] or 0:.3g}) | to a corner (mm) | native kappa1 / kappa2 "
+                  "(1/m) |", "|---|---|---|---|---|---|---|---|---|"]
         for s in r["steps"]:
             far = "-" if s["max_curvature_far"] is None else f"{s['max_curvature_far']:.1f}"
             nat = ref.get(round(s["dL"], 9))
             nat = "-" if nat is None else f"{nat[0]:.2f} / {nat[1]:.2f}"
             lines.append(f"| {s['dL'] * 1e3:.2f} | {s['kappa1']:.2f} / {s['kappa2']:.2f} | "
                          f"{s['max_curvature']:.1f} | {s['at'][0] * 1e3:.1f}, "
-                         f"{s['at'][1] * 1e3:.1f} | {s['to_corner'] * 1e3:.1f} | {far} | {nat} |")
+                         f"{s['at'][1] * 1e3:.1f} | {s['to_corner'] * 1e3:.1f} | {far} | "
+                         f"{s.get('max_strain', float('nan')):.3f} | "
+                         f"{s.get('strain_to_corner', float('nan')) * 1e3:.1f} | {nat} |")
     (OUT / "patch_corner.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
