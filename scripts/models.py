@@ -238,7 +238,9 @@ def main(argv=None):
     args = p.parse_args(argv)
     names = args.only or list(MODELS)
     with ThreadPoolExecutor(args.jobs) as pool:
-        for name in pool.map(lambda n: one(n, args.force, args.jobs, args.threads), names):
+        # the trainings that can run at once: no more than there are models to train
+        at_once = min(args.jobs, len(names))
+        for name in pool.map(lambda n: one(n, args.force, at_once, args.threads), names):
             print(f"done: {name}", file=sys.stderr, flush=True)
     table1(list(MODELS))
     return 0
