@@ -159,6 +159,22 @@ def test_compression_cache_stamp_ignores_other_models_not_settings(tmp_path):
     assert cache.case_stamp(scene, model, None, 0.05)["scene_sha256"] != a["scene_sha256"]
 
 
+def test_compression_cache_stamp_ignores_other_widths_and_sizes(tmp_path):
+    """Adding a width or a patch size to a scene leaves the cases already run valid (before,
+    a third patch size made the two finished native patches stale); the case's own width
+    is in its stamp, so another width is another case."""
+    from fenics_hom.experiments import cache
+
+    scene = tmp_path / "c.toml"
+    model = str(ROOT / "models" / "plate-moment")
+    for table in ("widths", "sizes"):
+        scene.write_text(COMPRESSION + f"\n[{table}]\nvalues = [0.05]\n")
+        a = cache.case_stamp(scene, model, None, 0.05)
+        scene.write_text(COMPRESSION + f"\n[{table}]\nvalues = [0.05, 0.08]\n")
+        assert cache.case_stamp(scene, model, None, 0.05) == a
+        assert cache.case_stamp(scene, model, None, 0.08) != a
+
+
 def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
     """[native] and [paraboloid] values are checked with the field and its valid range named
     (before: a float layers count or a string diameter went through to a traceback, exit 1)."""

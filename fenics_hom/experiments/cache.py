@@ -11,6 +11,10 @@ CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom
         "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.experiments.compression")
 
 
+# tables that list cases, each case stamped with its own entry instead
+PER_CASE_TABLES = ("models", "widths", "sizes")
+
+
 def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
     """What a cached case's numbers depend on: the scene's settings (all but [models]), the
     model (its weights, or the native or laminate cell file's content), the membrane network,
@@ -30,14 +34,16 @@ def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
 
 
 def scene_hash(scene_path) -> str:
-    """sha256 of the scene's tables without [models]: another [models] entry (or a comment)
-    does not make the cases already run stale, any other setting does."""
+    """sha256 of the scene's tables without [models], [widths] and [sizes]: another model,
+    width or patch size (or a comment) does not make the cases already run stale, any other
+    setting does.  A case's own width or size is in its stamp (case_stamp's `width`: a strip's
+    width, a square patch's side, whose compression follows from it and the scene's [load])."""
     import hashlib
     import json
 
     from ..macro.scene import read_toml
 
-    d = {k: v for k, v in read_toml(scene_path).items() if k != "models"}
+    d = {k: v for k, v in read_toml(scene_path).items() if k not in PER_CASE_TABLES}
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
