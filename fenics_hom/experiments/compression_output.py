@@ -14,12 +14,74 @@ def write(rows, timing, models, out, widths):
         wr.writeheader()
         wr.writerows(rows)
     mirror = sorted(label for label, m in models.items() if mirror_symmetric(m))
+    distances = surface_distances(rows, timing, models, out)
     (out / "compression.json").write_text(json.dumps(
-        {"rows": rows, "timing": timing, "mirror_symmetric": mirror}, indent=1))
+        {"rows": rows, "timing": timing, "mirror_symmetric": mirror,
+         "surface_distance": {k: r["steps"] for k, r in distances.items()}}, indent=1))
     plot(rows, models, out / "compression.png")
     if widths:
         plot_widths(rows, models, out / "gaussian_vs_width.png")
-    (out / "compression.md").write_text(tables(rows, timing, models))
+    if distances:
+        from .surface_distance import plot as plot_distances
+
+        plot_distances(distances, out / "surface_distance.png")
+    (out / "compression.md").write_text(tables(rows, timing, models)
+                                        + distance_table(distances, timing))
+
+
+def reference_label(models):
+    """The native-scale model the others are compared with (a closed-form sheet is not
+    ground truth), or None."""
+    return next((l for l in models if str(models[l]).startswith("native")), None)
+
+
+def surface_distances(rows, timing, models, out) -> dict:
+    """{case key: surface_distance.case_distances} of every homogenized case against the
+    native case of its width, where both cases' XDMF files are in `out`."""
+    from .surface_distance import case_distances
+
+    ref = reference_label(models)
+    if ref is None:
+        return {}
+    kappa1 = {(r["model"], r["width"], round(r["dL"], 9)): r["kappa1"] for r in rows}
+    result = {}
+    for key, t in timing.items():
+        label, width = t["model"], t["width"]
+        nat = next((k for k, v in timing.items() if v["model"] == ref and v["width"] == width),
+                   None)
+        if label == ref or nat is None:
+            continue
+        paths = out / f"{nat}.xdmf", out / f"{key}.xdmf"
+        if not all(p.is_file() for p in paths):
+            continue
+        even = mirror_symmetric(models[label])
+
+        def mirrored(dL, label=label, width=width):
+            a, b = kappa1.get((label, width, dL)), kappa1.get((ref, width, dL))
+            return even and a is not None and b is not None and a * b < 0
+        d = case_distances(*paths, mirrored)
+        if d is not None and d["steps"]:
+            result[key] = d
+    return result
+
+
+def distance_table(distances, timing) -> str:
+    if not distances:
+        return ""
+    out = ["\nDistance of the homogenized sheet's vertices to the native mid-surface (the "
+           "paper's Fig. 7 colouring; `surface_distance` in compression.json, maps at the last "
+           "step in surface_distance.png), at the last load step both reached and the largest "
+           "over the steps; side: the sample's larger side\n",
+           "| case | last dL (mm) | max (mm) | mean (mm) | max / side | max over steps (mm) |",
+           "|---|---|---|---|---|---|"]
+    for key, d in distances.items():
+        last = d["steps"][-1]
+        side = max(timing[key]["width"], timing[key].get("length", 0.0))
+        worst = max(s["max_m"] for s in d["steps"])
+        out.append(f"| {key} | {last['dL'] * 1e3:.1f} | {last['max_m'] * 1e3:.2f} | "
+                   f"{last['mean_m'] * 1e3:.2f} | {last['max_m'] / side:.1%} | "
+                   f"{worst * 1e3:.2f} |")
+    return "\n".join(out) + "\n"
 
 
 def extrapolates(row: dict) -> bool:
@@ -63,8 +125,7 @@ def tables(rows, timing, models) -> str:
     """Markdown: kappa1 / kappa2 per model and load step, errors against the first native
     model (or the first model), and the timing table (Table 2) with speed-ups."""
     labels = list(models)
-    # errors only against a native-scale model (a closed-form sheet is not ground truth)
-    ref = next((l for l in labels if str(models[l]).startswith("native")), None)
+    ref = reference_label(models)
     others = [l for l in labels if l != ref] if ref else []
     mirror = {l: mirror_symmetric(models[l]) for l in others}
     out = []
