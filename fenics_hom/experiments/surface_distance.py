@@ -4,7 +4,7 @@ nearest distance to the mid-surface of the native-scale model; this is that dist
 
 Both surfaces come from the cases' XDMF files (macro/output.py: the reference mesh and its
 displacement at each load step, time = dL).  The native mid-surface is the sample's vertices
-on its reference mid-plane, triangulated over the reference plane (across the cell's holes,
+on its reference mid-plane z = 0, triangulated over the reference plane (across the cell's holes,
 which the homogenized sheet spans too), or the sheet itself for a native model that is a
 sheet; a line mesh (rods) has no mid-surface and gets no distance.  Each homogenized vertex's
 distance is to the closest point of that triangulated surface (pyvista's closest-cell query).
@@ -36,16 +36,17 @@ def mid_surface(X, kind: str, cells):
     mid-surface, or None where it has none."""
     if kind == "triangle":
         return np.arange(len(X)), cells, 0.0
-    if kind != "tetra":
+    if kind not in ("tetra", "wedge", "hexahedron"):
         return None
     from scipy.spatial import Delaunay
 
+    # every native solid puts its reference mid-plane at z = 0 (macro/native.py: the
+    # structured sheet's middle level, the scaled sheet's substrate, a laminate's middle)
     z = X[:, 2]
-    mid, tol = 0.5 * (z.min() + z.max()), 1e-6 * max(np.ptp(z), 1e-300)
-    on = np.flatnonzero(np.abs(z - mid) <= tol)
+    on = np.flatnonzero(np.abs(z) <= 1e-6 * max(np.ptp(z), 1e-300))
     if len(on) < 3:                  # an odd number of layers: no vertex on the mid-plane
         return None
-    return on, Delaunay(X[on, :2]).simplices, mid
+    return on, Delaunay(X[on, :2]).simplices, 0.0
 
 
 def nearest_distances(points, triangles, query):
