@@ -67,6 +67,26 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
     return out
 
 
+def surface_distance(path: Path) -> list[str]:
+    """Per homogenized case with a distance record: the distance of its vertices to the native
+    mid-surface at the last common step (max off the sheet's boundary, mean) and the largest
+    over the steps, in mm and over the sample's larger side."""
+    d = json.loads(path.read_text())
+    out = []
+    for key, steps in d.get("surface_distance", {}).items():
+        t = d["timing"][key]
+        side = max(t["width"], t.get("length", 0.0))
+        last = steps[-1]
+        inner = [s["max_interior_m"] for s in steps if s.get("max_interior_m") is not None]
+        worst = max(inner) if inner else float("nan")
+        out.append(f"| {path.parent.name} | {key} | {last['dL'] * 1e3:.1f} | "
+                   f"{(last.get('max_interior_m') or float('nan')) * 1e3:.2f} | "
+                   f"{last['mean_m'] * 1e3:.2f} | "
+                   f"{(last.get('max_interior_m') or float('nan')) / side:.1%} | "
+                   f"{worst * 1e3:.2f} |")
+    return out
+
+
 def reference_convergence(path: Path) -> list[str]:
     """The native sample at its scene's setting against its finest run (native_resolution)."""
     from fenics_hom.experiments.compression import load
@@ -147,6 +167,17 @@ def main() -> int:
           "|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
+    dist = [line for p in sorted(ROOT.glob("docs/compression-*/compression.json"))
+            for line in surface_distance(p)]
+    if dist:
+        md += ["", "## Distance to the native mid-surface (compression.json surface_distance)",
+               "", "The paper colours its Fig. 7 patches by each homogenized vertex's distance "
+               "to the native mid-surface.  At the last load step both models reached: the "
+               "largest distance over the vertices off the sheet's boundary (boundary vertices "
+               "face the native sample's cut cells) and the mean over all; then the largest "
+               "off-boundary distance over every step.", "",
+               "| experiment | case | last dL (mm) | max (mm) | mean (mm) | max / side | "
+               "max over steps (mm) |", "|---|---|---|---|---|---|---|"] + dist
     conv = sorted(ROOT.glob("benchmarks/results/native_resolution_*.json"))
     if conv:
         md += ["", "## Are the native references converged? "

@@ -102,4 +102,4 @@ def test_compression_output_pairs_each_case_with_the_native_of_its_width(tmp_pat
     d = surface_distances(rows, timing, models, tmp_path)
     assert list(d) == ["moment-s40"]
     assert d["moment-s40"]["steps"][0]["max_interior_m"] == pytest.approx(1e-3, rel=1e-9)
-    assert "| moment-s40 | 1.0 | 1.00 | 1.00 | 2.5% |" in distance_table(d, timing)
+    assert "| moment-s40 | 1.0 | 1.00 | 1.00 | 1.00 | 2.5% | 1.00 |" in distance_table(d, timing)

@@ -70,17 +70,22 @@ def distance_table(distances, timing) -> str:
         return ""
     out = ["\nDistance of the homogenized sheet's vertices to the native mid-surface (the "
            "paper's Fig. 7 colouring; `surface_distance` in compression.json, maps at the last "
-           "step in surface_distance.png), at the last load step both reached and the largest "
-           "over the steps; side: the sample's larger side\n",
-           "| case | last dL (mm) | max (mm) | mean (mm) | max / side | max over steps (mm) |",
-           "|---|---|---|---|---|---|"]
+           "step in surface_distance.png) at the last load step both reached: the largest over "
+           "the vertices off the sheet's boundary (which face the native sample's cut cells), "
+           "over all vertices, the mean, and the largest off the boundary over every step; "
+           "side: the sample's larger side\n",
+           "| case | last dL (mm) | max (mm) | max incl. boundary (mm) | mean (mm) | max / side "
+           "| max over steps (mm) |", "|---|---|---|---|---|---|---|"]
+    nan = float("nan")
     for key, d in distances.items():
         last = d["steps"][-1]
         side = max(timing[key]["width"], timing[key].get("length", 0.0))
-        worst = max(s["max_m"] for s in d["steps"])
-        out.append(f"| {key} | {last['dL'] * 1e3:.1f} | {last['max_m'] * 1e3:.2f} | "
-                   f"{last['mean_m'] * 1e3:.2f} | {last['max_m'] / side:.1%} | "
-                   f"{worst * 1e3:.2f} |")
+        inner = last["max_interior_m"] if last["max_interior_m"] is not None else nan
+        worst = max((s["max_interior_m"] for s in d["steps"]
+                     if s["max_interior_m"] is not None), default=nan)
+        out.append(f"| {key} | {last['dL'] * 1e3:.1f} | {inner * 1e3:.2f} | "
+                   f"{last['max_m'] * 1e3:.2f} | {last['mean_m'] * 1e3:.2f} | "
+                   f"{inner / side:.1%} | {worst * 1e3:.2f} |")
     return "\n".join(out) + "\n"
 
 
