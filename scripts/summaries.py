@@ -71,19 +71,16 @@ def surface_distance(path: Path) -> list[str]:
     """Per homogenized case with a distance record: the distance of its vertices to the native
     mid-surface at the last common step (max off the sheet's boundary, mean) and the largest
     over the steps, in mm and over the sample's larger side."""
+    from fenics_hom.experiments.surface_distance import summary
+
     d = json.loads(path.read_text())
     out = []
     for key, steps in d.get("surface_distance", {}).items():
         t = d["timing"][key]
-        side = max(t["width"], t.get("length", 0.0))
-        last = steps[-1]
-        inner = [s["max_interior_m"] for s in steps if s.get("max_interior_m") is not None]
-        worst = max(inner) if inner else float("nan")
-        out.append(f"| {path.parent.name} | {key} | {last['dL'] * 1e3:.1f} | "
-                   f"{(last.get('max_interior_m') or float('nan')) * 1e3:.2f} | "
-                   f"{last['mean_m'] * 1e3:.2f} | "
-                   f"{(last.get('max_interior_m') or float('nan')) / side:.1%} | "
-                   f"{worst * 1e3:.2f} |")
+        m = summary(steps, max(t["width"], t.get("length", 0.0)))
+        out.append(f"| {path.parent.name} | {key} | {m['dL'] * 1e3:.1f} | "
+                   f"{m['max_interior_m'] * 1e3:.2f} | {m['mean_m'] * 1e3:.2f} | "
+                   f"{m['max_over_side']:.1%} | {m['worst_m'] * 1e3:.2f} |")
     return out
 
 

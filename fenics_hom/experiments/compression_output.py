@@ -76,16 +76,14 @@ def distance_table(distances, timing) -> str:
            "side: the sample's larger side\n",
            "| case | last dL (mm) | max (mm) | max incl. boundary (mm) | mean (mm) | max / side "
            "| max over steps (mm) |", "|---|---|---|---|---|---|---|"]
-    nan = float("nan")
+    from .surface_distance import summary
+
     for key, d in distances.items():
-        last = d["steps"][-1]
-        side = max(timing[key]["width"], timing[key].get("length", 0.0))
-        inner = last["max_interior_m"] if last["max_interior_m"] is not None else nan
-        worst = max((s["max_interior_m"] for s in d["steps"]
-                     if s["max_interior_m"] is not None), default=nan)
-        out.append(f"| {key} | {last['dL'] * 1e3:.1f} | {inner * 1e3:.2f} | "
-                   f"{last['max_m'] * 1e3:.2f} | {last['mean_m'] * 1e3:.2f} | "
-                   f"{inner / side:.1%} | {worst * 1e3:.2f} |")
+        t = timing[key]
+        m = summary(d["steps"], max(t["width"], t.get("length", 0.0)))
+        out.append(f"| {key} | {m['dL'] * 1e3:.1f} | {m['max_interior_m'] * 1e3:.2f} | "
+                   f"{m['max_m'] * 1e3:.2f} | {m['mean_m'] * 1e3:.2f} | "
+                   f"{m['max_over_side']:.1%} | {m['worst_m'] * 1e3:.2f} |")
     return "\n".join(out) + "\n"
 
 

@@ -32,10 +32,10 @@ def read_steps(path):
 
 
 def mid_surface(X, kind: str, cells):
-    """(vertex indices, triangles over them, the mid-plane's height) of a native model's
-    mid-surface, or None where it has none."""
+    """(vertex indices, triangles over them) of a native model's mid-surface, or None where
+    it has none."""
     if kind == "triangle":
-        return np.arange(len(X)), cells, 0.0
+        return np.arange(len(X)), cells
     if kind not in ("tetra", "wedge", "hexahedron"):
         return None
     from scipy.spatial import Delaunay
@@ -46,7 +46,7 @@ def mid_surface(X, kind: str, cells):
     on = np.flatnonzero(np.abs(z) <= 1e-6 * max(np.ptp(z), 1e-300))
     if len(on) < 3:                  # an odd number of layers: no vertex on the mid-plane
         return None
-    return on, Delaunay(X[on, :2]).simplices, 0.0
+    return on, Delaunay(X[on, :2]).simplices
 
 
 def nearest_distances(points, triangles, query):
@@ -70,7 +70,7 @@ def case_distances(native_path, model_path, mirrored=lambda dL: False):
     surface = mid_surface(Xn, kind, cells)
     if surface is None:
         return None
-    on, tri, mid = surface
+    on, tri = surface
     Xm, _, _, model = read_steps(model_path)
     # the sheet's boundary vertices face the native sample's cut cells (a hole at a corner
     # leaves no mid-plane material within millimetres): "interior" leaves them out
@@ -80,7 +80,6 @@ def case_distances(native_path, model_path, mirrored=lambda dL: False):
     rows, last = [], None
     for dL in sorted(set(native) & set(model)):
         P = Xn[on] + native[dL][on]
-        P[:, 2] -= mid
         flip = bool(mirrored(dL))
         if flip:
             P[:, 2] *= -1.0
@@ -91,6 +90,19 @@ def case_distances(native_path, model_path, mirrored=lambda dL: False):
                      "mirrored": flip})
         last = d
     return {"steps": rows, "reference_points": Xm, "final_distance": last}
+
+
+def summary(steps, side: float) -> dict:
+    """The numbers a table quotes from one case's steps: the last common step's dL, its max
+    off the boundary, max over all vertices and mean (m), that max over the side, and the
+    largest off-boundary max over every step (NaN where a sheet has no inner vertex)."""
+    nan = float("nan")
+    last = steps[-1]
+    inner = last["max_interior_m"] if last.get("max_interior_m") is not None else nan
+    worst = max((s["max_interior_m"] for s in steps if s.get("max_interior_m") is not None),
+                default=nan)
+    return {"dL": last["dL"], "max_interior_m": inner, "max_m": last["max_m"],
+            "mean_m": last["mean_m"], "max_over_side": inner / side, "worst_m": worst}
 
 
 def plot(results, path):
