@@ -40,23 +40,36 @@ class Plan:
 
 
 def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15,
-                 angle_offset: float = 0.0) -> Plan:
-    """Rays at theta_i = (i + angle_offset) pi / angles.  An offset of 0.5 keeps every ray off
-    the lattice's symmetry lines (theta = 0, pi/4, pi/2 for a square cell), where a symmetric
-    state can stay an equilibrium after it has lost stability (stability.py)."""
+                 angle_offset: float = 0.0, extra_angles: tuple = ()) -> Plan:
+    """Rays at theta_i = (i + angle_offset) pi / angles, then at `extra_angles` (degrees, in
+    [0, 180)).  An offset of 0.5 keeps every ray off the lattice's symmetry lines (theta = 0,
+    pi/4, pi/2 for a square cell), where a symmetric state can stay an equilibrium after it has
+    lost stability (stability.py); extra rays put samples back on those lines where a cell's
+    response changes within less than the rays' spacing of them (a square scale's faces meet
+    parallel only on the axes).  Extra rays come last, so a finished sweep extended by them
+    keeps its rays' indices (run_sweep resumes it)."""
+    extra = tuple(float(a) for a in extra_angles)
     if angles < 1 or steps < 1 or not max_curvature > 0 or not 0.0 <= angle_offset < 1.0:
         raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0, "
                           f"0 <= --angle-offset < 1 (got {angles}, {steps}, {max_curvature}, "
                           f"{angle_offset})")
+    regular = [(i + angle_offset) * 180.0 / angles for i in range(angles)]
+    for a in extra:
+        if not 0.0 <= a < 180.0:
+            raise ConfigError(f"sweep: --extra-angles {a:g}: directions are in [0, 180) degrees")
+        if any(math.isclose(a, b, abs_tol=1e-9) for b in regular) or extra.count(a) > 1:
+            raise ConfigError(f"sweep: --extra-angles {a:g}: a ray of the sweep already has "
+                              "that direction")
     rays: list[Ray] = []
-    for i in range(angles):
-        theta = (i + angle_offset) * math.pi / angles
+    for theta in [math.radians(a) for a in regular + list(extra)]:
         for sign in (1, -1):
             loads = tuple((sign * j, sign * j * max_curvature / steps) for j in range(1, steps + 1))
             rays.append(Ray(len(rays), theta, loads))
     settings = {"angles": angles, "max_curvature": max_curvature, "steps": steps}
     if angle_offset:        # (absent when 0: files written before the option still resume)
         settings["angle_offset"] = angle_offset
+    if extra:
+        settings["extra_angles"] = list(extra)
     return Plan("bending", tuple(rays), settings)
 
 
@@ -220,9 +233,11 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
     error = None
     if rank == 0 and Path(out).exists():
         cols, old, failures = read_dataset(out)
-        if old.get("sweep") != settings or old.get("config") != _jsonable(config.as_dict()):
+        if (not _extends(old.get("sweep"), settings)
+                or old.get("config") != _jsonable(config.as_dict())):
             error = (f"{out}: exists but was made with a different cell or sweep settings; "
-                     "remove it or choose another --out")
+                     "remove it or choose another --out (a sweep can be extended only by "
+                     "--extra-angles appended to its own)")
         records = _records_from(cols)
     error = comm.bcast(error, root=0)
     if error:
@@ -312,6 +327,21 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
                "complete": bool(complete), **meta}
     log(f"done: {summary}")
     return summary
+
+
+def _extends(old: dict | None, new: dict) -> bool:
+    """Whether a file swept with settings `old` can be resumed under `new`: the same settings,
+    or `new` adding extra rays after `old`'s own (their indices follow the old rays')."""
+    if old is None:
+        return False
+    if old == new:
+        return True
+    if old.get("mode") != "bending" or new.get("mode") != "bending":
+        return False
+    po, pn = dict(old["plan"]), dict(new["plan"])
+    eo, en = po.pop("extra_angles", []), pn.pop("extra_angles", [])
+    return (po == pn and {**old, "plan": po} == {**new, "plan": pn}
+            and len(en) > len(eo) and en[:len(eo)] == eo)
 
 
 def _jsonable(obj):

@@ -105,6 +105,34 @@ def test_sweep_schema_resume_and_interrupt(cell, tmp_path):
     assert other.returncode == 2 and "different" in other.stderr
 
 
+def test_sweep_extended_by_extra_angles(cell, tmp_path):
+    """--extra-angles appended to a finished sweep's own extend it: the old samples stay
+    (none re-solved), the new rays follow with the next indices, and the isotropic plate's
+    extra ray on the axis carries the same energy as a regular ray (isotropy: psi depends on
+    |k| alone).  Anything else on an existing file is refused (exit 2)."""
+    out = tmp_path / "sweep.h5"
+    base = ["sweep", cell, "--out", out, "--angles", "2", "--steps", "2",
+            "--max-curvature", "30", "--angle-offset", "0.5", "--json"]
+    first = json.loads(run(base).stdout)
+    assert first["samples"] == 8
+    r = run(base + ["--extra-angles", "0", "90"])
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["samples"] == 16 and summary["new_samples"] == 8
+    cols, attrs, fails = _read(out)
+    assert attrs["complete"] and not fails and attrs["planned_samples"] == 16
+    assert attrs["sweep"]["plan"]["extra_angles"] == [0.0, 90.0]
+    extra = cols["ray"] >= 4
+    assert sorted(set(np.round(np.degrees(cols["angle"][extra]), 9))) == [0.0, 90.0]
+    for kk in (15.0, 30.0, -30.0):
+        on = cols["energy_density"][extra & np.isclose(cols["curvature_magnitude"], kk)]
+        off = cols["energy_density"][~extra & np.isclose(cols["curvature_magnitude"], kk)]
+        assert np.allclose(on, off[0], rtol=1e-6)
+    # a shorter list than the file's, or another plan, is not an extension
+    assert run(base + ["--extra-angles", "0"]).returncode == 2
+    assert run(base[:-1] + ["--extra-angles", "0", "90", "200"]).returncode == 2
+
+
 def test_sweep_mpi_matches_serial(cell, tmp_path):
     args = ["--angles", "2", "--steps", "2", "--max-curvature", "30"]
     serial, par = tmp_path / "s.h5", tmp_path / "p.h5"

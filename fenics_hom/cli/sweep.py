@@ -13,6 +13,9 @@ def add_args(p):
     p.add_argument("--angle-offset", type=float, default=0.0,
                    help="bending: rays at (i + offset) pi / angles, 0 <= offset < 1 (0.5 keeps "
                    "them off the lattice's symmetry lines)")
+    p.add_argument("--extra-angles", type=float, nargs="+", default=[], metavar="DEG",
+                   help="bending: more rays at these directions (degrees in [0, 180)), after "
+                   "the regular ones; added to a finished sweep's --out they extend it")
     p.add_argument("--steps", type=int, help="bending: steps per sign (15); stretch: tension "
                    "steps (16; compressions are half)")
     p.add_argument("--strain-step", type=float, default=0.01, help="stretch: step of s")
@@ -25,13 +28,16 @@ def add_args(p):
 def run(args) -> int:
     from pathlib import Path
 
-    from ..config import load
+    from ..config import ConfigError, load
     from ..sweep import bending_plan, run_sweep, stretch_plan
 
     cfg = load(args.cell)
+    if args.mode != "bending" and args.extra_angles:
+        raise ConfigError("sweep: --extra-angles is for bending sweeps (a stretch sweep's rays "
+                          "are set by --angles)")
     if args.mode == "bending":
         plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15,
-                            args.angle_offset)
+                            args.angle_offset, tuple(args.extra_angles))
     else:
         n = args.steps or 16
         angles = args.angles or 20

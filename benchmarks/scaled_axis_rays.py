@@ -1,0 +1,245 @@
+#!/usr/bin/env python3
+"""Do rays on the scaled sheet's symmetry lines improve its network where the strips bend?
+(issues #11 and #13: the scaled row of Table 1, the compression's kappa1 in full contact).
+
+The sweep of `scripts/scaled.py` lies half a step (0.9 deg) off the lattice's mirror lines,
+but the compression strips of `scenes/compression_scaled.toml` bend exactly along a lattice
+axis, where in full contact the cell sits in a valley of the energy about a degree wide
+(`benchmarks/scaled_branches.py`: at -20 1/m the axis state is 6 % below the sweep's samples
+0.9 deg away).  No sample lies in that valley, so the network's energy there is an
+interpolation across it.  This study trains the default (batch 128, as the pipeline) on two
+datasets that differ only by the symmetry lines' rays, both a fifth of the committed sweep
+(so each trains in minutes):
+
+- "offset":  the directions i = 0, 9, 10, 19, ... of the offset sweep (i mod 10 in {0, 9}: a
+             set closed under the mirror and the quarter turn, 0.9 deg from each axis), 1,600
+             samples;
+- "axes":    the same plus the rays at 0, 45, 90 and 135 deg, 1,920 samples,
+
+from `data/scaled_bending_axes.h5` (the offset sweep extended by those rays:
+`cp data/scaled_bending_offset.h5 data/scaled_bending_axes.h5; docker/run fenics-hom sweep
+cells/scaled.toml --out data/scaled_bending_axes.h5 --angles 100 --steps 40 --max-curvature 25
+--angle-offset 0.5 --extra-angles 0 45 90 135`), and measures each network (i) against every
+sample of that file, the axis rays apart, and (ii) in the compression scene against its
+native strips (the scene's cached native cases are reused, so only the sheets run).
+
+    docker/run python3 benchmarks/scaled_axis_rays.py [--skip-compression]
+
+writes benchmarks/results/scaled_axis_rays.{json,md}; the models and the compression run go
+to out/scaled_axis_rays/ (not committed).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).parent.parent
+OUT = Path(__file__).parent / "results"
+WORK = ROOT / "out" / "scaled_axis_rays"
+DATA = ROOT / "data" / "scaled_bending_axes.h5"
+SCENE = ROOT / "scenes" / "compression_scaled.toml"
+NATIVE_DIR = ROOT / "docs" / "compression-scaled"
+REGULAR_DIRECTIONS = 100            # the offset sweep's rays: 2 i (k > 0) and 2 i + 1 (k < 0)
+SETS = {"offset": False, "axes": True}
+
+
+def subset(src: Path, dst: Path, with_axes: bool) -> int:
+    """The directions i with i mod 10 in {0, 9} of the regular rays, and the extra rays (the
+    symmetry lines) if `with_axes`; returns the number of samples kept."""
+    import h5py
+
+    with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+        for k, v in f.attrs.items():
+            g.attrs[k] = v
+        ray = f["samples/ray"][()]
+        direction = ray // 2
+        keep = (direction < REGULAR_DIRECTIONS) & np.isin(direction % 10, (0, 9))
+        if with_axes:
+            keep |= direction >= REGULAR_DIRECTIONS
+        out = g.create_group("samples")
+        for name, d in f["samples"].items():
+            c = out.create_dataset(name, data=d[()][keep])
+            for k, v in d.attrs.items():
+                c.attrs[k] = v
+    return int(keep.sum())
+
+
+def train_all(log) -> dict:
+    """Both trainings at once, one thread each (a core apiece); skipped when done."""
+    WORK.mkdir(parents=True, exist_ok=True)
+    procs, info = {}, {}
+    for name, with_axes in SETS.items():
+        data = WORK / f"{name}.h5"
+        model = WORK / f"model-{name}"
+        info[name] = {"data": str(data.relative_to(ROOT)), "model": str(model.relative_to(ROOT)),
+                      "samples": subset(DATA, data, with_axes) if not data.exists()
+                      else _count(data)}
+        if (model / "model.json").exists():
+            continue
+        log(f"training {name} ({info[name]['samples']} samples)")
+        procs[name] = subprocess.Popen(
+            [sys.executable, "-m", "fenics_hom", "train", str(data), "--out", str(model),
+             "--batch-size", "128", "--threads", "1"],
+            stdout=open(WORK / f"train-{name}.log", "w"), stderr=subprocess.STDOUT)
+    for name, p in procs.items():
+        if p.wait() != 0:
+            raise RuntimeError(f"training {name} failed: see {WORK / f'train-{name}.log'}")
+    for name in SETS:
+        meta = json.loads((WORK / f"model-{name}" / "model.json").read_text())
+        info[name]["train_time_s"] = meta.get("train_time_s")
+    return info
+
+
+def _count(path: Path) -> int:
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return int(f["samples/ray"].shape[0])
+
+
+def accuracy(info: dict) -> dict:
+    """Each network's max and mean errors on the regular rays and on the symmetry lines'
+    rays, and its summary's validation maxima."""
+    from fenics_hom.nn.data import load_bending
+    from fenics_hom.nn.model import evaluate
+    from fenics_hom.nn.train import load_model
+
+    data = load_bending(DATA)
+    on_lines = data.ray // 2 >= REGULAR_DIRECTIONS
+    closing = data.k < 0
+    out = {}
+    for name in SETS:
+        model, meta = load_model(WORK / f"model-{name}")
+        phi, m, _ = evaluate(model, data.curvature, hessian=False)
+        e = np.abs(phi - data.energy) / data.energy
+        mm = np.linalg.norm(m - data.moment, axis=1) / np.linalg.norm(data.moment, axis=1)
+        row = {"validation": meta["errors"]["validation"]}
+        for label, sel in (("regular rays", ~on_lines), ("symmetry lines", on_lines),
+                           ("axis, closing", on_lines & closing & (np.abs(np.sin(
+                               2 * data.angle)) < 1e-9))):
+            row[label] = {"energy_max": float(e[sel].max()), "moment_max": float(mm[sel].max()),
+                          "energy_mean": float(e[sel].mean()),
+                          "moment_mean": float(mm[sel].mean()), "samples": int(sel.sum())}
+        out[name] = row
+    return out
+
+
+def compression(log) -> dict:
+    """The scene with the two networks (uncoupled and coupled) beside its native strips,
+    whose cached cases are copied from the committed run."""
+    import tomllib
+
+    run_dir = WORK / "compression"
+    (run_dir / "cases").mkdir(parents=True, exist_ok=True)
+    for f in (NATIVE_DIR / "cases").glob("native-*.json"):
+        shutil.copy(f, run_dir / "cases" / f.name)
+    text = SCENE.read_text()
+    scene = tomllib.loads(text)
+    models = "\n".join(["[models]", f'native = "{scene["models"]["native"]}"']
+                       + [f'{label}{name} = "{kind}{WORK.relative_to(ROOT)}/model-{name}"'
+                          for name in SETS
+                          for label, kind in (("moment-", ""), ("coupled-", "coupled:"))])
+    head = text.split("[models]")[0]
+    path = WORK / "scene.toml"
+    path.write_text(head + models + "\n")
+    log("compression: " + " ".join(f"{n}" for n in SETS))
+    r = subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", str(path), "--out",
+                        str(run_dir)], cwd=ROOT, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"simulate failed ({r.returncode}): {r.stderr[-2000:]}")
+    return json.loads((run_dir / "compression.json").read_text())
+
+
+def errors_by_step(comp: dict) -> list[dict]:
+    """Per width and load step: native kappa1 and each model's relative kappa1 error."""
+    rows = []
+    by = {}
+    for r in comp["rows"]:
+        by.setdefault((r.get("width"), r["dL"]), {})[r["model"]] = r
+    for (width, dL), models in sorted(by.items(), key=lambda t: (t[0][0] or 0, t[0][1])):
+        nat = models.get("native")
+        if nat is None:
+            continue
+        row = {"width": width, "dL": dL, "native_kappa1": nat["kappa1"]}
+        for label, r in models.items():
+            if label != "native":
+                row[label] = (r["kappa1"] - nat["kappa1"]) / abs(nat["kappa1"])
+        rows.append(row)
+    return rows
+
+
+def write(result) -> None:
+    OUT.mkdir(exist_ok=True)
+    (OUT / "scaled_axis_rays.json").write_text(json.dumps(result, indent=1))
+    lines = ["# Rays on the scaled sheet's symmetry lines: a fifth of the sweep with and "
+             "without them", "",
+             f"Written by `docker/run python3 benchmarks/scaled_axis_rays.py` "
+             f"({result['machine']}, {result['wall_time_s']:.0f} s; the two trainings ran at "
+             "once, one thread each).  Data: `data/scaled_bending_axes.h5`; sets and "
+             "settings in the script's docstring.  Errors: |Phi - psi| / psi and "
+             "|dPhi/dk - m| / |m| over the file's samples of each kind (the regular rays: "
+             "mostly unseen by both networks; the symmetry lines' rays: seen by 'axes' only).",
+             "", "| network | samples | train (s) | validation energy / moment (own split) | "
+             "regular rays: max energy / moment | symmetry lines: max | axis, closing: max "
+             "| axis, closing: mean |", "|---|---|---|---|---|---|---|---|"]
+    def pair(d, kind="max"):
+        return f"{100 * d['energy_' + kind]:.2f} % / {100 * d['moment_' + kind]:.2f} %"
+
+    for name in SETS:
+        i, a = result["sets"][name], result["accuracy"][name]
+        lines.append(f"| {name} | {i['samples']} | {i['train_time_s']:.0f} | "
+                     f"{pair(a['validation'])} | {pair(a['regular rays'])} | "
+                     f"{pair(a['symmetry lines'])} | {pair(a['axis, closing'])} | "
+                     f"{pair(a['axis, closing'], 'mean')} |")
+    steps = result.get("compression_errors")
+    if steps:
+        labels = [k for k in steps[0] if k not in ("width", "dL", "native_kappa1")]
+        lines += ["", "## Compression (`scenes/compression_scaled.toml`): kappa1 against the "
+                  "native strips", "",
+                  "Signed relative kappa1 error of each sheet at each load step ('coupled-': "
+                  "the membrane network at eps - C kappa, as the scene's `coupled`).", "",
+                  "| width (m) | dL (mm) | native kappa1 (1/m) | " + " | ".join(labels) + " |",
+                  "|---|---|---|" + "---|" * len(labels)]
+        for r in steps:
+            lines.append(f"| {r['width']:g} | {1000 * r['dL']:.3g} | {r['native_kappa1']:.3f} | "
+                         + " | ".join(f"{100 * r[k]:+.2f} %" if k in r else "-"
+                                      for k in labels) + " |")
+        lines += ["", "Largest |error| per sheet: " + ", ".join(
+            f"{k} {100 * max(abs(r[k]) for r in steps if k in r):.2f} %" for k in labels) + "."]
+    (OUT / "scaled_axis_rays.md").write_text("\n".join(lines) + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--skip-compression", action="store_true")
+    args = ap.parse_args(argv)
+
+    def log(s):
+        print(s, file=sys.stderr, flush=True)
+
+    tic = time.perf_counter()
+    if not DATA.exists():
+        log(f"{DATA}: missing; see the docstring for the command that extends the sweep")
+        return 2
+    sets = train_all(log)
+    result = {"sets": sets, "accuracy": accuracy(sets),
+              "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"}
+    if not args.skip_compression:
+        comp = compression(log)
+        result["compression_errors"] = errors_by_step(comp)
+    result["wall_time_s"] = time.perf_counter() - tic
+    write(result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
