@@ -21,7 +21,12 @@ from `data/scaled_bending_axes.h5` (the offset sweep extended by those rays:
 cells/scaled.toml --out data/scaled_bending_axes.h5 --angles 100 --steps 40 --max-curvature 25
 --angle-offset 0.5 --extra-angles 0 45 90 135`), and measures each network (i) against every
 sample of that file, the axis rays apart, and (ii) in the compression scene against its
-native strips (the scene's cached native cases are reused, so only the sheets run).
+native strips (the scene's cached native cases are reused, so only the sheets run), and,
+beside the committed network (`models/scaled-moment`, the whole offset sweep), (iii) the
+smallest eigenvalue of each network's Hessian along the closing axis, where the strips live
+(kappa = (k1, k2, 0), k2 up to +-2 1/m), and (iv) whether each network's sheet passes contact
+onset on the 80 mm strip of `scenes/compression_scaled_long.toml` (native cases reused from
+`docs/compression-scaled-long/`).
 
     docker/run python3 benchmarks/scaled_axis_rays.py [--skip-compression]
 
@@ -159,6 +164,72 @@ def compression(log) -> dict:
     return json.loads((run_dir / "compression.json").read_text())
 
 
+LONG_DL_MM = 8.0                    # scenes/compression_scaled_long.toml [load] compression
+AXIS_K1 = (-14.0, -16.0, -17.0, -18.0, -19.0, -20.0, -22.0, -25.0)
+AXIS_K2 = (-2.0, -1.0, 0.0, 1.0, 2.0)
+
+
+def model_dirs() -> dict:
+    return {"committed": ROOT / "models" / "scaled-moment",
+            **{name: WORK / f"model-{name}" for name in SETS}}
+
+
+def axis_hessian() -> dict:
+    """Per network and k1: the smallest Hessian eigenvalue over k2 in AXIS_K2, relative to
+    the largest, and the smallest d2Phi/dk2^2 (the transverse stiffness)."""
+    from fenics_hom.nn.model import evaluate
+    from fenics_hom.nn.train import load_model
+
+    out = {}
+    for name, d in model_dirs().items():
+        model, _ = load_model(d)
+        rows = []
+        for k1 in AXIS_K1:
+            kap = np.array([[k1, k2, 0.0] for k2 in AXIS_K2])
+            _, _, H = evaluate(model, kap, hessian=True)
+            ev = np.linalg.eigvalsh(H)
+            rows.append({"k1": k1, "min_eig_over_max": float((ev[:, 0] / ev[:, -1]).min()),
+                         "min_H22": float(H[:, 1, 1].min())})
+        out[name] = rows
+    return out
+
+
+def long_strip(log) -> dict:
+    """Each network's sheet on the 80 mm strip, one label at a time (a failed sheet stops
+    only its own run): the last load step reached, the exit code, kappa1 per step."""
+    import tomllib
+
+    long_scene = ROOT / "scenes" / "compression_scaled_long.toml"
+    native_dir = ROOT / "docs" / "compression-scaled-long"
+    run_dir = WORK / "long"
+    (run_dir / "cases").mkdir(parents=True, exist_ok=True)
+    for f in (native_dir / "cases").glob("native*.json"):
+        shutil.copy(f, run_dir / "cases" / f.name)
+    text = long_scene.read_text()
+    native = tomllib.loads(text)["models"]["native"]
+    labels = {f"moment-{name}": d for name, d in model_dirs().items()}
+    body = "\n".join(f'{label} = "{d.relative_to(ROOT)}"' for label, d in labels.items())
+    path = WORK / "long.toml"
+    path.write_text(text.split("[models]")[0] + f'[models]\nnative = "{native}"\n{body}\n')
+    out = {}
+    for label in labels:
+        log(f"80 mm strip: {label}")
+        r = subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", str(path),
+                            "--out", str(run_dir), "--only", label], cwd=ROOT,
+                           capture_output=True, text=True)
+        out[label] = {"returncode": r.returncode,
+                      "message": r.stderr.strip().splitlines()[-1][:300] if r.returncode
+                      else ""}
+    comp = run_dir / "compression.json"
+    if comp.exists():
+        rows = json.loads(comp.read_text())["rows"]
+        for label in out:
+            mine = [x for x in rows if x["model"] == label]
+            out[label]["last_dL"] = max((x["dL"] for x in mine), default=0.0)
+        out["errors"] = errors_by_step({"rows": rows})
+    return out
+
+
 def errors_by_step(comp: dict) -> list[dict]:
     """Per width and load step: native kappa1 and each model's relative kappa1 error."""
     rows = []
@@ -215,6 +286,41 @@ def write(result) -> None:
                                       for k in labels) + " |")
         lines += ["", "Largest |error| per sheet: " + ", ".join(
             f"{k} {100 * max(abs(r[k]) for r in steps if k in r):.2f} %" for k in labels) + "."]
+    hess = result.get("axis_hessian")
+    if hess:
+        names = list(hess)
+        lines += ["", "## The networks' Hessians along the closing axis", "",
+                  "Smallest eigenvalue over the largest of d2Phi/dkappa2 at kappa = (k1, k2, 0), "
+                  f"the minimum over k2 in {list(AXIS_K2)} 1/m (negative: the sheet is unstable "
+                  "there; 'committed': `models/scaled-moment`, trained on the whole offset "
+                  "sweep).", "",
+                  "| k1 (1/m) | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for i, k1 in enumerate(AXIS_K1):
+            lines.append(f"| {k1:g} | " + " | ".join(
+                f"{hess[n][i]['min_eig_over_max']:+.3f}" for n in names) + " |")
+    long = result.get("long_strip")
+    if long:
+        import re
+
+        lines += ["", "## The 80 mm strip (`scenes/compression_scaled_long.toml`)", "",
+                  "| sheet | exit code | dL reached (mm) | message |", "|---|---|---|---|"]
+        for label, r in long.items():
+            if label == "errors":
+                continue
+            failed = re.search(r"load step to ([0-9.]+) failed", r["message"])
+            reached = (f"failed at {LONG_DL_MM * float(failed.group(1)):.2f}" if failed
+                       else f"{1000 * r.get('last_dL', 0):.2f}")
+            msg = r["message"].split(": ", 2)[-1].replace("|", "/")[:160]
+            lines.append(f"| {label} | {r['returncode']} | {reached} | {msg} |")
+        steps = long.get("errors") or []
+        if steps:
+            labels = [k for k in steps[0] if k not in ("width", "dL", "native_kappa1")]
+            lines += ["", "Signed relative kappa1 error against the native strip:", "",
+                      "| dL (mm) | native kappa1 (1/m) | " + " | ".join(labels) + " |",
+                      "|---|---|" + "---|" * len(labels)]
+            for r in steps:
+                lines.append(f"| {1000 * r['dL']:.3g} | {r['native_kappa1']:.3f} | " + " | ".join(
+                    f"{100 * r[k]:+.2f} %" if k in r else "-" for k in labels) + " |")
     (OUT / "scaled_axis_rays.md").write_text("\n".join(lines) + "\n")
 
 
@@ -236,6 +342,9 @@ def main(argv=None) -> int:
     if not args.skip_compression:
         comp = compression(log)
         result["compression_errors"] = errors_by_step(comp)
+    result["axis_hessian"] = axis_hessian()
+    if not args.skip_compression:
+        result["long_strip"] = long_strip(log)
     result["wall_time_s"] = time.perf_counter() - tic
     write(result)
     return 0
