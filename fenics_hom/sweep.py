@@ -61,11 +61,12 @@ def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15
             raise ConfigError(f"sweep: --extra-angles {a:g}: a ray of the sweep already has "
                               "that direction")
     rays: list[Ray] = []
-    for theta in [math.radians(a) for a in regular + list(extra)]:
+    thetas = [(i + angle_offset) * math.pi / angles for i in range(angles)]
+    for theta in thetas + [math.radians(a) for a in extra]:
         for sign in (1, -1):
             loads = tuple((sign * j, sign * j * max_curvature / steps) for j in range(1, steps + 1))
             rays.append(Ray(len(rays), theta, loads))
-    settings = {"angles": angles, "max_curvature": max_curvature, "steps": steps}
+    settings: dict = {"angles": angles, "max_curvature": max_curvature, "steps": steps}
     if angle_offset:        # (absent when 0: files written before the option still resume)
         settings["angle_offset"] = angle_offset
     if extra:
