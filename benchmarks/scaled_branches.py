@@ -126,7 +126,11 @@ def write(result) -> None:
              "(reached along its own ray); 'continued': the symmetry direction's branch; "
              "gap = continued / sweep - 1 (negative: the sweep's sample is not the lowest "
              "equilibrium known).  Network: `models/scaled-moment` on the symmetry direction, "
-             "which no sample covers (signed energy error, moment error relative to |m|).", ""]
+             "which no sample covers (signed energy error, moment error relative to |m|).  "
+             "The symmetry direction's own energies can differ from a ray without excursions "
+             "(`scaled_axis.md`) by a few tenths of a per cent from -18 1/m on: in full contact "
+             "Newton from the same guess can reach a neighbouring equilibrium depending on the "
+             "solves before it (measured once: +0.23 % at -18.125 1/m after one excursion).", ""]
     for src, targets in TARGETS.items():
         head = " | ".join(f"{t} deg: sweep / continued / gap" for t in targets)
         lines += [f"## From {src:g} deg", "",
