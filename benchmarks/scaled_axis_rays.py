@@ -62,7 +62,8 @@ def subset(src: Path, dst: Path, with_axes: bool) -> int:
     symmetry lines) if `with_axes`; returns the number of samples kept."""
     import h5py
 
-    with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+    part = dst.with_suffix(".part.h5")      # renamed when whole: an interrupted copy is redone
+    with h5py.File(src, "r") as f, h5py.File(part, "w") as g:
         for k, v in f.attrs.items():
             g.attrs[k] = v
         ray = f["samples/ray"][()]
@@ -75,6 +76,7 @@ def subset(src: Path, dst: Path, with_axes: bool) -> int:
             c = out.create_dataset(name, data=d[()][keep])
             for k, v in d.attrs.items():
                 c.attrs[k] = v
+    part.replace(dst)
     return int(keep.sum())
 
 
