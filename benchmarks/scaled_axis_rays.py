@@ -54,7 +54,11 @@ DATA = ROOT / "data" / "scaled_bending_axes.h5"
 SCENE = ROOT / "scenes" / "compression_scaled.toml"
 NATIVE_DIR = ROOT / "docs" / "compression-scaled"
 REGULAR_DIRECTIONS = 100            # the offset sweep's rays: 2 i (k > 0) and 2 i + 1 (k < 0)
-SETS = {"offset": False, "axes": True}
+# network -> (whether its data hold the symmetry lines' rays, extra `fenics-hom train` flags);
+# "offset-training-judge": the offset set with the Lawson rounds judged on the training
+# samples' max (no held-out share), so a round is kept, as for the committed network
+SETS = {"offset": (False, ()), "axes": (True, ()),
+        "offset-training-judge": (False, ("--minimax-holdout", "0"))}
 
 
 def subset(src: Path, dst: Path, with_axes: bool) -> int:
@@ -81,28 +85,42 @@ def subset(src: Path, dst: Path, with_axes: bool) -> int:
 
 
 def train_all(log) -> dict:
-    """Both trainings at once, one thread each (a core apiece); skipped when done."""
+    """The trainings not done yet, one thread each, as many at once as there are cores; how
+    each ran (threads, trainings at once) is kept beside its model (model-NAME.launch.json)."""
     WORK.mkdir(parents=True, exist_ok=True)
-    procs, info = {}, {}
-    for name, with_axes in SETS.items():
-        data = WORK / f"{name}.h5"
-        model = WORK / f"model-{name}"
-        info[name] = {"data": str(data.relative_to(ROOT)), "model": str(model.relative_to(ROOT)),
-                      "samples": subset(DATA, data, with_axes) if not data.exists()
-                      else _count(data)}
-        if (model / "model.json").exists():
-            continue
-        log(f"training {name} ({info[name]['samples']} samples)")
-        procs[name] = subprocess.Popen(
-            [sys.executable, "-m", "fenics_hom", "train", str(data), "--out", str(model),
-             "--batch-size", "128", "--threads", "1"],
-            stdout=open(WORK / f"train-{name}.log", "w"), stderr=subprocess.STDOUT)
-    for name, p in procs.items():
-        if p.wait() != 0:
-            raise RuntimeError(f"training {name} failed: see {WORK / f'train-{name}.log'}")
+    info, todo = {}, []
+    for name, (with_axes, flags) in SETS.items():
+        data = WORK / ("axes.h5" if with_axes else "offset.h5")
+        info[name] = {"data": str(data.relative_to(ROOT)),
+                      "model": str((WORK / f"model-{name}").relative_to(ROOT)),
+                      "samples": _count(data) if data.exists() else subset(DATA, data, with_axes),
+                      "flags": list(flags)}
+        if not (WORK / f"model-{name}" / "model.json").exists():
+            todo.append((name, data, flags))
+    width = max(1, os.cpu_count() or 1)
+    for i in range(0, len(todo), width):
+        batch = todo[i:i + width]
+        procs = {}
+        for name, data, flags in batch:
+            log(f"training {name} ({info[name]['samples']} samples)")
+            (WORK / f"model-{name}.launch.json").write_text(
+                json.dumps({"threads": 1, "concurrent": len(batch)}))
+            procs[name] = subprocess.Popen(
+                [sys.executable, "-m", "fenics_hom", "train", str(data), "--out",
+                 str(WORK / f"model-{name}"), "--batch-size", "128", "--threads", "1", *flags],
+                stdout=open(WORK / f"train-{name}.log", "w"), stderr=subprocess.STDOUT)
+        for name, p in procs.items():
+            if p.wait() != 0:
+                raise RuntimeError(f"training {name} failed: see {WORK / f'train-{name}.log'}")
     for name in SETS:
         meta = json.loads((WORK / f"model-{name}" / "model.json").read_text())
         info[name]["train_time_s"] = meta.get("train_time_s")
+        launch = WORK / f"model-{name}.launch.json"
+        info[name].update(json.loads(launch.read_text()) if launch.exists() else {})
+        log_file = WORK / f"train-{name}.log"
+        kept = [ln for ln in log_file.read_text().splitlines() if ln.startswith("lawson: kept")] \
+            if log_file.exists() else []
+        info[name]["lawson"] = kept[-1].removeprefix("lawson: kept ") if kept else None
     return info
 
 
@@ -256,23 +274,24 @@ def write(result) -> None:
     lines = ["# Rays on the scaled sheet's symmetry lines: a fifth of the sweep with and "
              "without them", "",
              f"Written by `docker/run python3 benchmarks/scaled_axis_rays.py` "
-             f"({result['machine']}, {result['wall_time_s']:.0f} s; the two trainings ran at "
-             "once, one thread each).  Data: `data/scaled_bending_axes.h5`; sets and "
-             "settings in the script's docstring.  Errors: |Phi - psi| / psi and "
+             f"({result['machine']}, {result['wall_time_s']:.0f} s; the trainings' threads "
+             "and how many ran at once in the table).  Data: `data/scaled_bending_axes.h5`; "
+             "sets and settings in the script's docstring.  Errors: |Phi - psi| / psi and "
              "|dPhi/dk - m| / |m| over the file's samples of each kind (the regular rays: "
              "mostly unseen by both networks; the symmetry lines' rays: seen by 'axes' only).",
-             "", "| network | samples | train (s) | validation energy / moment (own split) | "
-             "regular rays: max energy / moment | symmetry lines: max | axis, closing: max "
-             "| axis, closing: mean |", "|---|---|---|---|---|---|---|---|"]
+             "", "| network | samples | train (s) | Lawson: kept | validation energy / moment "
+             "(own split) | regular rays: max energy / moment | symmetry lines: max | axis, "
+             "closing: max | axis, closing: mean |", "|---|---|---|---|---|---|---|---|---|"]
     def pair(d, kind="max"):
         return f"{100 * d['energy_' + kind]:.2f} % / {100 * d['moment_' + kind]:.2f} %"
 
     for name in SETS:
         i, a = result["sets"][name], result["accuracy"][name]
-        lines.append(f"| {name} | {i['samples']} | {i['train_time_s']:.0f} | "
-                     f"{pair(a['validation'])} | {pair(a['regular rays'])} | "
-                     f"{pair(a['symmetry lines'])} | {pair(a['axis, closing'])} | "
-                     f"{pair(a['axis, closing'], 'mean')} |")
+        lines.append(f"| {name} | {i['samples']} | {i['train_time_s']:.0f} "
+                     f"({i.get('threads', '?')} thr, {i.get('concurrent', '?')} at once) | "
+                     f"{i.get('lawson') or '-'} | {pair(a['validation'])} | "
+                     f"{pair(a['regular rays'])} | {pair(a['symmetry lines'])} | "
+                     f"{pair(a['axis, closing'])} | {pair(a['axis, closing'], 'mean')} |")
     steps = result.get("compression_errors")
     if steps:
         labels = [k for k in steps[0] if k not in ("width", "dL", "native_kappa1")]
