@@ -14,7 +14,10 @@ datasets that differ only by the symmetry lines' rays, both a fifth of the commi
 - "offset":  the directions i = 0, 9, 10, 19, ... of the offset sweep (i mod 10 in {0, 9}: a
              set closed under the mirror and the quarter turn, 0.9 deg from each axis), 1,600
              samples;
-- "axes":    the same plus the rays at 0, 45, 90 and 135 deg, 1,920 samples,
+- "axes":    the same plus the rays at 0, 45, 90 and 135 deg, 1,920 samples;
+- "offset-training-judge": the "offset" set with the Lawson rounds judged on the training
+             samples' maxima (`--minimax-holdout 0`), so that a round is kept, as it was for
+             the committed network,
 
 from `data/scaled_bending_axes.h5` (the offset sweep extended by those rays:
 `cp data/scaled_bending_offset.h5 data/scaled_bending_axes.h5; docker/run fenics-hom sweep
