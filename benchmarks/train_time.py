@@ -85,34 +85,37 @@ def _timed(f) -> float:
     return time.perf_counter() - t
 
 
-def write(rows: dict, machine: dict) -> None:
+def write(rows: dict) -> None:
+    """Each row carries the machine it ran on and that machine's calibration (rows of one
+    file can come from different machines: a rerun with --only replaces its rows alone)."""
     OUT.mkdir(exist_ok=True)
-    (OUT / "train_time.json").write_text(json.dumps({"machine": machine, "rows": rows},
-                                                    indent=1))
-    cal = machine["calibration"]
+    (OUT / "train_time.json").write_text(json.dumps({"rows": rows}, indent=1))
     md = ["# The default training's cost, alone on two cores\n",
-          f"Written by `docker/run python3 benchmarks/train_time.py`.  Machine: "
-          f"{', '.join(f'{k} {v}' for k, v in machine.items() if k != 'calibration')}; "
-          "nothing else running.  "
-          "Speed of this machine (calibration, measured before the trainings): "
-          f"{cal['dgemm_gflops_2_threads']:.1f} GFLOP/s float64 dgemm on two threads, "
-          f"{cal['small_mlp_passes_per_s']:.0f} forward/backward passes a second of a 4 x 32 "
-          "MLP on a batch of 32 on one thread (torch " + cal["torch"] + ").  "
-          "Each row: `fenics-hom train DATA --out DIR --threads 2` (the default, no other "
-          "flags); train = the trainer's own clock (model.json `train_time_s`), wall = the "
-          "whole command with its imports.  Budget (issue #11): 750 samples in 300 s.  "
-          "Validation maxima (energy / moment) of this run beside the committed model's.\n",
+          "Written by `docker/run python3 benchmarks/train_time.py [--only NAME ...]`; "
+          "nothing else running.  Each row: `fenics-hom train DATA --out DIR --threads 2` "
+          "(the default, no other flags); train = the trainer's own clock (model.json "
+          "`train_time_s`), wall = the whole command with its imports.  Budget (issue #11): "
+          "750 samples in 300 s.  Validation maxima (energy / moment) of this run beside the "
+          "committed model's.  Machine: the row's, with its speed measured before the "
+          "training (float64 dgemm on two threads, GFLOP/s; forward/backward passes a second "
+          "of a 4 x 32 MLP on a batch of 32 on one thread).\n",
           "| dataset | samples | train (s) | wall (s) | within 300 s | val energy / moment "
-          "(this run) | committed model (its train time, threads) |",
-          "|---|---|---|---|---|---|---|"]
+          "(this run) | committed model (its train time, threads) | machine | dgemm GFLOP/s, "
+          "MLP passes/s | date |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         v, c = r["validation"], r["committed"]
         cv = c["validation"]
+        m = r["machine"]
+        cal = m["calibration"]
         md.append(f"| {name} | {r['samples']} | {r['train_time_s']:.0f} | {r['wall_s']:.0f} | "
                   f"{'yes' if r['train_time_s'] <= BUDGET_S else 'no'} | "
                   f"{100 * v['energy_max']:.4f} % / {100 * v['moment_max']:.4f} % | "
                   f"{100 * cv['energy_max']:.4f} % / {100 * cv['moment_max']:.4f} % "
-                  f"({c['train_time_s']:.0f} s, {c['threads']} thr) |")
+                  f"({c['train_time_s']:.0f} s, {c['threads']} thr) | "
+                  f"{m.get('cpu')}, {m.get('cores')} cores, torch {cal['torch']} | "
+                  f"{cal['dgemm_gflops_2_threads']:.1f}, {cal['small_mlp_passes_per_s']:.0f} | "
+                  f"{m.get('date')} |")
     (OUT / "train_time.md").write_text("\n".join(md) + "\n")
 
 
@@ -123,7 +126,10 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="+", choices=sorted(RUNS))
     args = ap.parse_args(argv)
     path = OUT / "train_time.json"
-    rows = json.loads(path.read_text())["rows"] if path.exists() else {}
+    old = json.loads(path.read_text()) if path.exists() else {}
+    rows = old.get("rows", {})
+    for r in rows.values():             # files of one machine kept it once, at the top
+        r.setdefault("machine", old.get("machine"))
     here = {**machine(), "calibration": calibrate()}
     for name in args.only or RUNS:
         if name in rows and not args.only:
@@ -132,8 +138,9 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             r = train_once(data, Path(tmp) / name)
         r["committed"] = committed(model_dir)
+        r["machine"] = here
         rows[name] = r
-        write(rows, here)
+        write(rows)
         print(f"{name}: {r['train_time_s']:.0f} s", file=sys.stderr, flush=True)
     return 0
 
