@@ -85,11 +85,14 @@ def _timed(f) -> float:
     return time.perf_counter() - t
 
 
-def write(rows: dict) -> None:
+def write(rows: dict, earlier: list | None = None) -> None:
     """Each row carries the machine it ran on and that machine's calibration (rows of one
-    file can come from different machines: a rerun with --only replaces its rows alone)."""
+    file can come from different machines: a rerun with --only replaces its rows alone, and
+    the rows it replaced are kept in `earlier`, listed after the current ones)."""
     OUT.mkdir(exist_ok=True)
-    (OUT / "train_time.json").write_text(json.dumps({"rows": rows}, indent=1))
+    earlier = earlier or []
+    (OUT / "train_time.json").write_text(json.dumps({"rows": rows, "earlier": earlier},
+                                                    indent=1))
     md = ["# The default training's cost, alone on two cores\n",
           "Written by `docker/run python3 benchmarks/train_time.py [--only NAME ...]`; "
           "nothing else running.  Each row: `fenics-hom train DATA --out DIR --threads 2` "
@@ -103,7 +106,8 @@ def write(rows: dict) -> None:
           "(this run) | committed model (its train time, threads) | machine | dgemm GFLOP/s, "
           "MLP passes/s | date |",
           "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, r in rows.items():
+    listed = list(rows.items()) + [(f"{r['name']} (earlier run)", r) for r in earlier]
+    for name, r in listed:
         v, c = r["validation"], r["committed"]
         cv = c["validation"]
         m = r["machine"]
@@ -127,7 +131,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     path = OUT / "train_time.json"
     old = json.loads(path.read_text()) if path.exists() else {}
-    rows = old.get("rows", {})
+    rows, earlier = old.get("rows", {}), old.get("earlier", [])
     for r in rows.values():             # files of one machine kept it once, at the top
         r.setdefault("machine", old.get("machine"))
     here = {**machine(), "calibration": calibrate()}
@@ -139,8 +143,10 @@ def main(argv=None) -> int:
             r = train_once(data, Path(tmp) / name)
         r["committed"] = committed(model_dir)
         r["machine"] = here
+        if name in rows:
+            earlier.append({"name": name, **rows[name]})
         rows[name] = r
-        write(rows)
+        write(rows, earlier)
         print(f"{name}: {r['train_time_s']:.0f} s", file=sys.stderr, flush=True)
     return 0
 
