@@ -53,15 +53,15 @@ def bending_plan(angles: int = 25, max_curvature: float = 150.0, steps: int = 15
         raise ConfigError(f"sweep: need --angles >= 1, --steps >= 1, --max-curvature > 0, "
                           f"0 <= --angle-offset < 1 (got {angles}, {steps}, {max_curvature}, "
                           f"{angle_offset})")
-    regular = [(i + angle_offset) * 180.0 / angles for i in range(angles)]
+    thetas = [(i + angle_offset) * math.pi / angles for i in range(angles)]
     for a in extra:
         if not 0.0 <= a < 180.0:
             raise ConfigError(f"sweep: --extra-angles {a:g}: directions are in [0, 180) degrees")
-        if any(math.isclose(a, b, abs_tol=1e-9) for b in regular) or extra.count(a) > 1:
+        if (any(math.isclose(math.radians(a), t, abs_tol=1e-11) for t in thetas)
+                or extra.count(a) > 1):
             raise ConfigError(f"sweep: --extra-angles {a:g}: a ray of the sweep already has "
                               "that direction")
     rays: list[Ray] = []
-    thetas = [(i + angle_offset) * math.pi / angles for i in range(angles)]
     for theta in thetas + [math.radians(a) for a in extra]:
         for sign in (1, -1):
             loads = tuple((sign * j, sign * j * max_curvature / steps) for j in range(1, steps + 1))
@@ -335,14 +335,9 @@ def _extends(old: dict | None, new: dict) -> bool:
     or `new` adding extra rays after `old`'s own (their indices follow the old rays')."""
     if old is None:
         return False
-    if old == new:
-        return True
-    if old.get("mode") != "bending" or new.get("mode") != "bending":
-        return False
-    po, pn = dict(old["plan"]), dict(new["plan"])
+    po, pn = dict(old.get("plan", {})), dict(new["plan"])
     eo, en = po.pop("extra_angles", []), pn.pop("extra_angles", [])
-    return (po == pn and {**old, "plan": po} == {**new, "plan": pn}
-            and len(en) > len(eo) and en[:len(eo)] == eo)
+    return {**old, "plan": po} == {**new, "plan": pn} and en[:len(eo)] == eo
 
 
 def _jsonable(obj):
