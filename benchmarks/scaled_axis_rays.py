@@ -161,33 +161,44 @@ def accuracy(info: dict) -> dict:
     return out
 
 
-def compression(log) -> dict:
-    """The scene with the two networks (uncoupled and coupled) beside its native strips,
-    whose cached cases are copied from the committed run."""
+def scene_with(scene: Path, native_dir: Path, name: str, models: dict) -> tuple[Path, Path]:
+    """(scene file, run directory): `scene` with its [models] replaced by its own native entry
+    and `models` (label -> model), to run in WORK/name, where the finished native cases of
+    `native_dir` are copied so that only the sheets run."""
     import tomllib
 
-    run_dir = WORK / "compression"
+    run_dir = WORK / name
     (run_dir / "cases").mkdir(parents=True, exist_ok=True)
-    for f in (NATIVE_DIR / "cases").glob("native-*.json"):
+    for f in (native_dir / "cases").glob("native*.json"):
         shutil.copy(f, run_dir / "cases" / f.name)
-    text = SCENE.read_text()
-    scene = tomllib.loads(text)
-    models = "\n".join(["[models]", f'native = "{scene["models"]["native"]}"']
-                       + [f'{label}{name} = "{kind}{WORK.relative_to(ROOT)}/model-{name}"'
-                          for name in SETS
-                          for label, kind in (("moment-", ""), ("coupled-", "coupled:"))])
-    head = text.split("[models]")[0]
-    path = WORK / "scene.toml"
-    path.write_text(head + models + "\n")
-    log("compression: " + " ".join(f"{n}" for n in SETS))
-    r = subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", str(path), "--out",
-                        str(run_dir)], cwd=ROOT, capture_output=True, text=True)
+    text = scene.read_text()
+    lines = [f'native = "{tomllib.loads(text)["models"]["native"]}"']
+    lines += [f'{label} = "{model}"' for label, model in models.items()]
+    path = WORK / f"{name}.toml"
+    path.write_text(text.split("[models]")[0] + "[models]\n" + "\n".join(lines) + "\n")
+    return path, run_dir
+
+
+def simulate(path: Path, run_dir: Path, *only: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", str(path), "--out",
+                           str(run_dir), *(("--only", *only) if only else ())], cwd=ROOT,
+                          capture_output=True, text=True)
+
+
+def compression(log) -> dict:
+    """The scene with the networks (uncoupled and coupled) beside its native strips."""
+    models = {f"{label}{name}": f"{kind}{(WORK / f'model-{name}').relative_to(ROOT)}"
+              for name in SETS for label, kind in (("moment-", ""), ("coupled-", "coupled:"))}
+    path, run_dir = scene_with(SCENE, NATIVE_DIR, "compression", models)
+    log("compression: " + " ".join(SETS))
+    r = simulate(path, run_dir)
     if r.returncode != 0:
         raise RuntimeError(f"simulate failed ({r.returncode}): {r.stderr[-2000:]}")
     return json.loads((run_dir / "compression.json").read_text())
 
 
-LONG_DL_MM = 8.0                    # scenes/compression_scaled_long.toml [load] compression
+LONG_SCENE = ROOT / "scenes" / "compression_scaled_long.toml"
+LONG_NATIVE_DIR = ROOT / "docs" / "compression-scaled-long"
 AXIS_K1 = (-14.0, -16.0, -17.0, -18.0, -19.0, -20.0, -22.0, -25.0)
 AXIS_K2 = (-2.0, -1.0, 0.0, 1.0, 2.0)
 
@@ -219,38 +230,27 @@ def axis_hessian() -> dict:
 
 def long_strip(log) -> dict:
     """Each network's sheet on the 80 mm strip, one label at a time (a failed sheet stops
-    only its own run): the last load step reached, the exit code, kappa1 per step."""
+    only its own run): per sheet the exit code, its last message and the last dL reached;
+    kappa1 errors per step where the native case has run; the scene's compression (m)."""
     import tomllib
 
-    long_scene = ROOT / "scenes" / "compression_scaled_long.toml"
-    native_dir = ROOT / "docs" / "compression-scaled-long"
-    run_dir = WORK / "long"
-    (run_dir / "cases").mkdir(parents=True, exist_ok=True)
-    for f in (native_dir / "cases").glob("native*.json"):
-        shutil.copy(f, run_dir / "cases" / f.name)
-    text = long_scene.read_text()
-    native = tomllib.loads(text)["models"]["native"]
-    labels = {f"moment-{name}": d for name, d in model_dirs().items()}
-    body = "\n".join(f'{label} = "{d.relative_to(ROOT)}"' for label, d in labels.items())
-    path = WORK / "long.toml"
-    path.write_text(text.split("[models]")[0] + f'[models]\nnative = "{native}"\n{body}\n')
-    out = {}
+    labels = {f"moment-{name}": str(d.relative_to(ROOT)) for name, d in model_dirs().items()}
+    path, run_dir = scene_with(LONG_SCENE, LONG_NATIVE_DIR, "long", labels)
+    sheets = {}
     for label in labels:
         log(f"80 mm strip: {label}")
-        r = subprocess.run([sys.executable, "-m", "fenics_hom", "simulate", str(path),
-                            "--out", str(run_dir), "--only", label], cwd=ROOT,
-                           capture_output=True, text=True)
-        out[label] = {"returncode": r.returncode,
-                      "message": r.stderr.strip().splitlines()[-1][:300] if r.returncode
-                      else ""}
+        r = simulate(path, run_dir, label)
+        sheets[label] = {"returncode": r.returncode,
+                         "message": r.stderr.strip().splitlines()[-1][:300] if r.returncode
+                         else ""}
+    rows = []
     comp = run_dir / "compression.json"
     if comp.exists():
         rows = json.loads(comp.read_text())["rows"]
-        for label in out:
-            mine = [x for x in rows if x["model"] == label]
-            out[label]["last_dL"] = max((x["dL"] for x in mine), default=0.0)
-        out["errors"] = errors_by_step({"rows": rows})
-    return out
+        for label, sheet in sheets.items():
+            sheet["last_dL"] = max((x["dL"] for x in rows if x["model"] == label), default=0.0)
+    return {"sheets": sheets, "errors": errors_by_step({"rows": rows}),
+            "compression_m": tomllib.loads(LONG_SCENE.read_text())["load"]["compression"]}
 
 
 def errors_by_step(comp: dict) -> list[dict]:
@@ -328,11 +328,10 @@ def write(result) -> None:
 
         lines += ["", "## The 80 mm strip (`scenes/compression_scaled_long.toml`)", "",
                   "| sheet | exit code | dL reached (mm) | message |", "|---|---|---|---|"]
-        for label, r in long.items():
-            if label == "errors":
-                continue
+        for label, r in long["sheets"].items():
             failed = re.search(r"load step to ([0-9.]+) failed", r["message"])
-            reached = (f"failed at {LONG_DL_MM * float(failed.group(1)):.2f}" if failed
+            dl_mm = 1000 * long["compression_m"]
+            reached = (f"failed at {dl_mm * float(failed.group(1)):.2f}" if failed
                        else f"{1000 * r.get('last_dL', 0):.2f}")
             msg = r["message"].split(": ", 2)[-1].replace("|", "/")[:160]
             lines.append(f"| {label} | {r['returncode']} | {reached} | {msg} |")
