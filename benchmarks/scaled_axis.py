@@ -37,9 +37,10 @@ STABILITY_RECORD = tuple(-17.5 - 0.625 * j for j in range(7))  # -17.5 ... -21.2
 STEP = 0.625                                               # 1/m: the sweep's (25 / 40)
 
 
-def probe_ray(probe, theta: float, to: float, record, log):
+def probe_ray(probe, theta: float, to: float, record, log, on_step=None):
     """Continue from rest to `to` in STEP increments (extrapolated guesses, as a sweep);
-    the results at the curvatures `record` as dicts (None past a failure)."""
+    the results at the curvatures `record` as dicts (None past a failure).  on_step(k, res,
+    state), if given, runs after every converged step (the ray goes on from `state`)."""
     from fenics_hom.solve import ConvergenceError
 
     n = round(abs(to) / STEP)
@@ -58,6 +59,8 @@ def probe_ray(probe, theta: float, to: float, record, log):
             break
         xs.append(probe.state())
         ks.append(k)
+        if on_step is not None:
+            on_step(k, res, xs[-1])
         if any(math.isclose(k, r) for r in record):
             out[k] = {"k": k, "psi": res.energy_density, "m": list(res.moment_conjugate),
                       "curvature": list(res.curvature), "contact_pairs": res.contact_pairs,

@@ -32,11 +32,11 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scaled_axis import STEP, probe_ray  # the sibling study's ray (benchmarks/ is on the path)
 
 ROOT = Path(__file__).parent.parent
 OUT = Path(__file__).parent / "results"
 DATA = ROOT / "data" / "scaled_bending_offset.h5"
-STEP = 0.625                        # 1/m: the sweep's (25 / 40)
 START = -15.0                       # 1/m: from here on (contact onset ~ -17 1/m on the axis)
 STEP_DEG = 0.3                      # the angular continuation's largest step
 # source direction -> the sweep's directions next to it (half and one and a half steps away)
@@ -56,28 +56,18 @@ def sweep_samples(path: Path) -> dict:
 
 
 def follow(probe, source_deg: float, targets, to: float, log):
-    """The source direction's ray from rest to `to` in the sweep's steps (extrapolated guesses,
-    as a sweep); past START, at each step, its state continued in angle to every target."""
+    """The source direction's ray from rest to `to` (scaled_axis.probe_ray: the sweep's steps
+    and guesses); past START, at each step, its state continued in angle to every target."""
     from fenics_hom.solve import ConvergenceError
 
     rows = []
-    xs, ks = [], []
-    n = round(abs(to) / STEP)
-    for j in range(1, n + 1):
-        k = -j * STEP
-        guess = None
-        if len(xs) >= 2:
-            guess = xs[-1] + (xs[-1] - xs[-2]) * (k - ks[-1]) / (ks[-1] - ks[-2])
-        elif xs:
-            guess = xs[-1] * (k / ks[-1])
-        res = probe.bend(k, math.radians(source_deg), guess, continuation=False)
-        xs.append(probe.state())
-        ks.append(k)
+
+    def sideways(k, res, state):
         if k > START + 1e-9:
-            continue
+            return
         row = {"k": k, "source_deg": source_deg, "source": _sample(res), "targets": {}}
         for t in targets:
-            x, reached = xs[-1], None
+            x, reached = state, None
             sub = max(1, math.ceil(abs(t - source_deg) / STEP_DEG - 1e-9))
             try:
                 for i in range(1, sub + 1):
@@ -91,6 +81,8 @@ def follow(probe, source_deg: float, targets, to: float, log):
         rows.append(row)
         log(f"source {source_deg:g} deg k {k:7.3f}: psi {res.energy_density:.5e} "
             + " ".join(f"{t}: {r['psi']:.5e}" for t, r in row["targets"].items() if r))
+
+    probe_ray(probe, math.radians(source_deg), -abs(to), (), log, on_step=sideways)
     return rows
 
 

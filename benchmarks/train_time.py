@@ -85,12 +85,11 @@ def _timed(f) -> float:
     return time.perf_counter() - t
 
 
-def write(rows: dict, earlier: list | None = None) -> None:
+def write(rows: dict, earlier: list) -> None:
     """Each row carries the machine it ran on and that machine's calibration (rows of one
     file can come from different machines: a rerun with --only replaces its rows alone, and
     the rows it replaced are kept in `earlier`, listed after the current ones)."""
     OUT.mkdir(exist_ok=True)
-    earlier = earlier or []
     (OUT / "train_time.json").write_text(json.dumps({"rows": rows, "earlier": earlier},
                                                     indent=1))
     md = ["# The default training's cost, alone on two cores\n",
@@ -132,8 +131,6 @@ def main(argv=None) -> int:
     path = OUT / "train_time.json"
     old = json.loads(path.read_text()) if path.exists() else {}
     rows, earlier = old.get("rows", {}), old.get("earlier", [])
-    for r in rows.values():             # files of one machine kept it once, at the top
-        r.setdefault("machine", old.get("machine"))
     here = {**machine(), "calibration": calibrate()}
     for name in args.only or RUNS:
         if name in rows and not args.only:
