@@ -140,8 +140,40 @@ def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, 
     cell.write_text(cell.read_text().replace("poisson_ratio = 0.4", "poisson_ratio = 0.3"))
     b = cache.case_stamp(scene, model, None, 0.05)
     assert b["native_cell_sha256"] != a["native_cell_sha256"]
-    monkeypatch.setattr(cache, "code_hash", lambda: "another version")
+    monkeypatch.setattr(cache, "code_hash", lambda networks=True: "another version")
     assert cache.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]
+
+
+def test_compression_cache_native_cases_outlive_a_trainer_change(tmp_path, monkeypatch):
+    """Editing the networks' code (the trainer, the network's evaluation) makes a network
+    sheet's cached case stale but leaves a native sample's valid: it runs no network."""
+    import importlib
+    import types
+
+    from fenics_hom.experiments import cache
+
+    scene = tmp_path / "c.toml"
+    scene.write_text(COMPRESSION)
+    real = importlib.import_module
+
+    def source(name):
+        f = tmp_path / f"{name}.py"
+        if not f.exists():
+            f.write_text("version = 1\n")
+        return f
+
+    def fake(name, *args):
+        if name in cache.NETWORK_CODE:     # stand-ins for the networks' sources
+            return types.SimpleNamespace(__file__=str(source(name)))
+        return real(name, *args)
+
+    monkeypatch.setattr(importlib, "import_module", fake)
+    native = f"native:{ROOT / 'cells' / 'structured.toml'}"
+    network = str(ROOT / "models" / "plate-moment")
+    a, b = (cache.case_stamp(scene, m, None, 0.05) for m in (native, network))
+    source("fenics_hom.nn.train").write_text("version = 2\n")
+    assert cache.case_stamp(scene, native, None, 0.05) == a
+    assert cache.case_stamp(scene, network, None, 0.05)["code_sha256"] != b["code_sha256"]
 
 
 def test_compression_cache_stamp_ignores_other_models_not_settings(tmp_path):

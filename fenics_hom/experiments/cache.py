@@ -11,6 +11,12 @@ CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom
         "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.experiments.compression")
 
 
+# the modules only a network's sheet runs (loading and evaluating the networks): a native
+# sample's or a closed form's numbers do not depend on them, so a change to the trainer
+# leaves those cases (hours of native runs) valid
+NETWORK_CODE = ("fenics_hom.nn.model", "fenics_hom.nn.taylor", "fenics_hom.nn.train")
+
+
 # tables that list cases, each case stamped with its own entry instead
 PER_CASE_TABLES = ("models", "widths", "sizes")
 
@@ -25,12 +31,13 @@ def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
     # a native sample or a laminate's closed form: no membrane network; a cell file's content
     prefix, target = split_model(model)
     cell = target if prefix in CELL_MODELS else None
-    return {"scene_sha256": scene_hash(scene_path), "model": model,
-            "model_sha256": _model_hash(target), "width": width,
-            "membrane_sha256": None if cell or model == "native-tets"
-            else _model_hash(membrane_model),
-            "native_cell_sha256": file_hash(cell) if cell else None,
-            "code_sha256": code_hash()}
+    stamp = {"scene_sha256": scene_hash(scene_path), "model": model,
+             "model_sha256": _model_hash(target), "width": width,
+             "membrane_sha256": None if cell or model == "native-tets"
+             else _model_hash(membrane_model),
+             "native_cell_sha256": file_hash(cell) if cell else None}
+    networks = stamp["model_sha256"] is not None or stamp["membrane_sha256"] is not None
+    return {**stamp, "code_sha256": code_hash(networks)}
 
 
 def scene_hash(scene_path) -> str:
@@ -47,14 +54,16 @@ def scene_hash(scene_path) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
-def code_hash() -> str:
+def code_hash(networks: bool = True) -> str:
     """sha256 over the sources of CODE (a package: all its .py files), so a cached case is
-    not reused across code changes."""
+    not reused across code changes; without NETWORK_CODE for a case that runs no network."""
     import hashlib
     import importlib
 
     h = hashlib.sha256()
     for name in CODE:
+        if not networks and name in NETWORK_CODE:
+            continue
         mod = importlib.import_module(name)
         path = Path(str(mod.__file__))
         files = sorted(path.parent.glob("*.py")) if path.name == "__init__.py" else [path]
