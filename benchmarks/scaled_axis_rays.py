@@ -17,7 +17,7 @@ datasets that differ only by the symmetry lines' rays, both a fifth of the commi
 - "axes":    the same plus the rays at 0, 45, 90 and 135 deg, 1,920 samples;
 - "offset-training-judge": the "offset" set with the Lawson rounds judged on the training
              samples' maxima (`--minimax-holdout 0`), so that a round is kept, as it was for
-             the committed network,
+             session 23's network (trained on the offset sweep, 8,000 samples),
 
 from `data/scaled_bending_axes.h5` (the offset sweep extended by those rays:
 `cp data/scaled_bending_offset.h5 data/scaled_bending_axes.h5; docker/run fenics-hom sweep
@@ -25,7 +25,7 @@ cells/scaled.toml --out data/scaled_bending_axes.h5 --angles 100 --steps 40 --ma
 --angle-offset 0.5 --extra-angles 0 45 90 135`), and measures each network (i) against every
 sample of that file, the axis rays apart, and (ii) in the compression scene against its
 native strips (the scene's cached native cases are reused, so only the sheets run), and,
-beside the committed network (`models/scaled-moment`, the whole offset sweep), (iii) the
+beside the committed network (`models/scaled-moment`, the whole sweep), (iii) the
 smallest eigenvalue of each network's Hessian along the closing axis, where the strips live
 (kappa = (k1, k2, 0), k2 up to +-2 1/m), and (iv) whether each network's sheet passes contact
 onset on the 80 mm strip of `scenes/compression_scaled_long.toml` (native cases reused from
@@ -59,7 +59,7 @@ NATIVE_DIR = ROOT / "docs" / "compression-scaled"
 REGULAR_DIRECTIONS = 100            # the offset sweep's rays: 2 i (k > 0) and 2 i + 1 (k < 0)
 # network -> (whether its data hold the symmetry lines' rays, extra `fenics-hom train` flags);
 # "offset-training-judge": the offset set with the Lawson rounds judged on the training
-# samples' max (no held-out share), so a round is kept, as for the committed network
+# samples' max (no held-out share), so a round is kept, as for session 23's network
 SETS = {"offset": (False, ()), "axes": (True, ()),
         "offset-training-judge": (False, ("--minimax-holdout", "0"))}
 
@@ -208,6 +208,12 @@ def model_dirs() -> dict:
             **{name: WORK / f"model-{name}" for name in SETS}}
 
 
+def committed_data() -> str:
+    """What the committed network was trained on, from its model.json."""
+    d = json.loads((model_dirs()["committed"] / "model.json").read_text())["data"]
+    return f"trained on `{d['path']}`, {d['samples']:,} samples"
+
+
 def axis_hessian() -> dict:
     """Per network and k1: the smallest Hessian eigenvalue over k2 in AXIS_K2, relative to
     the largest, and the smallest d2Phi/dk2^2 (the transverse stiffness)."""
@@ -316,8 +322,7 @@ def write(result) -> None:
         lines += ["", "## The networks' Hessians along the closing axis", "",
                   "Smallest eigenvalue over the largest of d2Phi/dkappa2 at kappa = (k1, k2, 0), "
                   f"the minimum over k2 in {list(AXIS_K2)} 1/m (negative: the sheet is unstable "
-                  "there; 'committed': `models/scaled-moment`, trained on the whole offset "
-                  "sweep).", "",
+                  f"there; 'committed': `models/scaled-moment`, {committed_data()}).", "",
                   "| k1 (1/m) | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
         for i, k1 in enumerate(AXIS_K1):
             lines.append(f"| {k1:g} | " + " | ".join(
