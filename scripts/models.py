@@ -29,8 +29,9 @@ MODELS = {
     "sandwich-membrane": ("data/sandwich_stretch.h5", [], None),
     "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
     "rods-membrane": ("data/rods_stretch.h5", [], None),
-    # 8,000 samples at batch 128, as the paper (scripts/scaled.py: half a step off the axes)
-    "scaled-moment": ("data/scaled_bending_offset.h5", ["--batch-size", "128"],
+    # the paper's 8,000 samples at batch 128 (scripts/scaled.py: half a step off the axes),
+    # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend
+    "scaled-moment": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
     "scaled-membrane": ("data/scaled_stretch.h5", [], None),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),

@@ -2,7 +2,8 @@
 """The scaled sheet (cells/scaled.toml: quasi-rigid scales on a thin substrate, IPC contact
 between neighbouring scales), end to end: bending sweep (the paper's protocol: 8,000 samples,
 100 directions x 40 steps per sign to +-25 1/m, the directions half a step off the lattice's
-mirror lines, states checked for stability) -> ParaView files (before contact, in full
+mirror lines, plus one ray along each mirror line, where compressed strips bend; states
+checked for stability) -> ParaView files (before contact, in full
 contact, and the opening side) -> neural bending energy (batch 128, as the paper) ->
 validation report -> stretch sweep (|s| <= 6.4 %: the gaps stay open in-plane) -> neural
 membrane energy -> the compression of strips 2 and 4 cells wide (scenes/compression_scaled.toml,
@@ -20,7 +21,8 @@ if __name__ == "__main__":
                            membrane=True, scenes=("scenes/compression_scaled.toml",),
                            stretch_args=("--strain-step", "0.004"),
                            sweep_args=("--angles", "100", "--steps", "40",
-                                       "--angle-offset", "0.5"),
+                                       "--angle-offset", "0.5",
+                                       "--extra-angles", "0", "45", "90", "135"),
                            train_args=("--batch-size", "128"),
                            xdmf_loads=((0.5, 0.0), (-0.5, 0.0), (-1.0, 0.0),
                                        (-1.0, 0.785398))))
