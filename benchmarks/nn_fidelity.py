@@ -216,9 +216,14 @@ def plan(quick: bool):
         batch_size=128, weight_convex=1.0)
     add("convexity", "scaled, every 5th ray, input-convex network", scaled5, parity="auto",
         batch_size=128, convex="icnn")
+    # a weaker convexity loss on the offset sweep's every fifth ray, against the capacity
+    # section's default row (same data and settings): how much convexity, at what fit?
+    offset5 = {"kind": "rays", "name": "scaled_bending_offset.h5", "every": 5}
+    for w in (1e-2, 1e-1):
+        add("convexity", f"scaled offset sweep, every 5th ray, convexity weight {w:g}", offset5,
+            parity="auto", batch_size=128, weight_convex=w)
     # is the scaled sheet's fit limited by the network's size?  The committed model's sweep
     # (the offset directions), every fifth ray, batch 128, at the default's size and larger
-    offset5 = {"kind": "rays", "name": "scaled_bending_offset.h5", "every": 5}
     add("capacity", "scaled offset sweep, every 5th ray, width 32, depth 4 (default)", offset5,
         parity="auto", batch_size=128)
     add("capacity", "scaled offset sweep, every 5th ray, width 64", offset5, parity="auto",
@@ -250,7 +255,8 @@ def write(results, machine, quick):
     atomic_write_text(OUT / "nn_fidelity.json", json.dumps(
         {"machine": machine, "quick": quick, "runs": results}, indent=1))
     md = ["# Trainer fidelity: what accuracy costs in training time", "",
-          f"Machine: {', '.join(f'{k} {v}' for k, v in machine.items())}.  "
+          f"Machine (rows marked † name their own): "
+          f"{', '.join(f'{k} {v}' for k, v in machine.items())}.  "
           "One training per row on one thread, two at a time on the two cores (the threads "
           "row: alone, two threads); cpu / wall is the training's CPU time over its wall "
           "time (near 1: it had a core to itself; '-': measured before it was recorded).  "
@@ -273,12 +279,15 @@ def write(results, machine, quick):
                         f"{st.get('polish_iterations')}")
             load = f"{x['cpu_s'] / x['train_s']:.2f}" if "cpu_s" in x else "-"
             load += " *" if x.get("note") else ""
+            load += " †" if r.get("machine") else ""
             md.append(f"| {r['label']} | {pol} | {x['train_s']:.0f} | {load} | "
                       f"{100 * x['val_energy_max']:.3g} % "
                       f"| {100 * x['val_moment_max']:.3g} % | {bi} | {dc} | "
                       f"{x['non_psd_training_range']:.3f} / {x['non_psd_beyond']:.3f} |")
         md += [f"\n\\* {r['label']}: {r['result']['note']}" for r in rows
                if r["result"].get("note")]
+        md += [f"\n† {r['label']}: on {r['machine']['cpu']}, {r['machine']['cores']} cores, "
+               f"{r['machine']['date']}" for r in rows if r.get("machine")]
         md.append("")
     atomic_write_text(OUT / "nn_fidelity.md", "\n".join(md))
     plot(results)
@@ -333,6 +342,7 @@ def main(argv=None):
     results = list(done.values())
     with ProcessPoolExecutor(args.jobs) as pool:
         for i, r in enumerate(pool.map(one, todo)):
+            r["machine"] = machine()        # its own: rows of one file span sessions
             results.append(r)
             x = r["result"]
             print(f"[{i + 1}/{len(todo)}] {r['section']}: {r['label']}: {x['train_s']:.0f} s, "
@@ -341,7 +351,8 @@ def main(argv=None):
                      else ""), file=sys.stderr, flush=True)
             order = {key(j): n for n, j in enumerate(plan(args.quick))}
             results.sort(key=lambda r: order.get(key(r), 10**9))
-            write(results, machine(), args.quick)
+            # the file's machine is the one its rows without their own ran on
+            write(results, old.get("machine") or machine(), args.quick)
     return 0
 
 

@@ -29,7 +29,9 @@ beside the committed network (`models/scaled-moment`, the whole sweep), (iii) th
 smallest eigenvalue of each network's Hessian along the closing axis, where the strips live
 (kappa = (k1, k2, 0), k2 up to +-2 1/m), and (iv) whether each network's sheet passes contact
 onset on the 80 mm strip of `scenes/compression_scaled_long.toml` (native cases reused from
-`docs/compression-scaled-long/`).
+`docs/compression-scaled-long/`).  Session 23's committed network (the offset sweep alone,
+restored from git as PREVIOUS) is measured beside the committed one, with where each
+network's largest errors lie.
 
     docker/run python3 benchmarks/scaled_axis_rays.py [--skip-compression]
 
@@ -56,6 +58,9 @@ WORK = ROOT / "out" / "scaled_axis_rays"
 DATA = ROOT / "data" / "scaled_bending_axes.h5"
 SCENE = ROOT / "scenes" / "compression_scaled.toml"
 NATIVE_DIR = ROOT / "docs" / "compression-scaled"
+# session 23's committed network, trained on the offset sweep alone: (label, git revision)
+PREVIOUS = ("session-23", "c494bbcffee9989c694fbd6dcaca3e0379102613")
+LARGEST = 10                        # the largest errors listed per network
 REGULAR_DIRECTIONS = 100            # the offset sweep's rays: 2 i (k > 0) and 2 i + 1 (k < 0)
 # network -> (whether its data hold the symmetry lines' rays, extra `fenics-hom train` flags);
 # "offset-training-judge": the offset set with the Lawson rounds judged on the training
@@ -134,9 +139,23 @@ def _count(path: Path) -> int:
         return int(f["samples/ray"].shape[0])
 
 
-def accuracy(info: dict) -> dict:
+def restore_previous() -> Path:
+    """Session 23's committed network (the whole offset sweep, 8,000 samples), as the commit
+    before its replacement left it, into WORK (once)."""
+    out = WORK / f"model-{PREVIOUS[0]}"
+    if not (out / "model.pt").exists():
+        out.mkdir(parents=True, exist_ok=True)
+        for f in ("model.json", "model.pt"):
+            blob = subprocess.run(["git", "show", f"{PREVIOUS[1]}:models/scaled-moment/{f}"],
+                                  cwd=ROOT, capture_output=True, check=True).stdout
+            (out / f).write_bytes(blob)
+    return out
+
+
+def accuracy() -> dict:
     """Each network's max and mean errors on the regular rays and on the symmetry lines'
-    rays, and its summary's validation maxima."""
+    rays, its summary's validation maxima, and where its largest errors lie (direction in
+    degrees, curvature magnitude in 1/m)."""
     from fenics_hom.nn.data import load_bending
     from fenics_hom.nn.model import evaluate
     from fenics_hom.nn.train import load_model
@@ -145,8 +164,8 @@ def accuracy(info: dict) -> dict:
     on_lines = data.ray // 2 >= REGULAR_DIRECTIONS
     closing = data.k < 0
     out = {}
-    for name in SETS:
-        model, meta = load_model(WORK / f"model-{name}")
+    for name, d in model_dirs().items():
+        model, meta = load_model(d)
         phi, m, _ = evaluate(model, data.curvature, hessian=False)
         e = np.abs(phi - data.energy) / data.energy
         mm = np.linalg.norm(m - data.moment, axis=1) / np.linalg.norm(data.moment, axis=1)
@@ -157,6 +176,11 @@ def accuracy(info: dict) -> dict:
             row[label] = {"energy_max": float(e[sel].max()), "moment_max": float(mm[sel].max()),
                           "energy_mean": float(e[sel].mean()),
                           "moment_mean": float(mm[sel].mean()), "samples": int(sel.sum())}
+        row["largest"] = {kind: [{"angle_deg": float(np.degrees(data.angle[i]) % 180),
+                                  "k": float(data.k[i]), "error": float(err[i])}
+                                 for i in np.argsort(err)[::-1][:LARGEST]]
+                          for kind, err in (("energy", e), ("moment", mm))}
+        row["data"] = meta["data"]["path"]
         out[name] = row
     return out
 
@@ -204,7 +228,7 @@ AXIS_K2 = (-2.0, -1.0, 0.0, 1.0, 2.0)
 
 
 def model_dirs() -> dict:
-    return {"committed": ROOT / "models" / "scaled-moment",
+    return {"committed": ROOT / "models" / "scaled-moment", PREVIOUS[0]: restore_previous(),
             **{name: WORK / f"model-{name}" for name in SETS}}
 
 
@@ -301,6 +325,24 @@ def write(result) -> None:
                      f"{i.get('lawson') or '-'} | {pair(a['validation'])} | "
                      f"{pair(a['regular rays'])} | {pair(a['symmetry lines'])} | "
                      f"{pair(a['axis, closing'])} | {pair(a['axis, closing'], 'mean')} |")
+    whole = [n for n in result["accuracy"] if n not in SETS]
+    lines += ["", "## The networks of the whole sweep", "",
+              f"'committed': `models/scaled-moment`; '{PREVIOUS[0]}': the committed network "
+              f"of git revision {PREVIOUS[1][:10]}, trained on the offset sweep alone.  Same "
+              "columns as above, then the directions (deg) and curvatures (1/m) of the "
+              f"{LARGEST} largest energy and moment errors.", "",
+              "| network | data | validation (own split) | regular rays: max | symmetry lines: "
+              "max | axis, closing: max | axis, closing: mean |", "|---|---|---|---|---|---|---|"]
+    for name in whole:
+        a = result["accuracy"][name]
+        lines.append(f"| {name} | `{a['data']}` | {pair(a['validation'])} | "
+                     f"{pair(a['regular rays'])} | {pair(a['symmetry lines'])} | "
+                     f"{pair(a['axis, closing'])} | {pair(a['axis, closing'], 'mean')} |")
+    for name in whole:
+        for kind, top in result["accuracy"][name]["largest"].items():
+            lines.append(f"\n{name}, largest {kind} errors: " + ", ".join(
+                f"{100 * t['error']:.2f} % ({t['angle_deg']:.1f} deg, {t['k']:g})"
+                for t in top) + ".")
     steps = result.get("compression_errors")
     if steps:
         labels = [k for k in steps[0] if k not in ("width", "dL", "native_kappa1")]
@@ -365,7 +407,7 @@ def main(argv=None) -> int:
         log(f"{DATA}: missing; see the docstring for the command that extends the sweep")
         return 2
     sets = train_all(log)
-    result = {"sets": sets, "accuracy": accuracy(sets),
+    result = {"sets": sets, "accuracy": accuracy(),
               "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores"}
     if not args.skip_compression:
         comp = compression(log)
