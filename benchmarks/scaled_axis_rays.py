@@ -71,24 +71,16 @@ SETS = {"offset": (False, ()), "axes": (True, ()),
 
 def subset(src: Path, dst: Path, with_axes: bool) -> int:
     """The directions i with i mod 10 in {0, 9} of the regular rays, and the extra rays (the
-    symmetry lines) if `with_axes`; returns the number of samples kept."""
-    import h5py
+    symmetry lines) if `with_axes`, written to `dst` (atomically: an interrupted copy is
+    redone); returns the number of samples kept."""
+    from fenics_hom.io import read_dataset, write_dataset
 
-    part = dst.with_suffix(".part.h5")      # renamed when whole: an interrupted copy is redone
-    with h5py.File(src, "r") as f, h5py.File(part, "w") as g:
-        for k, v in f.attrs.items():
-            g.attrs[k] = v
-        ray = f["samples/ray"][()]
-        direction = ray // 2
-        keep = (direction < REGULAR_DIRECTIONS) & np.isin(direction % 10, (0, 9))
-        if with_axes:
-            keep |= direction >= REGULAR_DIRECTIONS
-        out = g.create_group("samples")
-        for name, d in f["samples"].items():
-            c = out.create_dataset(name, data=d[()][keep])
-            for k, v in d.attrs.items():
-                c.attrs[k] = v
-    part.replace(dst)
+    cols, attrs, _ = read_dataset(src)
+    direction = cols["ray"] // 2
+    keep = (direction < REGULAR_DIRECTIONS) & np.isin(direction % 10, (0, 9))
+    if with_axes:
+        keep |= direction >= REGULAR_DIRECTIONS
+    write_dataset(dst, {name: v[keep] for name, v in cols.items()}, attrs)
     return int(keep.sum())
 
 

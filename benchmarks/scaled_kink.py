@@ -53,18 +53,11 @@ def masks(f) -> tuple[np.ndarray, np.ndarray]:
 
 
 def subset(dst: Path, keep: np.ndarray) -> int:
-    import h5py
+    """The samples of DATA where `keep`, written to `dst` (atomically)."""
+    from fenics_hom.io import read_dataset, write_dataset
 
-    part = dst.with_suffix(".part.h5")      # renamed when whole
-    with h5py.File(DATA, "r") as f, h5py.File(part, "w") as g:
-        for key, v in f.attrs.items():
-            g.attrs[key] = v
-        out = g.create_group("samples")
-        for name, d in f["samples"].items():
-            c = out.create_dataset(name, data=d[()][keep])
-            for key, v in d.attrs.items():
-                c.attrs[key] = v
-    part.replace(dst)
+    cols, attrs, _ = read_dataset(DATA)
+    write_dataset(dst, {name: v[keep] for name, v in cols.items()}, attrs)
     return int(keep.sum())
 
 
