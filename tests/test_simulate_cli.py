@@ -207,6 +207,60 @@ def test_compression_cache_stamp_ignores_other_widths_and_sizes(tmp_path):
         assert cache.case_stamp(scene, model, None, 0.08) != a
 
 
+def test_compression_cache_revalidation_from_git_history(tmp_path, monkeypatch):
+    """A case stamped under older code is valid again (scripts/revalidate_cases.py) only when
+    git history shows the sources it depends on unchanged since: a network-only edit leaves a
+    native case valid but not a network case; an edit to shared code leaves neither.  The
+    hash of a commit's sources equals the working tree's when they are the same files."""
+    import json
+    import subprocess
+
+    from fenics_hom.experiments import cache
+
+    repo = tmp_path / "repo"
+    (repo / "pkg").mkdir(parents=True)
+    for f, text in (("pkg/__init__.py", ""), ("pkg/a.py", "a = 1\n"), ("core.py", "c = 1\n"),
+                    ("net.py", "n = 1\n")):
+        (repo / f).write_text(text)
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t",
+                        *args], check=True, capture_output=True)
+
+    def commit(msg):
+        git("add", "-A")
+        git("commit", "-q", "-m", msg)
+
+    monkeypatch.setattr(cache, "code_units", lambda networks=True: [
+        repo / "pkg", repo / "core.py", *([repo / "net.py"] if networks else [])])
+    git("init", "-q")
+    commit("code v1")
+    assert cache.code_hash_at("HEAD", repo, True) == cache.code_hash(True)
+    assert cache.code_hash_at("HEAD", repo, False) == cache.code_hash(False)
+    fields = {"scene_sha256": "s", "model": "native:c.toml", "model_sha256": None, "width": 0.05,
+              "membrane_sha256": None, "native_cell_sha256": "n"}
+    native = repo / "native.json"      # stamped as before native cases left the networks out
+    native.write_text(json.dumps({"stamp": {**fields, "code_sha256": cache.code_hash(True)}}))
+    network_fields = {**fields, "model": "models/m", "model_sha256": "w"}
+    network = repo / "network.json"
+    network.write_text(json.dumps({"stamp": {**network_fields,
+                                             "code_sha256": cache.code_hash(True)}}))
+    commit("cases")
+    v1 = subprocess.run(["git", "-C", str(repo), "rev-list", "--max-parents=0", "HEAD"],
+                        capture_output=True, text=True, check=True).stdout.strip()
+    (repo / "net.py").write_text("n = 2\n")
+    commit("a trainer change")
+    now = {**fields, "code_sha256": cache.code_hash(False)}
+    assert cache.revalidate(native, now, repo) == v1
+    assert cache.revalidate(network, {**network_fields, "code_sha256": cache.code_hash(True)},
+                            repo) is None
+    assert cache.revalidate(native, {**now, "scene_sha256": "other"}, repo) is None
+    (repo / "pkg" / "b.py").write_text("b = 1\n")      # a new module in a package counts
+    commit("shared code")
+    assert cache.revalidate(native, {**fields, "code_sha256": cache.code_hash(False)},
+                            repo) is None
+
+
 def test_bad_native_and_paraboloid_values_exit_2(tmp_path):
     """[native] and [paraboloid] values are checked with the field and its valid range named
     (before: a float layers count or a string diameter went through to a traceback, exit 1)."""

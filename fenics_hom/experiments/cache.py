@@ -54,23 +54,111 @@ def scene_hash(scene_path) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
-def code_hash(networks: bool = True) -> str:
-    """sha256 over the sources of CODE (a package: all its .py files), so a cached case is
-    not reused across code changes; without NETWORK_CODE for a case that runs no network."""
-    import hashlib
+def code_units(networks: bool = True) -> list[Path]:
+    """Where the modules of CODE live (without NETWORK_CODE when `networks` is false): a
+    package's directory (code_hash reads all its .py files) or a module's file."""
     import importlib
 
-    h = hashlib.sha256()
+    units = []
     for name in CODE:
         if not networks and name in NETWORK_CODE:
             continue
-        mod = importlib.import_module(name)
-        path = Path(str(mod.__file__))
-        files = sorted(path.parent.glob("*.py")) if path.name == "__init__.py" else [path]
-        for f in files:
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
+        path = Path(str(importlib.import_module(name).__file__))
+        units.append(path.parent if path.name == "__init__.py" else path)
+    return units
+
+
+def _digest(units, listing, read) -> str:
+    """sha256 over the units' sources: a directory's .py files by name, each name and its
+    bytes (`listing(dir)` names a directory's files, `read(path)` gives one's bytes)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for unit in units:
+        names = sorted(n for n in listing(unit) if n.endswith(".py")) if unit.suffix != ".py" \
+            else [unit.name]
+        for n in names:
+            h.update(n.encode())
+            h.update(read(unit / n if unit.suffix != ".py" else unit))
     return h.hexdigest()
+
+
+def code_hash(networks: bool = True) -> str:
+    """sha256 over the sources of CODE, so a cached case is not reused across code changes;
+    without NETWORK_CODE for a case that runs no network."""
+    return _digest(code_units(networks), lambda d: [f.name for f in d.glob("*.py")],
+                   lambda f: f.read_bytes())
+
+
+def code_hash_at(commit: str, repo: Path, networks: bool = True) -> str | None:
+    """code_hash of the same modules as they were at a git commit of the checkout `repo`
+    (None if one of them did not exist then)."""
+    import subprocess
+
+    root = Path(repo).resolve()
+
+    def git(*args) -> bytes:
+        return subprocess.run(["git", "-C", str(root), *args], check=True,
+                              capture_output=True).stdout
+
+    def listing(d: Path) -> list[str]:
+        return git("ls-tree", "--name-only", f"{commit}:{rel_to(d, root)}").decode().split()
+
+    try:
+        return _digest(code_units(networks), listing,
+                       lambda f: git("show", f"{commit}:{rel_to(f, root)}"))
+    except subprocess.CalledProcessError:
+        return None
+
+
+def revalidate(case_file, stamp: dict, repo: Path, depth: int = 400) -> str | None:
+    """A cached case whose stamp differs from `stamp` (the current one) in the code's hash
+    only, checked against git history: the commit whose sources hash to the case's recorded
+    code hash (searched among the commits that touched CODE, from the last commit that wrote
+    the case file back, at most `depth`) identifies the code that computed it; when the
+    sources the case depends on (code_units for its kind) are the same at that commit as
+    now, the case is still valid.  Returns that commit, or None (then it is stale).  Cases
+    stamped under a hash of all of CODE (before network-free cases left NETWORK_CODE out)
+    are matched with either hash."""
+    import json
+    import subprocess
+
+    old = json.loads(Path(case_file).read_text()).get("stamp", {})
+    if {k: v for k, v in old.items() if k != "code_sha256"} != \
+            {k: v for k, v in stamp.items() if k != "code_sha256"}:
+        return None
+    root = Path(repo).resolve()
+    networks = stamp["model_sha256"] is not None or stamp["membrane_sha256"] is not None
+
+    def git(*args) -> str:
+        return subprocess.run(["git", "-C", str(root), *args], check=True,
+                              capture_output=True, text=True).stdout
+
+    written = git("log", "-1", "--format=%H", "--", rel_to(case_file, root)).strip()
+    if not written:
+        return None
+    paths = [rel_to(u, root) for u in code_units(True)]
+    for commit in git("log", f"-{depth}", "--format=%H", written, "--", *paths).split():
+        if old.get("code_sha256") in (code_hash_at(commit, root, True),
+                                      code_hash_at(commit, root, False)):
+            same = code_hash_at(commit, root, networks) == stamp["code_sha256"]
+            return commit if same else None
+    return None
+
+
+def rel_to(path, root: Path) -> str:
+    """`path` relative to the checkout `root`, also when the checkout is mounted at two places
+    (docker/run: /src and its own path), through the top level of the path's own checkout."""
+    import subprocess
+
+    path = Path(path).resolve()
+    try:
+        return path.relative_to(root).as_posix()
+    except ValueError:
+        here = path if path.is_dir() else path.parent
+        top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel"],
+                             check=True, capture_output=True, text=True).stdout.strip()
+        return path.relative_to(Path(top).resolve()).as_posix()
 
 
 def _model_hash(model):
