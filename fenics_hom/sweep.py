@@ -4,7 +4,10 @@ A *ray* is a sequence of load states solved in order, each warm-started by linea
 of the previous two states.  Bending rays (the paper's protocol): for each of N angles
 theta_i = i pi / N and each sign, curvatures k = +-j dk, j = 1..steps.  Stretch rays (kappa = 0,
 macro F prescribed): uniaxial F = I + s d d^T along several directions (tension and compression),
-and biaxial F = I + s1 d d^T + s2 d' d'^T grids.
+biaxial F = I + s1 d d^T + s2 d' d'^T grids, and optionally free-edge rays: uniaxial stress,
+F = I + s d d^T + s2 d' d'^T with s2 found so that the lateral membrane force d'.N d' vanishes
+(the state of a strip or patch with free long edges, which the two other families reach only
+near rest: a compressed sheet expands laterally).
 
 Ranks take rays round-robin, each solving its own serial copy of the cell; rank 0 gathers and
 rewrites the dataset atomically after every ray, so a rerun resumes where the last one stopped.
@@ -26,6 +29,7 @@ class Ray:
     index: int
     angle: float
     loads: tuple        # ((step, load), ...): load = k (bending) or h = (h0, h1, h2) (stretch)
+    free_edge: bool = False     # stretch: the lateral stretch relaxed (h: its axial part)
 
 
 @dataclass(frozen=True)
@@ -82,9 +86,11 @@ def _h(theta: float, s1: float, s2: float = 0.0) -> tuple:
 
 def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
                  compression_steps: int = 8, biaxial_angles: int = 10,
-                 biaxial_values: tuple | None = None) -> Plan:
+                 biaxial_values: tuple | None = None, free_edge: bool = False) -> Plan:
     """Uniaxial rays in steps of `step`, and biaxial rays over the grid biaxial_values^2
-    (default -4, 0, 4, 8 steps: -0.04 ... 0.08 at the default step), warm-started along it."""
+    (default -4, 0, 4, 8 steps: -0.04 ... 0.08 at the default step), warm-started along it;
+    with free_edge, also free-edge (uniaxial stress) rays along the biaxial directions, in
+    the uniaxial rays' steps."""
     if biaxial_values is None:
         biaxial_values = tuple(m * step for m in (-4.0, 0.0, 4.0, 8.0))
     rays: list[Ray] = []
@@ -99,11 +105,67 @@ def stretch_plan(angles: int = 20, step: float = 0.01, tension_steps: int = 16,
             loads = tuple((1000 * (a + 1) + j, _h(theta, s1, s2))
                           for j, s2 in enumerate(biaxial_values) if (s1, s2) != (0.0, 0.0))
             rays.append(Ray(len(rays), theta, loads))
-    return Plan("stretch", tuple(rays), {"angles": angles, "step": step,
-                                         "tension_steps": tension_steps,
-                                         "compression_steps": compression_steps,
-                                         "biaxial_angles": biaxial_angles,
-                                         "biaxial_values": list(biaxial_values)})
+    if free_edge:
+        for i in range(biaxial_angles):
+            theta = i * math.pi / biaxial_angles
+            for sign, n in ((1, tension_steps), (-1, compression_steps)):
+                loads = tuple((sign * j, _h(theta, sign * j * step)) for j in range(1, n + 1))
+                rays.append(Ray(len(rays), theta, loads, free_edge=True))
+    settings = {"angles": angles, "step": step, "tension_steps": tension_steps,
+                "compression_steps": compression_steps, "biaxial_angles": biaxial_angles,
+                "biaxial_values": list(biaxial_values)}
+    if free_edge:           # (absent when off: files written before the option still resume)
+        settings["free_edge"] = True
+    return Plan("stretch", tuple(rays), settings)
+
+
+def _lateral_force(res, theta: float) -> float:
+    """d'.N d' of the membrane force N (N/m), d' = (-sin, cos) theta: across the ray."""
+    n11, n22, n12 = res.membrane_force
+    c, s = math.cos(theta), math.sin(theta)
+    return n11 * s * s + n22 * c * c - 2.0 * n12 * s * c
+
+
+def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol: float = 1e-8):
+    """The free-edge sample of axial stretch s1 along theta: the lateral stretch s2 by the
+    secant method on the lateral membrane force (from the ray's last lateral-to-axial ratio),
+    each solve continued from the last (_stretch_to).  The force is converged to `rtol` of
+    the axial one; raises ConvergenceError otherwise.  Returns (result, load h)."""
+    from .solve import ConvergenceError
+
+    last_h = hist[-1][0] if hist else np.zeros(3)
+    ratio = 0.0
+    if hist and abs(s1) > 0:
+        H = np.array([[last_h[0], last_h[1]], [last_h[1], last_h[2]]])
+        d, dp = np.array([math.cos(theta), math.sin(theta)]), np.array([-math.sin(theta),
+                                                                        math.cos(theta)])
+        ax = d @ H @ d
+        ratio = (dp @ H @ dp) / ax if abs(ax) > 0 else 0.0
+    local = list(hist)
+
+    def solve(s2):
+        h = np.array(_h(theta, s1, s2))
+        res = _stretch_to(probe, h, local, step)
+        local.append((h, probe.state() - probe._affine_state(h)))
+        del local[:-1]          # later solves start from this one, without extrapolating
+        return res, h
+
+    a = ratio * s1
+    res, h = solve(a)
+    fa = _lateral_force(res, theta)
+    b = a + 0.1 * step * (-1.0 if fa > 0 else 1.0)
+    for _ in range(30):
+        res, h = solve(b)
+        fb = _lateral_force(res, theta)
+        axial = abs(_lateral_force(res, theta + math.pi / 2))
+        if abs(fb) <= rtol * max(axial, 1e-300):
+            return res, h
+        if fb == fa:
+            break
+        a, b, fa = b, b - fb * (b - a) / (fb - fa), fb
+    raise ConvergenceError(f"free-edge stretch {s1:g} at theta {theta:.4f}: the lateral "
+                           f"membrane force did not vanish (last {fb:.3e} N/m against an "
+                           f"axial {axial:.3e} N/m)", [])
 
 
 FIELDS = ("curvature", "curvature_magnitude", "angle", "moment", "moment_conjugate",
@@ -169,6 +231,9 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
         try:
             if plan.mode == "bending":
                 res = probe.bend(param, ray.angle, x0)
+            elif ray.free_edge:
+                res, load = _free_edge_to(probe, ray.angle, math.copysign(param, step), hist,
+                                          plan.settings.get("step", 0.01))
             else:
                 res = _stretch_to(probe, np.array(load, float), hist,
                                   plan.settings.get("step", 0.01))

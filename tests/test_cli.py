@@ -163,6 +163,34 @@ def test_stretch_sweep_stores_strain_and_stress(cell, tmp_path):
     assert np.allclose(psi[small], 0.5 * np.sum(n[small] * E[small], axis=1), rtol=3e-2)
 
 
+def test_stretch_sweep_free_edge_rays_are_uniaxial_stress(cell, tmp_path):
+    """--free-edge adds uniaxial-stress rays: the lateral membrane force vanishes at every
+    sample, and the homogeneous plate's lateral strain and energy are uniaxial stress's
+    closed forms to the strain's order (E22 = -nu E11, psi = Y h E11^2 / 2; uniaxial strain
+    would give E22 = 0 and psi = Y h E11^2 / (2 (1 - nu^2)), 10 % more)."""
+    out = tmp_path / "stretch.h5"
+    r = run(["sweep", cell, "--out", out, "--mode", "stretch", "--angles", "2", "--steps", "2",
+             "--free-edge"])
+    assert r.returncode == 0, r.stderr
+    cols, attrs, fails = _read(out)
+    assert fails == [] and attrs["sweep"]["plan"]["free_edge"] is True
+    free = cols["ray"] >= 8          # 4 uniaxial rays, 4 biaxial ones, then the free edges
+    assert free.sum() == 3
+    theta, N = cols["angle"][free], cols["membrane_force"][free]
+    c, s = np.cos(theta), np.sin(theta)
+    lateral = N[:, 0] * s * s + N[:, 1] * c * c - 2 * N[:, 2] * s * c
+    axial = N[:, 0] * c * c + N[:, 1] * s * s + 2 * N[:, 2] * s * c
+    assert np.all(np.abs(lateral) <= 1e-7 * np.abs(axial))
+    E = cols["green_strain"][free]
+    E_ax = E[:, 0] * c * c + E[:, 1] * s * s + E[:, 2] * s * c
+    E_lat = E[:, 0] * s * s + E[:, 1] * c * c - E[:, 2] * s * c
+    strain = np.abs(E_ax)
+    assert np.allclose(E_lat / E_ax, -0.3, rtol=3 * strain.max() + 1e-3)
+    psi = cols["energy_density"][free]
+    assert np.allclose(psi, 1e6 * 1e-3 * E_ax**2 / 2, rtol=3 * strain.max() + 1e-3)
+    assert run(["sweep", cell, "--out", tmp_path / "b.h5", "--free-edge"]).returncode == 2
+
+
 def test_sweep_writes_xdmf_per_ray(cell, tmp_path):
     out = tmp_path / "s.h5"
     r = run(["sweep", cell, "--out", out, "--angles", "1", "--steps", "2", "--max-curvature",

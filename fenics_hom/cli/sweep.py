@@ -19,6 +19,9 @@ def add_args(p):
     p.add_argument("--steps", type=int, help="bending: steps per sign (15); stretch: tension "
                    "steps (16; compressions are half)")
     p.add_argument("--strain-step", type=float, default=0.01, help="stretch: step of s")
+    p.add_argument("--free-edge", action="store_true",
+                   help="stretch: also uniaxial-stress rays (the lateral stretch relaxed to "
+                   "zero lateral force, as at a sheet's free edges), in the uniaxial steps")
     p.add_argument("--fix-macro", action="store_true", help="bending with F = I (baselines)")
     p.add_argument("--xdmf", metavar="DIR", help="write every ray's mapped cells to DIR")
     p.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
@@ -32,6 +35,8 @@ def run(args) -> int:
     from ..sweep import bending_plan, run_sweep, stretch_plan
 
     cfg = load(args.cell)
+    if args.mode == "bending" and args.free_edge:
+        raise ConfigError("sweep: --free-edge is for stretch sweeps")
     if args.mode != "bending" and args.extra_angles:
         raise ConfigError("sweep: --extra-angles is for bending sweeps (a stretch sweep's rays "
                           "are set by --angles)")
@@ -41,7 +46,8 @@ def run(args) -> int:
     else:
         n = args.steps or 16
         angles = args.angles or 20
-        plan = stretch_plan(angles, args.strain_step, n, max(1, n // 2), max(1, angles // 2))
+        plan = stretch_plan(angles, args.strain_step, n, max(1, n // 2), max(1, angles // 2),
+                            free_edge=args.free_edge)
     with stdout_to_stderr(args.json):
         summary = run_sweep(cfg, args.out, plan, fix_macro=args.fix_macro, xdmf_dir=args.xdmf,
                             verbose=args.verbose, config_text=Path(args.cell).read_text())
