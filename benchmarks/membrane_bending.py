@@ -140,7 +140,7 @@ def main(argv=None) -> int:
              f"{strain_range:.3f}) at the same Green strain, and the network's S22 (the cell's "
              "is zero: the lateral stretch is relaxed).", "",
              "| s (axial) | lateral stretch | E11 | D (J) | D / D(s = 0) | negative modes | "
-             "S11 cell (N/m) | S11 network | S22 network |", "|---|---|---|---|---|---|---|---|---|"]
+             "S11 cell (N/m) | S11 network | S22 network |", "|---" * 9 + "|"]
     for r in rows:
         lines.append(f"| {r['s']:+.2f} | {r['lateral']:+.4f} | {r['green_strain'][0]:+.4f} | "
                      f"{r['D_material']:.5e} | {r['ratio_to_rest']:.3f} | "
