@@ -27,6 +27,7 @@ import dataclasses
 import json
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,6 +39,10 @@ OUT = Path(__file__).parent / "results"
 CELL = ROOT / "cells" / "structured.toml"
 MODEL = ROOT / "models" / "structured-moment"
 MEMBRANE = ROOT / "models" / "structured-membrane"
+# the membrane network before the stretch sweep gained free-edge rays (session 27), restored
+# from git beside the committed one
+PREVIOUS = ("uniaxial and biaxial rays only", "1627db346ef73742f0f77a74579dd9f16da2d761")
+WORK = ROOT / "out" / "membrane_bending"
 STRAINS = (0.0, -0.02, -0.04, -0.06, -0.08, -0.10, -0.12, -0.14)
 STEP = 0.01         # the stretch sweep's step
 DK = 2.0            # 1/m: the bend's half step (the network's range is 150 1/m)
@@ -69,6 +74,18 @@ def relaxed_lateral(probe, s: float, s2: float, fluct):
     return b, res, fluct
 
 
+def restore_previous() -> Path:
+    """PREVIOUS's membrane network, as that commit left it, into WORK (once)."""
+    out = WORK / "previous-membrane"
+    if not (out / "model.pt").exists():
+        out.mkdir(parents=True, exist_ok=True)
+        for f in ("model.json", "model.pt"):
+            blob = subprocess.run(["git", "show", f"{PREVIOUS[1]}:models/structured-membrane/{f}"],
+                                  cwd=ROOT, capture_output=True, check=True).stdout
+            (out / f).write_bytes(blob)
+    return out
+
+
 def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from fenics_hom.config import load
@@ -85,6 +102,8 @@ def main(argv=None) -> int:
     network_D = float(H[0, 0, 0])
     membrane, meta = load_model(MEMBRANE)
     strain_range = float(meta["training_range"]["max_principal_curvature"])
+    previous, meta_prev = load_model(restore_previous())
+    prev_range = float(meta_prev["training_range"]["max_principal_curvature"])
     rows, s2, s_prev = [], 0.0, 0.0
     fluct = np.zeros(probe.n_free)
     for s in STRAINS:
@@ -108,10 +127,12 @@ def main(argv=None) -> int:
         # network's at the same Green strain
         E = np.array([[s + s * s / 2, s2 + s2 * s2 / 2, 0.0]])
         _, S_net, _ = evaluate(membrane, E, hessian=False)
+        _, S_prev, _ = evaluate(previous, E, hessian=False)
         rows.append({"s": s, "lateral": s2, "psi_flat": flat.energy_density,
                      "n11": flat.membrane_force[0], "n22": flat.membrane_force[1],
                      "S11": flat.membrane_force[0] / F11, "green_strain": E[0].tolist(),
                      "S11_network": float(S_net[0, 0]), "S22_network": float(S_net[0, 1]),
+                     "S11_previous": float(S_prev[0, 0]), "S22_previous": float(S_prev[0, 1]),
                      "negative_modes": int(flat.negative_modes),
                      "D_current": d2_k, "D_material": d2_k / F11**4})
         print(f"s {s:+.3f} lateral {s2:+.4f}: n11 {flat.membrane_force[0]:.4e} N/m, "
@@ -121,6 +142,7 @@ def main(argv=None) -> int:
     for r in rows:
         r["ratio_to_rest"] = r["D_material"] / D0
     result = {"rows": rows, "network_D": network_D, "dk": DK, "membrane_range": strain_range,
+              "previous": {"label": PREVIOUS[0], "commit": PREVIOUS[1], "range": prev_range},
               "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
               "wall_time_s": time.perf_counter() - tic}
     OUT.mkdir(exist_ok=True)
@@ -137,15 +159,18 @@ def main(argv=None) -> int:
              "Negative modes: of the flat compressed cell's reduced Hessian (0: stable).  "
              "S11 = dpsi/dE11 of the cell (P11 / F11) beside the committed membrane network's "
              "(`models/structured-membrane`, trained to a principal Green strain of "
-             f"{strain_range:.3f}) at the same Green strain, and the network's S22 (the cell's "
-             "is zero: the lateral stretch is relaxed).", "",
+             f"{strain_range:.3f}) and the previous one's ({PREVIOUS[0]}, to "
+             f"{prev_range:.3f}; git revision {PREVIOUS[1][:10]}) at the same Green strain, "
+             "and their S22 (the cell's is zero: the lateral stretch is relaxed).", "",
              "| s (axial) | lateral stretch | E11 | D (J) | D / D(s = 0) | negative modes | "
-             "S11 cell (N/m) | S11 network | S22 network |", "|---" * 9 + "|"]
+             "S11 cell (N/m) | S11 / S22 network | S11 / S22 previous network |",
+             "|---" * 9 + "|"]
     for r in rows:
         lines.append(f"| {r['s']:+.2f} | {r['lateral']:+.4f} | {r['green_strain'][0]:+.4f} | "
                      f"{r['D_material']:.5e} | {r['ratio_to_rest']:.3f} | "
-                     f"{r['negative_modes']} | {r['S11']:.3f} | {r['S11_network']:.3f} | "
-                     f"{r['S22_network']:+.3f} |")
+                     f"{r['negative_modes']} | {r['S11']:.3f} | {r['S11_network']:.3f} / "
+                     f"{r['S22_network']:+.3f} | {r['S11_previous']:.3f} / "
+                     f"{r['S22_previous']:+.3f} |")
     (OUT / "membrane_bending.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -14,6 +14,7 @@ rewrites the dataset atomically after every ray, so a rerun resumes where the la
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -126,7 +127,7 @@ def _lateral_force(res, theta: float) -> float:
     return n11 * s * s + n22 * c * c - 2.0 * n12 * s * c
 
 
-def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol: float = 1e-8):
+def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol: float = 1e-6):
     """The free-edge sample of axial stretch s1 along theta: the lateral stretch s2 by the
     secant method on the lateral membrane force (from the ray's last lateral-to-axial ratio),
     each solve continued from the last (_stretch_to).  The force is converged to `rtol` of
@@ -142,13 +143,18 @@ def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol:
         ax = d @ H @ d
         ratio = (dp @ H @ dp) / ax if abs(ax) > 0 else 0.0
     local = list(hist)
+    cost = {"newton_iterations": 0, "wall_time_s": 0.0}
 
     def solve(s2):
         h = np.array(_h(theta, s1, s2))
         res = _stretch_to(probe, h, local, step)
         local.append((h, probe.state() - probe._affine_state(h)))
         del local[:-1]          # later solves start from this one, without extrapolating
-        return res, h
+        cost["newton_iterations"] += res.newton_iterations
+        cost["wall_time_s"] += res.wall_time_s
+        # the sample's cost: every solve of the secant iteration (a sub-stepped first one
+        # reports only its last sub-step's)
+        return dataclasses.replace(res, **cost), h
 
     a = ratio * s1
     res, h = solve(a)

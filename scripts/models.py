@@ -151,11 +151,12 @@ def table1(names):
            "Max relative errors of energy and stress (the conjugate stress d psi/dE) over the "
            "training and validation splits, whether the stretch data are convex along their "
            "rays and as a whole (first-order test), and the fraction of a grid over the "
-           "training strains' box (and its E11 <= 0 half, where a compressed strip lives) "
-           "where the network's Hessian is indefinite.",
+           "training strains' box (its E11 <= 0 half, where a compressed strip lives, and its "
+           "points inside the samples' convex hull, where the network interpolates) where the "
+           "network's Hessian is indefinite.",
            "", "| model | train energy | train stress | val energy | val stress | data convex "
-           "along rays | data convex | non-PSD (box / E11 <= 0) | min eigenvalue / max (box) "
-           "| train (s) |",
+           "along rays | data convex | non-PSD (box / E11 <= 0 / sample hull) | min eigenvalue "
+           "/ max (box) | train (s) |",
            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in mem:
         t, v, st = r["train"], r["validation"], r["stability"]
@@ -165,12 +166,17 @@ def table1(names):
                   f"({r['data_min_second_derivative_relative']:+.3f}) | "
                   f"{_convex_text(r['data_first_order'])} | "
                   f"{st['strain_box']['non_psd_fraction']:.3f} / "
-                  f"{st['compressive']['non_psd_fraction']:.3f} | "
+                  f"{st['compressive']['non_psd_fraction']:.3f} / "
+                  f"{_fraction(st['sample_hull']['non_psd_fraction'])} | "
                   f"{st['strain_box']['hessian_min_eig_relative']:+.3f} | "
                   f"{r['train_time_s']:.0f} {r['train_conditions']} |")
     (ROOT / "docs" / "table1.json").write_text(json.dumps(rows, indent=1))
     (ROOT / "docs" / "table1_membrane.json").write_text(json.dumps(mem, indent=1))
     (ROOT / "docs" / "table1.md").write_text("\n".join(md) + "\n")
+
+
+def _fraction(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
 
 
 def _stale(meta, data) -> bool:

@@ -12,5 +12,9 @@ import sys
 from fenics_hom import pipeline
 
 if __name__ == "__main__":
+    # the stretch sweep to |s| = 0.28 in tension and 0.14 in compression, with free-edge
+    # (uniaxial stress) rays: a compressed patch with free edges expands laterally, outside
+    # the uniaxial and biaxial rays' states (benchmarks/results/membrane_bending.md)
     sys.exit(pipeline.main("cells/structured.toml", "out/structured", __doc__, membrane=True,
-                           scenes=("scenes/compression_structured_small.toml",)))
+                           scenes=("scenes/compression_structured_small.toml",),
+                           stretch_args=("--steps", "28", "--free-edge")))

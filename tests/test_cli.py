@@ -180,7 +180,7 @@ def test_stretch_sweep_free_edge_rays_are_uniaxial_stress(cell, tmp_path):
     c, s = np.cos(theta), np.sin(theta)
     lateral = N[:, 0] * s * s + N[:, 1] * c * c - 2 * N[:, 2] * s * c
     axial = N[:, 0] * c * c + N[:, 1] * s * s + 2 * N[:, 2] * s * c
-    assert np.all(np.abs(lateral) <= 1e-7 * np.abs(axial))
+    assert np.all(np.abs(lateral) <= 1e-6 * np.abs(axial))
     E = cols["green_strain"][free]
     E_ax = E[:, 0] * c * c + E[:, 1] * s * s + E[:, 2] * s * c
     E_lat = E[:, 0] * s * s + E[:, 1] * c * c - E[:, 2] * s * c

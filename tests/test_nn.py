@@ -472,6 +472,14 @@ def test_membrane_stability_sees_indefinite_compression():
     # half (6 points) 3: -0.04, -0.02, 0.0
     assert st["strain_box"]["non_psd_fraction"] == pytest.approx(5 / 11)
     assert st["compressive"]["non_psd_fraction"] == pytest.approx(3 / 6)
+    assert st["sample_hull"]["points"] == 0          # two samples span no volume
+    # samples on the axes (an octahedron inside the same box): its hull holds the middle of
+    # the grid, where the double well is indefinite, so a larger share there than in the box
+    octa = np.array([[s * 0.1, 0, 0] for s in (-1, 1)] + [[0, s * 0.05, 0] for s in (-1, 1)]
+                    + [[0, 0, s * 0.05] for s in (-1, 1)])
+    st = membrane_stability(Energy(a), octa, n=11)
+    hull = st["sample_hull"]
+    assert 0 < hull["points"] < 11**3 and hull["non_psd_fraction"] > 5 / 11 + 0.1
 
 
 def test_lawson_rounds_approach_the_minimax_fit():

@@ -128,22 +128,31 @@ def stability(model, max_curvature: float, beyond: float = 0.2) -> dict:
 
 
 def membrane_stability(model, strains: np.ndarray, n: int = 11) -> dict:
-    """Hessian PSD of a membrane energy over the box of the training strains (E11, E22, 2 E12)
-    and over its compressive half (E11 <= 0: a strip compressed along x): a network more
-    indefinite than its data costs the macro sheet's Newton Hessian shifts."""
+    """Hessian PSD of a membrane energy over the box of the training strains (E11, E22, 2 E12),
+    over its compressive half (E11 <= 0: a strip compressed along x) and over the box's points
+    inside the samples' convex hull (where the network interpolates; a box around rays to
+    large strains is mostly extrapolation): a network more indefinite than its data costs the
+    macro sheet's Newton Hessian shifts."""
+    from scipy.spatial import Delaunay, QhullError
+
     lo, hi = strains.min(axis=0), strains.max(axis=0)
     axes = [np.linspace(a, b, n) for a, b in zip(lo, hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     _, _, H = evaluate(model, grid)
     eig = np.linalg.eigvalsh(H)
     scale = np.abs(eig).max()
+    try:
+        inside = Delaunay(strains).find_simplex(grid) >= 0
+    except QhullError:          # samples spanning no volume: no interior to interpolate in
+        inside = np.zeros(len(grid), bool)
     res = {}
     for name, sel in (("strain_box", np.ones(len(grid), bool)),
-                      ("compressive", grid[:, 0] <= 0.0)):
+                      ("compressive", grid[:, 0] <= 0.0), ("sample_hull", inside)):
         e = eig[sel]
         res[name] = {"points": int(sel.sum()),
-                     "hessian_min_eig_relative": float(e.min() / scale),
-                     "non_psd_fraction": float(np.mean(e.min(axis=1) < -1e-8 * scale))}
+                     "hessian_min_eig_relative": float(e.min() / scale) if len(e) else None,
+                     "non_psd_fraction": float(np.mean(e.min(axis=1) < -1e-8 * scale))
+                     if len(e) else None}
     return res
 
 
