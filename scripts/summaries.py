@@ -28,7 +28,7 @@ def compression(path: Path) -> list[str]:
     models = list(dict.fromkeys(r["model"] for r in rows))
     refs = [m for m in models if m.startswith("native")]
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | | | |" for m in models]
+        return [f"| {path.parent.name} | {m} | (no native model) | | | | | |" for m in models]
     out = []
     for ref in refs:
         out += _against(path, rows, timing, models, ref, d.get("mirror_symmetric", ()))
@@ -37,11 +37,15 @@ def compression(path: Path) -> list[str]:
 
 def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
     base = {(r["width"], round(r["dL"], 9)): r for r in rows if r["model"] == ref}
+    # the bending scale of each case: the reference's largest |kappa1| over its steps
+    scale: dict = {}
+    for (w, _), b in base.items():
+        scale[w] = max(scale.get(w, 0.0), abs(b["kappa1"]))
     out = []
     for m in models:
         if m == ref or (m.startswith("native") and models.index(m) < models.index(ref)):
             continue
-        e1 = e2 = g2 = 0.0
+        e1 = e2 = g1 = g2 = 0.0
         mirror, flipped = m in mirror_labels, False
         for r in rows:
             b = base.get((r["width"], round(r["dL"], 9)))
@@ -50,6 +54,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
             r1, r2, flip = curvature_errors(r, b, mirror)
             e1, e2, flipped = max(e1, r1), max(e2, r2), flipped or flip
             g2 = max(g2, r2 * abs(b["kappa2"]) / abs(b["kappa1"]))
+            g1 = max(g1, r1 * abs(b["kappa1"]) / scale[r["width"]])
         speed = []
         for t in timing.values():
             if t["model"] != m:
@@ -61,7 +66,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
         sp = f"{lo}-{hi}x" if lo != hi else f"{lo}x" if speed else "-"
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
-        out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | "
+        out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | {100 * g1:.2f} % | "
                    f"{100 * e2:.2f} % | {100 * g2:.2f} % | {sp} | "
                    f"{', '.join(map(str, ranks))} |")
     return out
@@ -158,10 +163,14 @@ def main() -> int:
           "The kappa2 gap on the scale of the bending (max of abs(dk2) / abs(k1)) beside the "
           "relative "
           "kappa2 error: where kappa2 is a small fraction of kappa1 (a strip whose transverse "
-          "curvature the membrane suppresses), a large relative error can be a small gap.", "",
-          "| experiment | model | max kappa1 error | max kappa2 error | max kappa2 gap over "
-          "kappa1 | speed-up (Table 2) | MPI ranks |",
-          "|---|---|---|---|---|---|---|"]
+          "curvature the membrane suppresses), a large relative error can be a small gap.  "
+          "Likewise the kappa1 gap over the case's largest native abs(k1) beside the relative "
+          "kappa1 error: at a step where native has not buckled yet (kappa1 near zero) and the "
+          "model has, or the other way round, the relative error says little.", "",
+          "| experiment | model | max kappa1 error | max kappa1 gap over the case's largest "
+          "kappa1 | max kappa2 error | max kappa2 gap over kappa1 | speed-up (Table 2) | MPI "
+          "ranks |",
+          "|---|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     dist = [line for p in sorted(ROOT.glob("docs/compression-*/compression.json"))
