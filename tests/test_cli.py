@@ -190,6 +190,26 @@ def test_stretch_sweep_free_edge_rays_are_uniaxial_stress(cell, tmp_path):
     assert np.allclose(psi, 1e6 * 1e-3 * E_ax**2 / 2, rtol=3 * strain.max() + 1e-3)
     assert run(["sweep", cell, "--out", tmp_path / "b.h5", "--free-edge"]).returncode == 2
 
+    # resumed with a free-edge ray's later samples missing (their secant iteration then
+    # starts without the ray's history): the same states as the uninterrupted sweep
+    from fenics_hom.io import read_dataset, write_dataset
+
+    cols, attrs, _ = read_dataset(out)
+    keep = ~(free & (np.abs(cols["step"]) >= 2))
+    part = tmp_path / "part.h5"
+    write_dataset(part, {k: v[keep] for k, v in cols.items()}, {**attrs, "complete": False})
+    r = run(["sweep", cell, "--out", part, "--mode", "stretch", "--angles", "2", "--steps", "2",
+             "--free-edge", "--json"])
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["new_samples"] == int((~keep).sum()) > 0
+    again, attrs_again, _ = read_dataset(part)
+    assert attrs_again["complete"]
+    order = {(a, b): i for i, (a, b) in enumerate(zip(again["ray"], again["step"]))}
+    idx = [order[(a, b)] for a, b in zip(cols["ray"], cols["step"])]
+    assert np.allclose(again["energy_density"][idx], cols["energy_density"], rtol=1e-7)
+    assert np.allclose(again["green_strain"][idx], cols["green_strain"], rtol=1e-6,
+                       atol=1e-10)
+
 
 def test_sweep_writes_xdmf_per_ray(cell, tmp_path):
     out = tmp_path / "s.h5"
