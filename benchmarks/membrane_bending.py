@@ -27,7 +27,6 @@ import dataclasses
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -48,50 +47,14 @@ STEP = 0.01         # the stretch sweep's step
 DK = 2.0            # 1/m: the bend's half step (the network's range is 150 1/m)
 
 
-def flat_state(probe, h: np.ndarray, fluct: np.ndarray):
-    """The flat cell at macro stretch h, warm-started by the fluctuation `fluct` (the state
-    minus its affine part) on h's affine state; returns the result and its fluctuation."""
-    res = probe.stretch(h, probe._affine_state(h) + fluct)
-    return res, probe.state() - probe._affine_state(h)
-
-
-def relaxed_lateral(probe, s: float, s2: float, fluct):
-    """The lateral stretch h2 at which the flat cell's lateral membrane force vanishes, at
-    axial stretch s (secant iteration from s2), with the result and its fluctuation."""
-    def force(h2, f):
-        res, f = flat_state(probe, np.array([s, 0.0, h2]), f)
-        return res.membrane_force[1], res, f
-
-    a = s2
-    fa, res, fluct = force(a, fluct)
-    b = a + 1e-3
-    fb, res, fluct = force(b, fluct)
-    for _ in range(20):
-        if abs(fb) <= 1e-9 * max(abs(res.membrane_force[0]), 1e-12):
-            break
-        a, b, fa = b, b - fb * (b - a) / (fb - fa), fb
-        fb, res, fluct = force(b, fluct)
-    return b, res, fluct
-
-
-def restore_previous() -> Path:
-    """PREVIOUS's membrane network, as that commit left it, into WORK (once)."""
-    out = WORK / "previous-membrane"
-    if not (out / "model.pt").exists():
-        out.mkdir(parents=True, exist_ok=True)
-        for f in ("model.json", "model.pt"):
-            blob = subprocess.run(["git", "show", f"{PREVIOUS[1]}:models/structured-membrane/{f}"],
-                                  cwd=ROOT, capture_output=True, check=True).stdout
-            (out / f).write_bytes(blob)
-    return out
-
-
 def main(argv=None) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from fenics_hom.config import load
+    from fenics_hom.io import model_at_revision
     from fenics_hom.nn.model import evaluate
     from fenics_hom.nn.train import load_model
     from fenics_hom.probe import Probe
+    from fenics_hom.sweep import free_edge_stretch
 
     tic = time.perf_counter()
     cfg = load(str(CELL))
@@ -102,20 +65,17 @@ def main(argv=None) -> int:
     network_D = float(H[0, 0, 0])
     membrane, meta = load_model(MEMBRANE)
     strain_range = float(meta["training_range"]["max_principal_curvature"])
-    previous, meta_prev = load_model(restore_previous())
+    previous, meta_prev = load_model(model_at_revision(
+        ROOT, PREVIOUS[1], "models/structured-membrane", WORK / "previous-membrane"))
     prev_range = float(meta_prev["training_range"]["max_principal_curvature"])
-    rows, s2, s_prev = [], 0.0, 0.0
-    fluct = np.zeros(probe.n_free)
+    rows, hist = [], []
     for s in STRAINS:
-        # to the next strain in steps of at most STEP, the lateral stretch in proportion
-        n = max(1, int(np.ceil(abs(s - s_prev) / STEP - 1e-9)))
-        ratio = s2 / s_prev if s_prev else 0.0
-        for j in range(1, n):
-            sj = s_prev + (s - s_prev) * j / n
-            _, fluct = flat_state(probe, np.array([sj, 0.0, ratio * sj]), fluct)
-        s2, flat, fluct = relaxed_lateral(probe, s, ratio * s, fluct)
-        s_prev = s
-        h = np.array([s, 0.0, s2])
+        # the free-edge state (fenics_hom.sweep: the lateral stretch relaxed to zero lateral
+        # membrane force), continued from the last in the stretch sweep's steps
+        flat, h = free_edge_stretch(probe, 0.0, s, hist, STEP)
+        fluct = probe.state() - probe._affine_state(h)
+        hist = [(h, fluct)]
+        s2 = float(h[2])
         F11 = 1.0 + s
         x = probe._affine_state(h) + fluct
         psi = {}

@@ -134,14 +134,10 @@ def _count(path: Path) -> int:
 def restore_previous() -> Path:
     """Session 23's committed network (the whole offset sweep, 8,000 samples), as the commit
     before its replacement left it, into WORK (once)."""
-    out = WORK / f"model-{PREVIOUS[0]}"
-    if not (out / "model.pt").exists():
-        out.mkdir(parents=True, exist_ok=True)
-        for f in ("model.json", "model.pt"):
-            blob = subprocess.run(["git", "show", f"{PREVIOUS[1]}:models/scaled-moment/{f}"],
-                                  cwd=ROOT, capture_output=True, check=True).stdout
-            (out / f).write_bytes(blob)
-    return out
+    from fenics_hom.io import model_at_revision
+
+    return model_at_revision(ROOT, PREVIOUS[1], "models/scaled-moment",
+                             WORK / f"model-{PREVIOUS[0]}")
 
 
 def accuracy() -> dict:

@@ -100,6 +100,22 @@ def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,
             tmp.unlink()
 
 
+def model_at_revision(repo: str | Path, revision: str, model_dir: str, dest: str | Path) -> Path:
+    """A committed model directory (model.json, model.pt) as git revision `revision` of the
+    checkout `repo` left it, written to `dest` once (a rerun reuses it): a network a later
+    commit replaced, beside the current one."""
+    import subprocess
+
+    dest = Path(dest)
+    if not (dest / "model.pt").exists():
+        dest.mkdir(parents=True, exist_ok=True)
+        for name in ("model.json", "model.pt"):
+            blob = subprocess.run(["git", "show", f"{revision}:{model_dir}/{name}"], cwd=repo,
+                                  capture_output=True, check=True).stdout
+            (dest / name).write_bytes(blob)
+    return dest
+
+
 def atomic_write_text(path: str | Path, text: str):
     """Write a text file via a temporary file renamed over it: never half-written."""
     path = Path(path)

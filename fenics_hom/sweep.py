@@ -127,11 +127,14 @@ def _lateral_force(res, theta: float) -> float:
     return n11 * s * s + n22 * c * c - 2.0 * n12 * s * c
 
 
-def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol: float = 1e-6):
-    """The free-edge sample of axial stretch s1 along theta: the lateral stretch s2 by the
-    secant method on the lateral membrane force (from the ray's last lateral-to-axial ratio),
-    each solve continued from the last (_stretch_to).  The force is converged to `rtol` of
-    the axial one; raises ConvergenceError otherwise.  Returns (result, load h)."""
+def free_edge_stretch(probe, theta: float, s1: float, hist: list, step: float,
+                      rtol: float = 1e-6):
+    """The free-edge (uniaxial stress) state of axial stretch s1 along theta, continued from
+    `hist` (a ray's [(load h, fluctuation)], empty at rest): the lateral stretch s2 by the
+    secant method on the lateral membrane force (from the last state's lateral-to-axial
+    ratio), each solve continued from the last (_stretch_to).  The force is converged to
+    `rtol` of the axial one; raises ConvergenceError otherwise.  Returns (result, load h);
+    the probe is left at that state."""
     from .solve import ConvergenceError
 
     last_h = hist[-1][0] if hist else np.zeros(3)
@@ -159,6 +162,8 @@ def _free_edge_to(probe, theta: float, s1: float, hist: list, step: float, rtol:
     a = ratio * s1
     res, h = solve(a)
     fa = _lateral_force(res, theta)
+    if abs(fa) <= rtol * max(abs(_lateral_force(res, theta + math.pi / 2)), 1e-300):
+        return res, h           # the guess is the state (at rest, or a converged ratio)
     b = a + 0.1 * step * (-1.0 if fa > 0 else 1.0)
     for _ in range(30):
         res, h = solve(b)
@@ -238,7 +243,7 @@ def _solve_ray(probe, plan: Plan, ray: Ray, done: set, log, writer_factory=None)
             if plan.mode == "bending":
                 res = probe.bend(param, ray.angle, x0)
             elif ray.free_edge:
-                res, load = _free_edge_to(probe, ray.angle, math.copysign(param, step), hist,
+                res, load = free_edge_stretch(probe, ray.angle, math.copysign(param, step), hist,
                                           plan.settings.get("step", 0.01))
             else:
                 res = _stretch_to(probe, np.array(load, float), hist,

@@ -2,6 +2,7 @@
 on, hashed, so a rerun reuses a case only when nothing it depends on has changed."""
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 # the modules whose code decides a compression case's numbers (meshes, forms, the sheets,
@@ -90,6 +91,13 @@ def code_hash(networks: bool = True) -> str:
                    lambda f: f.read_bytes())
 
 
+def _git(root: Path, *args) -> bytes:
+    import subprocess
+
+    return subprocess.run(["git", "-C", str(root), *args], check=True,
+                          capture_output=True).stdout
+
+
 def code_hash_at(commit: str, repo: Path, networks: bool = True) -> str | None:
     """code_hash of the same modules as they were at a git commit of the checkout `repo`
     (None if one of them did not exist then)."""
@@ -97,16 +105,13 @@ def code_hash_at(commit: str, repo: Path, networks: bool = True) -> str | None:
 
     root = Path(repo).resolve()
 
-    def git(*args) -> bytes:
-        return subprocess.run(["git", "-C", str(root), *args], check=True,
-                              capture_output=True).stdout
-
     def listing(d: Path) -> list[str]:
-        return git("ls-tree", "--name-only", f"{commit}:{rel_to(d, root)}").decode().split()
+        return _git(root, "ls-tree", "--name-only",
+                    f"{commit}:{rel_to(d, root)}").decode().split()
 
     try:
         return _digest(code_units(networks), listing,
-                       lambda f: git("show", f"{commit}:{rel_to(f, root)}"))
+                       lambda f: _git(root, "show", f"{commit}:{rel_to(f, root)}"))
     except subprocess.CalledProcessError:
         return None
 
@@ -121,7 +126,6 @@ def revalidate(case_file, stamp: dict, repo: Path, depth: int = 400) -> str | No
     stamped under a hash of all of CODE (before network-free cases left NETWORK_CODE out)
     are matched with either hash."""
     import json
-    import subprocess
 
     old = json.loads(Path(case_file).read_text()).get("stamp", {})
     if {k: v for k, v in old.items() if k != "code_sha256"} != \
@@ -129,35 +133,30 @@ def revalidate(case_file, stamp: dict, repo: Path, depth: int = 400) -> str | No
         return None
     root = Path(repo).resolve()
     networks = stamp["model_sha256"] is not None or stamp["membrane_sha256"] is not None
-
-    def git(*args) -> str:
-        return subprocess.run(["git", "-C", str(root), *args], check=True,
-                              capture_output=True, text=True).stdout
-
-    written = git("log", "-1", "--format=%H", "--", rel_to(case_file, root)).strip()
+    written = _git(root, "log", "-1", "--format=%H", "--",
+                   rel_to(case_file, root)).decode().strip()
     if not written:
         return None
     paths = [rel_to(u, root) for u in code_units(True)]
-    for commit in git("log", f"-{depth}", "--format=%H", written, "--", *paths).split():
-        if old.get("code_sha256") in (code_hash_at(commit, root, True),
-                                      code_hash_at(commit, root, False)):
-            same = code_hash_at(commit, root, networks) == stamp["code_sha256"]
-            return commit if same else None
+    for commit in _git(root, "log", f"-{depth}", "--format=%H", written, "--",
+                       *paths).decode().split():
+        then = {n: code_hash_at(commit, root, n) for n in (True, False)}
+        if old.get("code_sha256") in then.values():
+            return commit if then[networks] == stamp["code_sha256"] else None
     return None
 
 
+@functools.lru_cache(maxsize=None)
 def rel_to(path, root: Path) -> str:
     """`path` relative to the checkout `root`, also when the checkout is mounted at two places
-    (docker/run: /src and its own path), through the top level of the path's own checkout."""
-    import subprocess
-
+    (docker/run: /src and its own path), through the top level of the path's own checkout
+    (cached: revalidation asks for the same sources at every commit it reads)."""
     path = Path(path).resolve()
     try:
         return path.relative_to(root).as_posix()
     except ValueError:
         here = path if path.is_dir() else path.parent
-        top = subprocess.run(["git", "-C", str(here), "rev-parse", "--show-toplevel"],
-                             check=True, capture_output=True, text=True).stdout.strip()
+        top = _git(here, "rev-parse", "--show-toplevel").decode().strip()
         return path.relative_to(Path(top).resolve()).as_posix()
 
 
