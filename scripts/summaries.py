@@ -140,6 +140,61 @@ def refined_sheet(path: Path) -> list[str]:
     return out
 
 
+def kappa2_bands(path: Path) -> list[str]:
+    """Per sheet model at its scene's mesh (benchmarks/kappa2_bands.py), max over load steps:
+    the kappa2 error on the model's own points and on the common grid; the grid's kappa2 gap
+    over |kappa1| on the whole width and on its central 60 %; native's own spread between its
+    two halves (each edge alone) over |kappa1|, and at how many steps the model's kappa2 lies
+    between them; at the last step the transverse profile's largest distance from native's on
+    the central 60 % beside native's ripple over one cell there (micrometres)."""
+    import numpy as np
+
+    d = json.loads(path.read_text())
+    out = []
+    for case in dict.fromkeys(r["case"] for r in d["runs"]):
+        rs = [r for r in d["runs"] if r["case"] == case]
+        ref = next(r for r in rs if r["native"])
+        g = ref["grid"]
+        yn, zn = (np.asarray(v) for v in ref["profile"])
+        mid = np.abs(yn - 0.5 * (yn[0] + yn[-1])) <= 0.3 * (yn[-1] - yn[0])
+        ripple = "-"
+        if ref.get("cell_height"):
+            k = max(1, int(round(ref["cell_height"] / (yn[1] - yn[0]))))
+            ripple = f"{np.abs(zn - np.convolve(zn, np.ones(k) / k, 'same'))[mid].max() * 1e6:.1f}"
+        spread = max(abs(g[t]["left"][1] - g[t]["right"][1]) / abs(g[t]["1"][0]) for t in g)
+        others = [r for r in rs if r.get("extra_native")]
+        other = "-"
+        if others:
+            o = others[0]["grid"]
+            d2 = [abs(o[t]["1"][1] - g[t]["1"][1]) for t in o]
+            other = (f"{max(x / abs(g[t]['1'][1]) for x, t in zip(d2, o)):.1%} / "
+                     f"{max(x / abs(g[t]['1'][0]) for x, t in zip(d2, o)):.2%}")
+        for r in rs:
+            if r is ref or " @ " in r["model"] or r.get("extra_native"):
+                continue
+            steps = [t for t in r["grid"] if t in g]
+            own = [abs(r["own_points"][t][1] - ref["own_points"][t][1])
+                   / abs(ref["own_points"][t][1]) for t in steps
+                   if t in r["own_points"] and t in ref["own_points"]]
+            rel = max(abs(r["grid"][t]["1"][1] - g[t]["1"][1]) / abs(g[t]["1"][1])
+                      for t in steps)
+
+            def gap(band):
+                return max(abs(r["grid"][t][band][1] - g[t][band][1]) / abs(g[t]["1"][0])
+                           for t in steps)
+
+            inside = sum(min(g[t]["left"][1], g[t]["right"][1]) <= r["grid"][t]["1"][1]
+                         <= max(g[t]["left"][1], g[t]["right"][1]) for t in steps)
+            y, z = (np.asarray(v) for v in r["profile"])
+            dist = np.abs(np.interp(yn, y, z) - zn)[mid].max()
+            own_s = f"{100 * max(own):.1f} %" if own else "-"
+            out.append(f"| {d['scene']} | {case or '-'} | {r['model']} | {own_s} | "
+                       f"{100 * rel:.1f} % | {100 * gap('1'):.2f} % | {100 * gap('0.6'):.2f} % | "
+                       f"{100 * spread:.2f} % | {other} | {inside} of {len(steps)} | "
+                       f"{dist * 1e6:.1f} | {ripple} |")
+    return out
+
+
 def paraboloid(path: Path) -> list[str]:
     rows = json.loads(path.read_text())["rows"]
     native = {(r["diameter"], r["A"]): r["B"] for r in rows if r["model"] == "native"}
@@ -208,6 +263,32 @@ def main() -> int:
                "kappa1, kappa2 |", "|---|---|---|---|---|---|---|"]
         for p in refined:
             md += refined_sheet(p)
+    bands = sorted(ROOT.glob("benchmarks/results/kappa2_bands_*.json"))
+    if bands:
+        md += ["", "## What the strips' kappa2 measures (benchmarks/results/kappa2_bands_*.json)",
+               "", "compression.md's kappa2 fits a parabola in y to each model's own mesh "
+               "points.  Where the transverse profile is not a parabola (free-edge boundary "
+               "layers, a native sample's cell-scale ripple), the fit depends on how the points "
+               "are spread, so here every model's mid-surface is evaluated on one reference "
+               "grid and fitted there: the relative kappa2 error on the model's own points "
+               "(as compression.md) and on the grid, the grid's kappa2 gap over |kappa1| on the "
+               "whole width and on its central 60 %, native's own spread between its two "
+               "halves (the same fit on each half of the width: the two edges, cut through "
+               "different parts of a cell) over |kappa1|, where run the same native sample "
+               "of the material's cell shifted by half a period (benchmarks/shifted_cell.py: "
+               "the same material, its tiling cut elsewhere at the edges) against the scene's "
+               "native, the load steps at which the model's "
+               "kappa2 lies between native's two halves, and at the last step the transverse "
+               "profile's largest distance from native's on the central 60 % beside native's "
+               "cell-scale ripple there (micrometres).  Max over load steps.", "",
+               "| scene | case | model | kappa2 error, own points | kappa2 error, grid | "
+               "kappa2 gap / kappa1, grid | same, central 60 % | native halves' spread / "
+               "kappa1 | native cut elsewhere: kappa2 error / gap over kappa1 | steps "
+               "within native's halves | profile distance, central 60 % (um) | native ripple "
+               "(um) |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for p in bands:
+            md += kappa2_bands(p)
     par = ROOT / "docs" / "paraboloid" / "paraboloid.json"
     if par.exists():
         md += ["", "## Paraboloid disk (docs/paraboloid/paraboloid.json)", "",
