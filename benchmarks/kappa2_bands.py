@@ -12,14 +12,16 @@ surface is evaluated at the same reference grid (natives from the scene's output
 mid-plane vertices interpolated linearly; sheet models solved here and evaluated exactly on
 their P2 space) and fitted on it: over the whole grid and over central bands
 |y - Ly / 2| <= f Ly / 2, and over each half of the width alone (the fit's basis is even in
-y: a half is the strip that half and its mirror image make; a native sample's two edges, cut
-through different parts of a cell, give two values).  The same fit over each model's own
+y: a half is the strip that half and its mirror image make; a symmetric surface gives both
+halves the whole width's value, a native sample whose solution is not symmetric across the
+width two values).  The same fit over each model's own
 points is shown beside it.  A transverse profile z(y) - z(Ly / 2) at mid-length, native
 against the models, is plotted for the last load step.
 
     docker/run python3 benchmarks/kappa2_bands.py [--scene S] [--dir D] [--cases=-w75 ...]
+        [--sheets LABEL ...]
         [--mesh-sizes 0.002 ...] [--native-mesh-sizes 0.001 ...] [--bands 1 0.8 0.6 0.4 0.2]
-        [--extra-natives LABEL=native:CELL ...] [--spacing 2.5e-4]
+        [--extra-natives LABEL=native:CELL ...] [--spacing 2.5e-4] [--replot]
 
 (serial: the point evaluation runs on one rank).  --mesh-sizes solves each sheet model at those
 sizes too (default: the scene's own), --native-mesh-sizes each native sample, --extra-natives
@@ -42,9 +44,12 @@ OUT = Path(__file__).parent / "results"
 
 
 def reference_grid(size, spacing: float) -> np.ndarray:
-    """(n, 2) points of a regular grid over the reference rectangle, just inside its edges."""
+    """(n, 2) points of a regular grid over the reference rectangle, just inside its edges,
+    with an even number of rows in y, none on the mid-line: the two halves of the width then
+    partition it, and a symmetric surface gives each half the whole grid's fit."""
     Lx, Ly = size
-    nx, ny = (max(3, int(round(L / spacing)) + 1) for L in (Lx, Ly))
+    nx = max(3, int(round(Lx / spacing)) + 1)
+    ny = 2 * max(2, int(round(Ly / spacing / 2)))
     e = 1e-9 * max(Lx, Ly)
     gx, gy = np.meshgrid(np.linspace(e, Lx - e, nx), np.linspace(e, Ly - e, ny))
     return np.stack([gx.ravel(), gy.ravel()], axis=1)
@@ -112,9 +117,8 @@ def fits(P: np.ndarray, grid_y, size, dL: float, bands) -> dict[str, list[float]
         fit = fit_curvatures(P[sel], size, dL)
         out[f"{f:g}"] = [fit["kappa1"], fit["kappa2"]]
     # each half of the width alone (the fit's basis is even in y, so a half is the strip that
-    # half and its mirror image would make): two edges cut through different parts of a cell
-    # give two values, how much the native reference depends on where its tiling is cut
-    for name, sel in (("left", grid_y <= 0.5 * size[1]), ("right", grid_y >= 0.5 * size[1])):
+    # half and its mirror image would make): equal for a surface symmetric across the width
+    for name, sel in (("left", grid_y < 0.5 * size[1]), ("right", grid_y > 0.5 * size[1])):
         fit = fit_curvatures(P[sel], size, dL)
         out[name] = [fit["kappa1"], fit["kappa2"]]
     return out
@@ -172,6 +176,8 @@ def main(argv=None):
     p.add_argument("--dir", type=Path, default=None,
                    help="the scene's output directory (default docs/<scene name>)")
     p.add_argument("--cases", nargs="+", default=None, help="case suffixes (default all)")
+    p.add_argument("--sheets", nargs="+", default=None,
+                   help="the sheet models ([models] labels) to solve (default all)")
     p.add_argument("--mesh-sizes", nargs="+", type=float, default=[],
                    help="sheet mesh sizes (m) besides the scene's")
     p.add_argument("--native-mesh-sizes", nargs="+", type=float, default=[],
@@ -181,7 +187,17 @@ def main(argv=None):
                    "(e.g. the same material cut elsewhere: benchmarks/shifted_cell.py)")
     p.add_argument("--bands", nargs="+", type=float, default=[1.0, 0.8, 0.6, 0.4, 0.2])
     p.add_argument("--spacing", type=float, default=2.5e-4, help="grid spacing (m)")
+    p.add_argument("--replot", action="store_true",
+                   help="rewrite the .md and .png from the .json this scene's run wrote")
     a = p.parse_args(argv)
+    if a.replot:
+        d = json.loads((OUT / f"kappa2_bands_{Path(a.scene).stem}.json").read_text())
+        for k in ("bands", "spacing", "sheets", "mesh_sizes", "native_mesh_sizes",
+                  "extra_natives"):
+            if k in d:
+                setattr(a, k, d[k])
+        write(a, d["runs"], d.get("machine"))
+        return
     comm = MPI.COMM_WORLD
     if comm.size > 1:
         raise SystemExit("kappa2_bands.py runs on one rank (the sheets' point evaluation)")
@@ -189,7 +205,7 @@ def main(argv=None):
     out_dir = a.dir or Path("docs") / scene.name
     natives = [m for m, v in models.items()
                if split_model(v)[0] in CELL_MODELS or v == "native-tets"]
-    sheets = [m for m in models if m not in natives]
+    sheets = [m for m in models if m not in natives and (a.sheets is None or m in a.sheets)]
     runs = []
     for suffix, case in cases:
         if a.cases is not None and suffix not in a.cases:
@@ -251,7 +267,7 @@ def main(argv=None):
         write(a, runs)
 
 
-def write(a, runs) -> None:
+def write(a, runs, machine=None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -259,11 +275,14 @@ def write(a, runs) -> None:
 
     OUT.mkdir(exist_ok=True)
     stem = f"kappa2_bands_{Path(a.scene).stem}"
-    machine = {"machine": platform.machine(), "date": time.strftime("%Y-%m-%d")}
-    (OUT / f"{stem}.json").write_text(json.dumps(
-        {"scene": a.scene, "bands": a.bands, "spacing": a.spacing, "machine": machine,
-         "runs": runs}, indent=1))
-    cmd = f"docker/run python3 benchmarks/kappa2_bands.py --scene {a.scene}" + "".join(
+    if machine is None:
+        machine = {"machine": platform.machine(), "date": time.strftime("%Y-%m-%d")}
+        (OUT / f"{stem}.json").write_text(json.dumps(
+            {"scene": a.scene, "bands": a.bands, "spacing": a.spacing, "sheets": a.sheets,
+             "mesh_sizes": a.mesh_sizes, "native_mesh_sizes": a.native_mesh_sizes,
+             "extra_natives": a.extra_natives, "machine": machine, "runs": runs}, indent=1))
+    cmd = f"docker/run python3 benchmarks/kappa2_bands.py --scene {a.scene}" + (
+        f" --sheets {' '.join(a.sheets)}" if a.sheets else "") + "".join(
         f" --{flag} {' '.join(f'{h:g}' for h in hs)}" for flag, hs in
         (("mesh-sizes", a.mesh_sizes), ("native-mesh-sizes", a.native_mesh_sizes)) if hs) + (
         f" --extra-natives {' '.join(a.extra_natives)}" if a.extra_natives else "")
@@ -306,8 +325,8 @@ def write(a, runs) -> None:
         lines += ["", f"Transverse profile at mid-length, dL = {float(steps[-1]) * 1e3:g} mm "
                   "(the plot): each edge's drop z(edge) - z(Ly/2), the largest distance from "
                   "native's profile over the whole width and over the central 60 %, and, for "
-                  "native, how far its profile is from its own mirror image z(Ly - y) (the two "
-                  "edges' cells differ) and its cell-scale ripple (the largest distance from a "
+                  "native, how far its profile is from its own mirror image z(Ly - y) and its "
+                  "cell-scale ripple (the largest distance from a "
                   "running mean over one cell in y, on the central 60 %).", "",
                   "| model | edge drop y = 0 / y = Ly (um) | max distance from native: all / "
                   "central 60 % (um) | native: mirror asymmetry / ripple (um) |",

@@ -167,8 +167,8 @@ def kappa2_bands(path: Path) -> list[str]:
         if others:
             o = others[0]["grid"]
             d2 = [abs(o[t]["1"][1] - g[t]["1"][1]) for t in o]
-            other = (f"{max(x / abs(g[t]['1'][1]) for x, t in zip(d2, o)):.1%} / "
-                     f"{max(x / abs(g[t]['1'][0]) for x, t in zip(d2, o)):.2%}")
+            other = (f"{100 * max(x / abs(g[t]['1'][1]) for x, t in zip(d2, o)):.1f} % / "
+                     f"{100 * max(x / abs(g[t]['1'][0]) for x, t in zip(d2, o)):.2f} %")
         for r in rs:
             if r is ref or " @ " in r["model"] or r.get("extra_native"):
                 continue
@@ -273,8 +273,8 @@ def main() -> int:
                "grid and fitted there: the relative kappa2 error on the model's own points "
                "(as compression.md) and on the grid, the grid's kappa2 gap over |kappa1| on the "
                "whole width and on its central 60 %, native's own spread between its two "
-               "halves (the same fit on each half of the width: the two edges, cut through "
-               "different parts of a cell) over |kappa1|, where run the same native sample "
+               "halves (the same fit on each half of the width, equal for a surface symmetric "
+               "across it) over |kappa1|, where run the same native sample "
                "of the material's cell shifted by half a period (benchmarks/shifted_cell.py: "
                "the same material, its tiling cut elsewhere at the edges) against the scene's "
                "native, the load steps at which the model's "

@@ -19,6 +19,7 @@ The exact solution is piecewise quadratic with kinks on the stripe boundaries, w
 resolves, so P2 reproduces it up to the penalty's consistency.
 """
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -192,3 +193,30 @@ def test_bimaterial_sheet_has_negative_bending_poisson_ratio():
         ratios.append(D[0, 1] / D[1, 1])
     assert ratios[-1] < -0.05, ratios
     assert abs(ratios[1] - ratios[0]) < 0.1 * abs(ratios[1])
+
+
+def test_shifted_cell_is_the_same_periodic_pattern():
+    """benchmarks/shifted_cell.py cuts a shell cell half a period elsewhere: the shifted cell's
+    regions, repeated over the lattice and moved back, cover exactly the original cell's
+    walls (the same material, another unit cell), and every region is a simple polygon."""
+    import importlib.util
+    import tomllib
+
+    from shapely.affinity import translate
+    from shapely.geometry import Polygon, box
+    from shapely.ops import unary_union
+
+    spec = importlib.util.spec_from_file_location(
+        "shifted_cell", Path(__file__).parents[1] / "benchmarks" / "shifted_cell.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    cell = tomllib.loads((Path(__file__).parents[1] / "cells" / "bimaterial.toml")
+                         .read_text())["cell"]
+    W, H = cell["size"]
+    shifted = mod.shifted_regions(cell["regions"], W, H, 0.0, 0.5)
+    assert all(Polygon(p).is_valid and not Polygon(p).interiors for _, p in shifted)
+    original = unary_union([Polygon(r["polygon"]) for r in cell["regions"]])
+    back = unary_union([translate(Polygon(p), i * W, j * H + 0.5 * H) for _, p in shifted
+                        for i in (-1, 0, 1) for j in (-2, -1, 0, 1)]).intersection(
+        box(0, 0, W, H))
+    assert original.symmetric_difference(back).area < 1e-9 * W * H
