@@ -9,17 +9,17 @@ and A the bending and membrane stiffness; sqrt(R h) / 12^(1/4) for a plate: Timo
 Woinowsky-Krieger, Theory of Plates and Shells, Sec. 11), B depends on how the points are
 spread over the width, so two meshes of one surface give two kappa2.  Here every model's mid-
 surface is evaluated at the same reference grid (natives from the scene's output files, their
-mid-plane vertices interpolated linearly; sheet models solved here and evaluated exactly on
-their P2 space) and fitted on it: over the whole grid and over central bands
-|y - Ly / 2| <= f Ly / 2, and over each half of the width alone (the fit's basis is even in
-y: a half is the strip that half and its mirror image make; a symmetric surface gives both
-halves the whole width's value, a native sample whose solution is not symmetric across the
-width two values).  The same fit over each model's own
-points is shown beside it.  A transverse profile z(y) - z(Ly / 2) at mid-length, native
+mid-plane vertices interpolated linearly, or with --solve-natives solved here; sheet models
+solved here; both evaluated exactly on their finite element spaces) and fitted on it: over
+the whole grid, over central bands |y - Ly / 2| <= f Ly / 2, and over each half of the width
+alone (the fit's basis is even in y: a half is the strip that half and its mirror image
+make; a surface symmetric across the width gives both halves the whole width's value).  The
+same fit over each model's own points is shown beside it.  A transverse profile
+z(y) - z(Ly / 2) at mid-length, native
 against the models, is plotted for the last load step.
 
     docker/run python3 benchmarks/kappa2_bands.py [--scene S] [--dir D] [--cases=-w75 ...]
-        [--sheets LABEL ...]
+        [--sheets LABEL ...] [--solve-natives]
         [--mesh-sizes 0.002 ...] [--native-mesh-sizes 0.001 ...] [--bands 1 0.8 0.6 0.4 0.2]
         [--extra-natives LABEL=native:CELL ...] [--spacing 2.5e-4] [--replot]
 
@@ -70,20 +70,25 @@ def native_on_grid(path: Path, grid: np.ndarray):
     return {t: LinearNDInterpolator(X[on, :2], u[on])(grid) for t, u in steps.items()}
 
 
-def on_grid_points(prob, grid) -> np.ndarray:
-    """The problem's displacement at the grid points on its reference mid-plane z = 0 (a
-    sheet, a shell or a solid sample; NaN where no cell holds a point: a hole), serial."""
+def grid_cells(mesh, grid):
+    """(points (n, 3) on the reference mid-plane z = 0, which of them a cell holds, one cell
+    each): the search done once per mesh (a sheet, a shell or a solid sample), serial."""
     import dolfinx.geometry as geo
 
-    mesh = prob.V.mesh
     pts = np.zeros((len(grid), 3))
     pts[:, :2] = grid
     tree = geo.bb_tree(mesh, mesh.topology.dim)
     cells = geo.compute_colliding_cells(mesh, geo.compute_collisions_points(tree, pts), pts)
     hit = np.array([len(cells.links(i)) > 0 for i in range(len(pts))])
     first = np.array([cells.links(i)[0] for i in np.flatnonzero(hit)], np.int32)
-    out = np.full((len(grid), 3), np.nan)
-    out[hit] = prob.u.eval(pts[hit], first).reshape(int(hit.sum()), -1)[:, :3]
+    return pts, hit, first
+
+
+def on_grid_points(u, located) -> np.ndarray:
+    """The displacement u at the located grid points, NaN where no cell holds one (a hole)."""
+    pts, hit, first = located
+    out = np.full((len(pts), 3), np.nan)
+    out[hit] = u.eval(pts[hit], first).reshape(int(hit.sum()), -1)[:, :3]
     return out
 
 
@@ -94,11 +99,12 @@ def solved_on_grid(case, model, native, grid, comm):
     from fenics_hom.experiments.compression import build
 
     prob = build(case, model, native, comm)
+    located = grid_cells(prob.V.mesh, grid)
     on_grid, own = {}, {}
 
     def on_step(rec):
         dL = round(rec["load_factor"] * case.compression, 9)
-        on_grid[dL] = on_grid_points(prob, grid)
+        on_grid[dL] = on_grid_points(prob.u, located)
         own[dL] = prob.mid_surface()
 
     tic = time.perf_counter()
@@ -176,6 +182,10 @@ def main(argv=None):
     p.add_argument("--dir", type=Path, default=None,
                    help="the scene's output directory (default docs/<scene name>)")
     p.add_argument("--cases", nargs="+", default=None, help="case suffixes (default all)")
+    p.add_argument("--solve-natives", action="store_true",
+                   help="solve the native samples here (evaluated exactly) instead of reading "
+                   "the scene's files (linear between vertices: on a coarse native mesh that "
+                   "errs by about h^2 kappa1 / 8, 90 um for the plate's 5 mm tets at 28 1/m)")
     p.add_argument("--sheets", nargs="+", default=None,
                    help="the sheet models ([models] labels) to solve (default all)")
     p.add_argument("--mesh-sizes", nargs="+", type=float, default=[],
@@ -193,7 +203,7 @@ def main(argv=None):
     if a.replot:
         d = json.loads((OUT / f"kappa2_bands_{Path(a.scene).stem}.json").read_text())
         for k in ("bands", "spacing", "sheets", "mesh_sizes", "native_mesh_sizes",
-                  "extra_natives"):
+                  "extra_natives", "solve_natives"):
             if k in d:
                 setattr(a, k, d[k])
         write(a, d["runs"], d.get("machine"))
@@ -211,14 +221,20 @@ def main(argv=None):
         if a.cases is not None and suffix not in a.cases:
             continue
         grid = reference_grid(case.size, a.spacing)
-        ref = {m: native_on_grid(out_dir / f"{m}{suffix}.xdmf", grid) for m in natives
-               if (out_dir / f"{m}{suffix}.xdmf").exists()}
-        ref = {m: v for m, v in ref.items() if v is not None}
+        own = {}
+        if a.solve_natives:
+            ref = {}
+            for m in natives:
+                ref[m], own[m], n, solve = solved_on_grid(case, models[m], native, grid, comm)
+                print(f"{m}{suffix}: {n} unknowns, {solve:.0f} s", flush=True)
+        else:
+            ref = {m: native_on_grid(out_dir / f"{m}{suffix}.xdmf", grid) for m in natives
+                   if (out_dir / f"{m}{suffix}.xdmf").exists()}
+            ref = {m: v for m, v in ref.items() if v is not None}
         if not ref:
             print(f"case '{suffix}': no native mid-surface in {out_dir}, skipped", flush=True)
             continue
         on_grid = dict(ref)
-        own = {}
         for m in sheets:
             for h in dict.fromkeys([case.mesh_size, *a.mesh_sizes]):
                 label = m if h == case.mesh_size else f"{m} @ {h * 1e3:g} mm"
@@ -245,8 +261,8 @@ def main(argv=None):
         rows = json.loads((out_dir / "compression.json").read_text())["rows"] \
             if (out_dir / "compression.json").exists() else []
         for m in ref:
-            own[m] = {round(r["dL"], 9): (r["kappa1"], r["kappa2"]) for r in rows
-                      if r["model"] == m and abs(r["width"] - case.size[1]) < 1e-9}
+            own.setdefault(m, {round(r["dL"], 9): (r["kappa1"], r["kappa2"]) for r in rows
+                               if r["model"] == m and abs(r["width"] - case.size[1]) < 1e-9})
         for m, U in on_grid.items():
             cell_height = None
             if m in ref and split_model(models[m])[0] in CELL_MODELS:
@@ -280,8 +296,10 @@ def write(a, runs, machine=None) -> None:
         (OUT / f"{stem}.json").write_text(json.dumps(
             {"scene": a.scene, "bands": a.bands, "spacing": a.spacing, "sheets": a.sheets,
              "mesh_sizes": a.mesh_sizes, "native_mesh_sizes": a.native_mesh_sizes,
-             "extra_natives": a.extra_natives, "machine": machine, "runs": runs}, indent=1))
+             "extra_natives": a.extra_natives, "solve_natives": a.solve_natives,
+             "machine": machine, "runs": runs}, indent=1))
     cmd = f"docker/run python3 benchmarks/kappa2_bands.py --scene {a.scene}" + (
+        " --solve-natives" if a.solve_natives else "") + (
         f" --sheets {' '.join(a.sheets)}" if a.sheets else "") + "".join(
         f" --{flag} {' '.join(f'{h:g}' for h in hs)}" for flag, hs in
         (("mesh-sizes", a.mesh_sizes), ("native-mesh-sizes", a.native_mesh_sizes)) if hs) + (

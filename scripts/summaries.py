@@ -143,10 +143,11 @@ def refined_sheet(path: Path) -> list[str]:
 def kappa2_bands(path: Path) -> list[str]:
     """Per sheet model at its scene's mesh (benchmarks/kappa2_bands.py), max over load steps:
     the kappa2 error on the model's own points and on the common grid; the grid's kappa2 gap
-    over |kappa1| on the whole width and on its central 60 %; native's own spread between its
-    two halves (each edge alone) over |kappa1|, and at how many steps the model's kappa2 lies
-    between them; at the last step the transverse profile's largest distance from native's on
-    the central 60 % beside native's ripple over one cell there (micrometres)."""
+    over the case's largest native |kappa1| on the whole width and on its central 60 %;
+    native's own spread between its two halves over the same, and at how many steps the
+    model's kappa2 lies between them; at the last step the transverse profile's largest
+    distance from native's on the central 60 % beside native's ripple over one cell there
+    (micrometres)."""
     import numpy as np
 
     d = json.loads(path.read_text())
@@ -161,14 +162,16 @@ def kappa2_bands(path: Path) -> list[str]:
         if ref.get("cell_height"):
             k = max(1, int(round(ref["cell_height"] / (yn[1] - yn[0]))))
             ripple = f"{np.abs(zn - np.convolve(zn, np.ones(k) / k, 'same'))[mid].max() * 1e6:.1f}"
-        spread = max(abs(g[t]["left"][1] - g[t]["right"][1]) / abs(g[t]["1"][0]) for t in g)
+        # gaps over the case's largest native |kappa1| (a patch's early steps are still flat)
+        k1 = max(abs(g[t]["1"][0]) for t in g)
+        spread = max(abs(g[t]["left"][1] - g[t]["right"][1]) for t in g) / k1
         others = [r for r in rs if r.get("extra_native")]
         other = "-"
         if others:
             o = others[0]["grid"]
             d2 = [abs(o[t]["1"][1] - g[t]["1"][1]) for t in o]
             other = (f"{100 * max(x / abs(g[t]['1'][1]) for x, t in zip(d2, o)):.1f} % / "
-                     f"{100 * max(x / abs(g[t]['1'][0]) for x, t in zip(d2, o)):.2f} %")
+                     f"{100 * max(d2) / k1:.2f} %")
         for r in rs:
             if r is ref or " @ " in r["model"] or r.get("extra_native"):
                 continue
@@ -180,8 +183,7 @@ def kappa2_bands(path: Path) -> list[str]:
                       for t in steps)
 
             def gap(band):
-                return max(abs(r["grid"][t][band][1] - g[t][band][1]) / abs(g[t]["1"][0])
-                           for t in steps)
+                return max(abs(r["grid"][t][band][1] - g[t][band][1]) for t in steps) / k1
 
             inside = sum(min(g[t]["left"][1], g[t]["right"][1]) <= r["grid"][t]["1"][1]
                          <= max(g[t]["left"][1], g[t]["right"][1]) for t in steps)
@@ -271,10 +273,11 @@ def main() -> int:
                "layers, a native sample's cell-scale ripple), the fit depends on how the points "
                "are spread, so here every model's mid-surface is evaluated on one reference "
                "grid and fitted there: the relative kappa2 error on the model's own points "
-               "(as compression.md) and on the grid, the grid's kappa2 gap over |kappa1| on the "
-               "whole width and on its central 60 %, native's own spread between its two "
+               "(as compression.md) and on the grid, the grid's kappa2 gap over the case's "
+               "largest native |kappa1| on the whole width and on its central 60 %, native's "
+               "own spread between its two "
                "halves (the same fit on each half of the width, equal for a surface symmetric "
-               "across it) over |kappa1|, where run the same native sample "
+               "across it) over the same, where run the same native sample "
                "of the material's cell shifted by half a period (benchmarks/shifted_cell.py: "
                "the same material, its tiling cut elsewhere at the edges) against the scene's "
                "native, the load steps at which the model's "
