@@ -93,10 +93,10 @@ def on_grid_points(u, located) -> np.ndarray:
 
 
 def solved_on_grid(case, model, native, grid, comm):
-    """({dL: displacement at the grid points}, {dL: the model's own mid-surface points},
-    unknowns, solve s) of a model solved on `case` (a sheet, or a native sample whose mesh
-    `native` sets)."""
-    from fenics_hom.experiments.compression import build
+    """({dL: displacement at the grid points}, {dL: [kappa1, kappa2] fitted on the model's
+    own mid-surface points, as compression.md}, unknowns, solve s) of a model solved on
+    `case` (a sheet, or a native sample whose mesh `native` sets)."""
+    from fenics_hom.experiments.compression import build, fit_curvatures
 
     prob = build(case, model, native, comm)
     located = grid_cells(prob.V.mesh, grid)
@@ -105,7 +105,8 @@ def solved_on_grid(case, model, native, grid, comm):
     def on_step(rec):
         dL = round(rec["load_factor"] * case.compression, 9)
         on_grid[dL] = on_grid_points(prob.u, located)
-        own[dL] = prob.mid_surface()
+        fit = fit_curvatures(prob.mid_surface(), case.size, dL)
+        own[dL] = [fit["kappa1"], fit["kappa2"]]
 
     tic = time.perf_counter()
     prob.solve(on_step=on_step, log=lambda m: None)
@@ -139,42 +140,41 @@ def profile(grid, U, size) -> tuple[list[float], list[float]]:
     return y.tolist(), (z - zc).tolist()
 
 
-def profile_row(r, ref, cell: float | None = None) -> str:
-    """A table row of the profile measures (micrometres)."""
+def profile_measures(r, ref) -> dict:
+    """The last step's transverse profile against native's (m): each edge's drop, the largest
+    distance from native's over the whole width and over its central 60 %; for native itself
+    also its distance from its mirror image z(Ly - y) and its cell-scale ripple there (the
+    largest distance from a running mean over one cell in y; None without a cell)."""
     y, z = (np.asarray(v) for v in r["profile"])
     yn, zn = (np.asarray(v) for v in ref["profile"])
-    zi = np.interp(yn, y, z)
+    dist = np.abs(np.interp(yn, y, z) - zn)
     mid = np.abs(yn - 0.5 * (yn[0] + yn[-1])) <= 0.3 * (yn[-1] - yn[0])
-    um = 1e6
-    row = (f"| {r['model']} | {z[0] * um:.1f} / {z[-1] * um:.1f} | "
-           f"{np.abs(zi - zn).max() * um:.1f} / {np.abs(zi - zn)[mid].max() * um:.1f} | ")
-    if r is not ref:
+    out = {"edge_drops": [float(z[0]), float(z[-1])], "distance": float(dist.max()),
+           "distance_central": float(dist[mid].max())}
+    if r is ref:
+        out["mirror"] = float(np.abs(np.interp(yn[-1] + yn[0] - yn, yn, zn) - zn).max())
+        out["ripple"] = None
+        if ref.get("cell_height"):
+            k = max(1, int(round(ref["cell_height"] / (yn[1] - yn[0]))))
+            out["ripple"] = float(np.abs(zn - np.convolve(zn, np.ones(k) / k, "same"))[mid].max())
+    return out
+
+
+def profile_row(r) -> str:
+    """A table row of r's profile measures (micrometres)."""
+    p, um = r["profile_measures"], 1e6
+    row = (f"| {r['model']} | {p['edge_drops'][0] * um:.1f} / {p['edge_drops'][1] * um:.1f} | "
+           f"{p['distance'] * um:.1f} / {p['distance_central'] * um:.1f} | ")
+    if "mirror" not in p:
         return row + "- |"
-    mirror = np.interp(yn[-1] + yn[0] - yn, yn, zn)
-    width = ref.get("cell_height") or 0.0
-    if width > 0:
-        k = max(1, int(round(width / (yn[1] - yn[0]))))
-        smooth = np.convolve(zn, np.ones(k) / k, mode="same")
-        ripple = f"{np.abs(zn - smooth)[mid].max() * um:.1f}"
-    else:
-        ripple = "-"
-    return row + f"{np.abs(mirror - zn).max() * um:.1f} / {ripple} |"
-
-
-def own_fit(points_or_kappa, size, dL) -> list[float]:
-    """[kappa1, kappa2] of compression.fit_curvatures on a model's own points, or as the
-    scene's run recorded them (a native's)."""
-    from fenics_hom.experiments.compression import fit_curvatures
-
-    if len(points_or_kappa) == 2:
-        return list(points_or_kappa)
-    fit = fit_curvatures(points_or_kappa, size, dL)
-    return [fit["kappa1"], fit["kappa2"]]
+    ripple = "-" if p["ripple"] is None else f"{p['ripple'] * um:.1f}"
+    return row + f"{p['mirror'] * um:.1f} / {ripple} |"
 
 
 def main(argv=None):
     from mpi4py import MPI
 
+    from fenics_hom.config import load as load_cell
     from fenics_hom.experiments.compression import CELL_MODELS, load, split_model
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -198,7 +198,7 @@ def main(argv=None):
     p.add_argument("--bands", nargs="+", type=float, default=[1.0, 0.8, 0.6, 0.4, 0.2])
     p.add_argument("--spacing", type=float, default=2.5e-4, help="grid spacing (m)")
     p.add_argument("--replot", action="store_true",
-                   help="rewrite the .md and .png from the .json this scene's run wrote")
+                   help="rewrite the tables and the plot from the .json this scene's run wrote")
     a = p.parse_args(argv)
     if a.replot:
         d = json.loads((OUT / f"kappa2_bands_{Path(a.scene).stem}.json").read_text())
@@ -213,6 +213,7 @@ def main(argv=None):
         raise SystemExit("kappa2_bands.py runs on one rank (the sheets' point evaluation)")
     scene, models, native, cases = load(a.scene)
     out_dir = a.dir or Path("docs") / scene.name
+    extra_labels = {x.partition("=")[0] for x in a.extra_natives}
     natives = [m for m, v in models.items()
                if split_model(v)[0] in CELL_MODELS or v == "native-tets"]
     sheets = [m for m in models if m not in natives and (a.sheets is None or m in a.sheets)]
@@ -266,18 +267,16 @@ def main(argv=None):
         for m, U in on_grid.items():
             cell_height = None
             if m in ref and split_model(models[m])[0] in CELL_MODELS:
-                from fenics_hom.config import load as load_cell
-
                 (_, b), (_, d) = load_cell(split_model(models[m])[1]).cell.lattice
                 cell_height = abs(d) or abs(b)
             runs.append({
                 "cell_height": cell_height, "case": suffix, "model": m, "native": m in ref,
-                "extra_native": m in {x.partition("=")[0] for x in a.extra_natives},
+                "extra_native": m in extra_labels,
                 "grid_points": int(ok.sum()),
                 "grid": {f"{t:.9g}": fits(X + U[t][ok], grid[ok, 1], case.size, t, a.bands)
                          for t in steps},
-                "own_points": {f"{t:.9g}": own_fit(own[m][t], case.size, t)
-                               for t in steps if t in own.get(m, {})},
+                "own_points": {f"{t:.9g}": list(own[m][t]) for t in steps
+                               if t in own.get(m, {})},
                 "profile": profile(grid[ok], U[steps[-1]][ok], case.size)})
     if comm.rank == 0:
         write(a, runs)
@@ -291,13 +290,17 @@ def write(a, runs, machine=None) -> None:
 
     OUT.mkdir(exist_ok=True)
     stem = f"kappa2_bands_{Path(a.scene).stem}"
-    if machine is None:
-        machine = {"machine": platform.machine(), "date": time.strftime("%Y-%m-%d")}
-        (OUT / f"{stem}.json").write_text(json.dumps(
-            {"scene": a.scene, "bands": a.bands, "spacing": a.spacing, "sheets": a.sheets,
-             "mesh_sizes": a.mesh_sizes, "native_mesh_sizes": a.native_mesh_sizes,
-             "extra_natives": a.extra_natives, "solve_natives": a.solve_natives,
-             "machine": machine, "runs": runs}, indent=1))
+    machine = machine or {"machine": platform.machine(), "date": time.strftime("%Y-%m-%d")}
+    for suffix in dict.fromkeys(r["case"] for r in runs):
+        rs = [r for r in runs if r["case"] == suffix]
+        ref = next(r for r in rs if r["native"])
+        for r in rs:
+            r["profile_measures"] = profile_measures(r, ref)
+    (OUT / f"{stem}.json").write_text(json.dumps(
+        {"scene": a.scene, "bands": a.bands, "spacing": a.spacing, "sheets": a.sheets,
+         "mesh_sizes": a.mesh_sizes, "native_mesh_sizes": a.native_mesh_sizes,
+         "extra_natives": a.extra_natives, "solve_natives": a.solve_natives,
+         "machine": machine, "runs": runs}, indent=1))
     cmd = f"docker/run python3 benchmarks/kappa2_bands.py --scene {a.scene}" + (
         " --solve-natives" if a.solve_natives else "") + (
         f" --sheets {' '.join(a.sheets)}" if a.sheets else "") + "".join(
@@ -311,8 +314,10 @@ def write(a, runs, machine=None) -> None:
              "over the whole width (f = 1) and over the central band |y - Ly/2| <= f Ly/2; "
              "'own points': the same fit over the model's own mesh points, as compression.md "
              "computes it.  Error: |kappa2 - native's| / |native's| on the same points.  "
-             "Natives from the scene's output files (mid-plane vertices, linear "
-             "interpolation); sheets solved here (P2, evaluated exactly).", ""]
+             + ("Natives solved here" if a.solve_natives else
+                "Natives from the scene's output files (mid-plane vertices, linear "
+                "interpolation)")
+             + "; sheets solved here (P2, evaluated exactly).", ""]
     bands = [f"{f:g}" for f in a.bands]
     cases = list(dict.fromkeys(r["case"] for r in runs))
     fig, axes = plt.subplots(1, len(cases), figsize=(5 * len(cases), 3.6), squeeze=False)
@@ -350,7 +355,7 @@ def write(a, runs, machine=None) -> None:
                   "central 60 % (um) | native: mirror asymmetry / ripple (um) |",
                   "|---|---|---|---|"]
         for r in rs:
-            lines.append(profile_row(r, ref))
+            lines.append(profile_row(r))
         lines.append("")
         ax.set_xlabel("y (mm)")
         ax.set_ylabel("z(y) - z(Ly/2) at mid-length (mm)")

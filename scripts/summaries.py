@@ -147,21 +147,15 @@ def kappa2_bands(path: Path) -> list[str]:
     native's own spread between its two halves over the same, and at how many steps the
     model's kappa2 lies between them; at the last step the transverse profile's largest
     distance from native's on the central 60 % beside native's ripple over one cell there
-    (micrometres)."""
-    import numpy as np
-
+    (micrometres; benchmarks/kappa2_bands.py's profile_measures)."""
     d = json.loads(path.read_text())
     out = []
     for case in dict.fromkeys(r["case"] for r in d["runs"]):
         rs = [r for r in d["runs"] if r["case"] == case]
         ref = next(r for r in rs if r["native"])
         g = ref["grid"]
-        yn, zn = (np.asarray(v) for v in ref["profile"])
-        mid = np.abs(yn - 0.5 * (yn[0] + yn[-1])) <= 0.3 * (yn[-1] - yn[0])
-        ripple = "-"
-        if ref.get("cell_height"):
-            k = max(1, int(round(ref["cell_height"] / (yn[1] - yn[0]))))
-            ripple = f"{np.abs(zn - np.convolve(zn, np.ones(k) / k, 'same'))[mid].max() * 1e6:.1f}"
+        r0 = ref["profile_measures"]["ripple"]
+        ripple = "-" if r0 is None else f"{r0 * 1e6:.1f}"
         # gaps over the case's largest native |kappa1| (a patch's early steps are still flat)
         k1 = max(abs(g[t]["1"][0]) for t in g)
         spread = max(abs(g[t]["left"][1] - g[t]["right"][1]) for t in g) / k1
@@ -187,8 +181,7 @@ def kappa2_bands(path: Path) -> list[str]:
 
             inside = sum(min(g[t]["left"][1], g[t]["right"][1]) <= r["grid"][t]["1"][1]
                          <= max(g[t]["left"][1], g[t]["right"][1]) for t in steps)
-            y, z = (np.asarray(v) for v in r["profile"])
-            dist = np.abs(np.interp(yn, y, z) - zn)[mid].max()
+            dist = r["profile_measures"]["distance_central"]
             own_s = f"{100 * max(own):.1f} %" if own else "-"
             out.append(f"| {d['scene']} | {case or '-'} | {r['model']} | {own_s} | "
                        f"{100 * rel:.1f} % | {100 * gap('1'):.2f} % | {100 * gap('0.6'):.2f} % | "
