@@ -25,28 +25,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def scenes_by_name() -> dict[str, Path]:
-    from fenics_hom.macro.scene import read_toml
-
-    out = {}
-    for s in sorted((ROOT / "scenes").glob("*.toml")):
-        name = read_toml(s).get("scene", {}).get("name")
-        if name:
-            out[name] = s
-    return out
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dirs", nargs="*", type=Path, help="compression output directories")
     ap.add_argument("--dry-run", action="store_true", help="report only, write nothing")
     args = ap.parse_args(argv)
 
-    from fenics_hom.experiments.cache import case_stamp, revalidate
+    from fenics_hom.experiments.cache import current_stamp, revalidate, scenes_by_name
     from fenics_hom.io import atomic_write_text
-    from fenics_hom.macro.scene import read_toml
 
-    scenes = scenes_by_name()
+    scenes = scenes_by_name(ROOT / "scenes")
     dirs = args.dirs or sorted(p for p in (ROOT / "docs").glob("compression-*") if p.is_dir())
     counts = {"current": 0, "revalidated": 0, "stale": 0}
     for d in dirs:
@@ -55,11 +43,10 @@ def main(argv=None) -> int:
             print(f"{d}: no scene named {name!r} under scenes/, skipped", file=sys.stderr)
             continue
         scene = scenes[name]
-        membrane = read_toml(scene).get("material", {}).get("membrane_model")
         for f in sorted((d / "cases").glob("*.json")):
             case = json.loads(f.read_text())
             old = case.get("stamp", {})
-            stamp = case_stamp(scene, old.get("model", ""), membrane, old.get("width"))
+            stamp = current_stamp(case, scene)
             if old == stamp:
                 state = "current"
             else:

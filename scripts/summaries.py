@@ -22,20 +22,37 @@ from fenics_hom.experiments.compression_output import curvature_errors, solve_ti
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def currency(out_dir: Path) -> str:
+    """How many of an experiment's cached cases the current code and scene would reuse: the
+    others' rows were computed by other code (rerun them with `fenics-hom simulate`)."""
+    from fenics_hom.experiments.cache import scenes_by_name, stale_cases
+
+    scenes = scenes_by_name(ROOT / "scenes")
+    scene = scenes.get(out_dir.name.removesuffix("-n2"))
+    cases = sorted((out_dir / "cases").glob("*.json"))
+    if scene is None or not cases:
+        return "-"
+    stale = stale_cases(out_dir, scene)
+    return f"{len(cases) - len(stale)} of {len(cases)}"
+
+
 def compression(path: Path) -> list[str]:
     d = json.loads(path.read_text())
     rows, timing = d["rows"], d["timing"]
     models = list(dict.fromkeys(r["model"] for r in rows))
     refs = [m for m in models if m.startswith("native")]
+    current = currency(path.parent)
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | | | | |" for m in models]
+        return [f"| {path.parent.name} | {m} | (no native model) | | | | | | {current} |"
+                for m in models]
     out = []
     for ref in refs:
-        out += _against(path, rows, timing, models, ref, d.get("mirror_symmetric", ()))
+        out += _against(path, rows, timing, models, ref, d.get("mirror_symmetric", ()),
+                        current)
     return out
 
 
-def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
+def _against(path, rows, timing, models, ref, mirror_labels=(), current="-") -> list[str]:
     base = {(r["width"], round(r["dL"], 9)): r for r in rows if r["model"] == ref}
     # the bending scale of each case: the reference's largest |kappa1| over its steps
     scale: dict = {}
@@ -68,7 +85,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=()) -> list[str]:
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
         out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | {100 * g1:.2f} % | "
                    f"{100 * e2:.2f} % | {100 * g2:.2f} % | {sp} | "
-                   f"{', '.join(map(str, ranks))} |")
+                   f"{', '.join(map(str, ranks))} | {current} |")
     return out
 
 
@@ -216,11 +233,14 @@ def main() -> int:
           "curvature the membrane suppresses), a large relative error can be a small gap.  "
           "Likewise the kappa1 gap over the case's largest native abs(k1) beside the relative "
           "kappa1 error: at a step where native has not buckled yet (kappa1 near zero) and the "
-          "model has, or the other way round, the relative error says little.", "",
+          "model has, or the other way round, the relative error says little.  Cases "
+          "current: of the experiment's cached cases, those the current code and scene would "
+          "reuse (experiments/cache.py); the rest were computed by earlier code and wait for a "
+          "rerun (`fenics-hom simulate`).", "",
           "| experiment | model | max kappa1 error | max kappa1 gap over the case's largest "
           "kappa1 | max kappa2 error | max kappa2 gap over kappa1 | speed-up (Table 2) | MPI "
-          "ranks |",
-          "|---|---|---|---|---|---|---|---|"]
+          "ranks | cases current |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     dist = [line for p in sorted(ROOT.glob("docs/compression-*/compression.json"))

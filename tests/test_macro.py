@@ -235,7 +235,7 @@ def test_native_solid_plate_buckles_like_the_sheet():
 
 def test_buckled_load_steps_start_from_the_secant():
     """Past the first step, a load step starts from the secant of the last two states
-    (sheet.step_loads): the buckle's growth is carried along, so Newton starts close and needs
+    (problem.step_loads): the buckle's growth is carried along, so Newton starts close and needs
     few iterations (measured with the affine in-plane predictor instead: 24, 11, 9, 7 on the
     four steps here, each start compressed flat in its plane), and the states are the same minima:
     every step's midpoint curvature within 10 % of the inextensible half-sine's."""

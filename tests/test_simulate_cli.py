@@ -140,7 +140,7 @@ def test_compression_cache_stamp_follows_the_native_cell_and_the_code(tmp_path, 
     cell.write_text(cell.read_text().replace("poisson_ratio = 0.4", "poisson_ratio = 0.3"))
     b = cache.case_stamp(scene, model, None, 0.05)
     assert b["native_cell_sha256"] != a["native_cell_sha256"]
-    monkeypatch.setattr(cache, "code_hash", lambda networks=True: "another version")
+    monkeypatch.setattr(cache, "code_hash", lambda kind="network": "another version")
     assert cache.case_stamp(scene, model, None, 0.05)["code_sha256"] != b["code_sha256"]
 
 
@@ -207,6 +207,41 @@ def test_compression_cache_stamp_ignores_other_widths_and_sizes(tmp_path):
         assert cache.case_stamp(scene, model, None, 0.08) != a
 
 
+def test_native_samples_run_no_sheet_code():
+    """experiments/cache.py leaves SHEET_CODE (and NETWORK_CODE) out of a native case's code
+    hash: that holds only while the native samples' modules import none of them, at module
+    level or inside a function (read from their sources, so a new import fails here)."""
+    import ast
+
+    from fenics_hom.experiments import cache
+
+    def imported(module):
+        tree = ast.parse((ROOT / (module.replace(".", "/") + ".py")).read_text())
+        pkg = module.rsplit(".", 1)[0]
+        out = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    base = ".".join(pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                                    + ([base] if base else []))
+                out |= {base} | {f"{base}.{a.name}" for a in node.names}
+            elif isinstance(node, ast.Import):
+                out |= {a.name for a in node.names}
+        return out
+
+    seen, todo = set(), ["fenics_hom.macro.native"]
+    while todo:        # the native modules and the fenics_hom modules they import, in turn
+        m = todo.pop()
+        if m in seen or not (ROOT / (m.replace(".", "/") + ".py")).exists():
+            continue
+        seen.add(m)
+        todo += [n for n in imported(m) if n.startswith("fenics_hom.")]
+    assert "fenics_hom.macro.problem" in seen
+    for name in cache.SHEET_CODE + cache.NETWORK_CODE:
+        assert name not in seen, f"a native sample imports {name}"
+
+
 def test_compression_cache_revalidation_from_git_history(tmp_path, monkeypatch):
     """A case stamped under older code is valid again (scripts/revalidate_cases.py) only when
     git history shows the sources it depends on unchanged since: a network-only edit leaves a
@@ -220,7 +255,7 @@ def test_compression_cache_revalidation_from_git_history(tmp_path, monkeypatch):
     repo = tmp_path / "repo"
     (repo / "pkg").mkdir(parents=True)
     for f, text in (("pkg/__init__.py", ""), ("pkg/a.py", "a = 1\n"), ("core.py", "c = 1\n"),
-                    ("net.py", "n = 1\n")):
+                    ("net.py", "n = 1\n"), ("sheet.py", "s = 1\n")):
         (repo / f).write_text(text)
 
     def git(*args):
@@ -231,33 +266,47 @@ def test_compression_cache_revalidation_from_git_history(tmp_path, monkeypatch):
         git("add", "-A")
         git("commit", "-q", "-m", msg)
 
-    monkeypatch.setattr(cache, "code_units", lambda networks=True: [
-        repo / "pkg", repo / "core.py", *([repo / "net.py"] if networks else [])])
+    monkeypatch.setattr(cache, "code_units", lambda kind="network": [
+        repo / "pkg", repo / "core.py", *([repo / "net.py"] if kind == "network" else []),
+        *([repo / "sheet.py"] if kind != "native" else [])])
     git("init", "-q")
     commit("code v1")
-    assert cache.code_hash_at("HEAD", repo, True) == cache.code_hash(True)
-    assert cache.code_hash_at("HEAD", repo, False) == cache.code_hash(False)
+    for kind in cache.KINDS:
+        assert cache.code_hash_at("HEAD", repo, kind) == cache.code_hash(kind)
     fields = {"scene_sha256": "s", "model": "native:c.toml", "model_sha256": None, "width": 0.05,
               "membrane_sha256": None, "native_cell_sha256": "n"}
     native = repo / "native.json"      # stamped as before native cases left the networks out
-    native.write_text(json.dumps({"stamp": {**fields, "code_sha256": cache.code_hash(True)}}))
+    native.write_text(json.dumps({"stamp": {**fields,
+                                            "code_sha256": cache.code_hash("network")}}))
     network_fields = {**fields, "model": "models/m", "model_sha256": "w"}
     network = repo / "network.json"
     network.write_text(json.dumps({"stamp": {**network_fields,
-                                             "code_sha256": cache.code_hash(True)}}))
+                                             "code_sha256": cache.code_hash("network")}}))
+    laminate_fields = {**fields, "model": "laminate:c.toml"}
+    laminate = repo / "laminate.json"
+    laminate.write_text(json.dumps({"stamp": {**laminate_fields,
+                                              "code_sha256": cache.code_hash("sheet")}}))
     commit("cases")
     v1 = subprocess.run(["git", "-C", str(repo), "rev-list", "--max-parents=0", "HEAD"],
                         capture_output=True, text=True, check=True).stdout.strip()
     (repo / "net.py").write_text("n = 2\n")
     commit("a trainer change")
-    now = {**fields, "code_sha256": cache.code_hash(False)}
+    now = {**fields, "code_sha256": cache.code_hash("native")}
     assert cache.revalidate(native, now, repo) == v1
-    assert cache.revalidate(network, {**network_fields, "code_sha256": cache.code_hash(True)},
+    assert cache.revalidate(network, {**network_fields,
+                                      "code_sha256": cache.code_hash("network")}, repo) is None
+    lam_now = {**laminate_fields, "code_sha256": cache.code_hash("sheet")}
+    assert cache.revalidate(laminate, lam_now, repo) == v1
+    (repo / "sheet.py").write_text("s = 2\n")
+    commit("a sheet change")
+    assert cache.revalidate(laminate, {**lam_now, "code_sha256": cache.code_hash("sheet")},
                             repo) is None
+    now = {**fields, "code_sha256": cache.code_hash("native")}
+    assert cache.revalidate(native, now, repo) == v1
     assert cache.revalidate(native, {**now, "scene_sha256": "other"}, repo) is None
     (repo / "pkg" / "b.py").write_text("b = 1\n")      # a new module in a package counts
     commit("shared code")
-    assert cache.revalidate(native, {**fields, "code_sha256": cache.code_hash(False)},
+    assert cache.revalidate(native, {**fields, "code_sha256": cache.code_hash("native")},
                             repo) is None
 
 
@@ -303,8 +352,8 @@ def test_pinned_span_holds_only_the_middle_of_each_end():
     import tomllib
     from types import SimpleNamespace
 
+    from fenics_hom.macro.problem import DirichletProblem
     from fenics_hom.macro.scene import parse
-    from fenics_hom.macro.sheet import DirichletProblem
 
     y = np.linspace(0.0, 0.02, 21)
     X = np.stack([np.r_[0 * y, 0 * y + 0.06], np.r_[y, y], 0 * np.r_[y, y]], 1)
@@ -335,8 +384,8 @@ def test_pinned_depth_holds_a_footprint_through_the_thickness():
     from types import SimpleNamespace
 
     from fenics_hom.config import ConfigError
+    from fenics_hom.macro.problem import DirichletProblem
     from fenics_hom.macro.scene import parse
-    from fenics_hom.macro.sheet import DirichletProblem
 
     g = np.linspace(0.0, 1.0, 11)
     x, y, z = (a.ravel() for a in np.meshgrid(0.06 * g, 0.02 * g, [-0.001, 0.0, 0.001]))

@@ -6,16 +6,29 @@ import functools
 from pathlib import Path
 
 # the modules whose code decides a compression case's numbers (meshes, forms, the sheets,
-# the solver, the networks' evaluation, the curvature fit)
-CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro", "fenics_hom.solve",
+# the solver, the networks' evaluation, the curvature fit, the step files the surface
+# distances are read from)
+CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro.problem",
+        "fenics_hom.macro.native", "fenics_hom.macro.scene", "fenics_hom.macro.output",
+        "fenics_hom.macro.energy", "fenics_hom.macro.sheet", "fenics_hom.solve",
         "fenics_hom.meshing", "fenics_hom.config", "fenics_hom.contact", "fenics_hom.nn.model",
-        "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.experiments.compression")
+        "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.nn.coupling",
+        "fenics_hom.experiments.compression")
 
 
-# the modules only a network's sheet runs (loading and evaluating the networks): a native
-# sample's or a closed form's numbers do not depend on them, so a change to the trainer
-# leaves those cases (hours of native runs) valid
-NETWORK_CODE = ("fenics_hom.nn.model", "fenics_hom.nn.taylor", "fenics_hom.nn.train")
+# the modules only a network's sheet runs (loading and evaluating the networks, the relaxed
+# strain map): a native sample's or a closed form's numbers do not depend on them, so a
+# change to the trainer leaves those cases (hours of native runs) valid
+NETWORK_CODE = ("fenics_hom.nn.model", "fenics_hom.nn.taylor", "fenics_hom.nn.train",
+                "fenics_hom.nn.coupling")
+
+# the homogenized sheet's own modules: a native sample (macro/native.py on macro/problem.py)
+# never runs them, so a change to the sheet leaves the native cases valid
+SHEET_CODE = ("fenics_hom.macro.energy", "fenics_hom.macro.sheet")
+
+# what a case runs: a native sample, a sheet without networks (a laminate's closed form), a
+# sheet with networks
+KINDS = ("native", "sheet", "network")
 
 
 # tables that list cases, each case stamped with its own entry instead
@@ -37,8 +50,17 @@ def case_stamp(scene_path, model: str, membrane_model, width: float) -> dict:
              "membrane_sha256": None if cell or model == "native-tets"
              else _model_hash(membrane_model),
              "native_cell_sha256": file_hash(cell) if cell else None}
+    return {**stamp, "code_sha256": code_hash(case_kind(stamp))}
+
+
+def case_kind(stamp: dict) -> str:
+    """Which of KINDS a stamped case is: the code it runs."""
+    from .compression import split_model
+
+    if stamp["model"] == "native-tets" or split_model(stamp["model"])[0] == "native":
+        return "native"
     networks = stamp["model_sha256"] is not None or stamp["membrane_sha256"] is not None
-    return {**stamp, "code_sha256": code_hash(networks)}
+    return "network" if networks else "sheet"
 
 
 def scene_hash(scene_path) -> str:
@@ -55,14 +77,18 @@ def scene_hash(scene_path) -> str:
     return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
-def code_units(networks: bool = True) -> list[Path]:
-    """Where the modules of CODE live (without NETWORK_CODE when `networks` is false): a
-    package's directory (code_hash reads all its .py files) or a module's file."""
+def code_units(kind: str = "network") -> list[Path]:
+    """Where the modules of CODE that a case of this kind runs live (a sheet without networks
+    leaves NETWORK_CODE out, a native sample SHEET_CODE too): a package's directory
+    (code_hash reads all its .py files) or a module's file."""
     import importlib
 
+    if kind not in KINDS:
+        raise ValueError(f"kind {kind!r}: one of {KINDS}")
+    skip = {"network": (), "sheet": NETWORK_CODE, "native": NETWORK_CODE + SHEET_CODE}[kind]
     units = []
     for name in CODE:
-        if not networks and name in NETWORK_CODE:
+        if name in skip:
             continue
         path = Path(str(importlib.import_module(name).__file__))
         units.append(path.parent if path.name == "__init__.py" else path)
@@ -84,10 +110,10 @@ def _digest(units, listing, read) -> str:
     return h.hexdigest()
 
 
-def code_hash(networks: bool = True) -> str:
-    """sha256 over the sources of CODE, so a cached case is not reused across code changes;
-    without NETWORK_CODE for a case that runs no network."""
-    return _digest(code_units(networks), lambda d: [f.name for f in d.glob("*.py")],
+def code_hash(kind: str = "network") -> str:
+    """sha256 over the sources of CODE that a case of this kind runs (code_units), so a
+    cached case is not reused across changes to code it depends on."""
+    return _digest(code_units(kind), lambda d: [f.name for f in d.glob("*.py")],
                    lambda f: f.read_bytes())
 
 
@@ -98,7 +124,7 @@ def _git(root: Path, *args) -> bytes:
                           capture_output=True).stdout
 
 
-def code_hash_at(commit: str, repo: Path, networks: bool = True) -> str | None:
+def code_hash_at(commit: str, repo: Path, kind: str = "network") -> str | None:
     """code_hash of the same modules as they were at a git commit of the checkout `repo`
     (None if one of them did not exist then)."""
     import subprocess
@@ -110,7 +136,7 @@ def code_hash_at(commit: str, repo: Path, networks: bool = True) -> str | None:
                     f"{commit}:{rel_to(d, root)}").decode().split()
 
     try:
-        return _digest(code_units(networks), listing,
+        return _digest(code_units(kind), listing,
                        lambda f: _git(root, "show", f"{commit}:{rel_to(f, root)}"))
     except subprocess.CalledProcessError:
         return None
@@ -122,9 +148,9 @@ def revalidate(case_file, stamp: dict, repo: Path, depth: int = 400) -> str | No
     code hash (searched among the commits that touched CODE, from the last commit that wrote
     the case file back, at most `depth`) identifies the code that computed it; when the
     sources the case depends on (code_units for its kind) are the same at that commit as
-    now, the case is still valid.  Returns that commit, or None (then it is stale).  Cases
-    stamped under a hash of all of CODE (before network-free cases left NETWORK_CODE out)
-    are matched with either hash."""
+    now, the case is still valid.  Returns that commit, or None (then it is stale).  A case
+    stamped under another kind's hash (a native case before native cases left NETWORK_CODE,
+    then SHEET_CODE out) is matched with any kind's hash at the commit."""
     import json
 
     old = json.loads(Path(case_file).read_text()).get("stamp", {})
@@ -132,17 +158,17 @@ def revalidate(case_file, stamp: dict, repo: Path, depth: int = 400) -> str | No
             {k: v for k, v in stamp.items() if k != "code_sha256"}:
         return None
     root = Path(repo).resolve()
-    networks = stamp["model_sha256"] is not None or stamp["membrane_sha256"] is not None
+    kind = case_kind(stamp)
     written = _git(root, "log", "-1", "--format=%H", "--",
                    rel_to(case_file, root)).decode().strip()
     if not written:
         return None
-    paths = [rel_to(u, root) for u in code_units(True)]
+    paths = [rel_to(u, root) for u in code_units("network")]
     for commit in _git(root, "log", f"-{depth}", "--format=%H", written, "--",
                        *paths).decode().split():
-        then = {n: code_hash_at(commit, root, n) for n in (True, False)}
+        then = {k: code_hash_at(commit, root, k) for k in KINDS}
         if old.get("code_sha256") in then.values():
-            return commit if then[networks] == stamp["code_sha256"] else None
+            return commit if then[kind] == stamp["code_sha256"] else None
     return None
 
 
@@ -166,3 +192,35 @@ def _model_hash(model):
 
     f = Path(str(model)) / "model.pt" if model else None
     return file_hash(f) if f is not None and f.exists() else None
+
+
+def scenes_by_name(scenes_dir) -> dict[str, Path]:
+    """{[scene] name: scene file} of the scene files in a directory (an output directory
+    docs/<name>[-n2] was written from the scene of that name)."""
+    from ..macro.scene import read_toml
+
+    out = {}
+    for s in sorted(Path(scenes_dir).glob("*.toml")):
+        name = read_toml(s).get("scene", {}).get("name")
+        if name:
+            out[name] = s
+    return out
+
+
+def current_stamp(case: dict, scene_path) -> dict:
+    """The stamp a cached case (its JSON, read) would get from this scene and code now."""
+    from ..macro.scene import read_toml
+
+    old = case.get("stamp", {})
+    membrane = read_toml(scene_path).get("material", {}).get("membrane_model")
+    return case_stamp(scene_path, old.get("model", ""), membrane, old.get("width"))
+
+
+def stale_cases(out_dir, scene_path) -> list[Path]:
+    """The cached cases under out_dir/cases whose stamp is not what this scene and the
+    current code give (their rows were computed by other code or settings)."""
+    import json
+
+    return [f for f in sorted((Path(out_dir) / "cases").glob("*.json"))
+            if json.loads(f.read_text()).get("stamp")
+            != current_stamp(json.loads(f.read_text()), scene_path)]

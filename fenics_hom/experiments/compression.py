@@ -7,8 +7,10 @@ steps, imperfection) plus a [models] table, label -> one of
   a model directory    the sheet with that bending network ([material] membrane_model, if
                        given, is the membrane network of every such label)
   "coupled:DIR"        the sheet with that bending network and the membrane network
-                       shifted by its relaxed strain ([material] membrane_coupling, see
-                       macro/energy.py)
+                       shifted by its relaxed strain to first order, eps - C kappa
+                       ([material] membrane_coupling = true, see macro/energy.py)
+  "relaxed:DIR"        the same shifted by the relaxed strain itself, eps - g(kappa)
+                       ([material] membrane_coupling = "relaxed", nn/coupling.py)
   "laminate:CELL.toml" the sheet with a layered cell's classical-lamination energy
                        1/2 e.A.e + e.B.k + 1/2 k.D.k (fenics_hom/laminate.py), membrane and
                        bending coupled through B
@@ -53,8 +55,9 @@ from .compression_output import write
 
 NATIVE_KEYS = {"mesh_size", "layers", "solver", "frozen"}
 # [models] entries "PREFIX:TARGET": a cell file after these, a model directory after "coupled"
+# and "relaxed"
 CELL_MODELS = ("native", "laminate", "laminate-decoupled")
-MODEL_PREFIXES = CELL_MODELS + ("coupled",)
+MODEL_PREFIXES = CELL_MODELS + ("coupled", "relaxed")
 
 
 def split_model(model: str) -> tuple[str | None, str]:
@@ -195,10 +198,11 @@ def build(scene, model, native, comm):
         sc = replace(scene, material=replace(scene.material, laminate=abd, bending_model=None,
                                              membrane_model=None))
         return Sheet(sc, comm=comm)
-    coupled = prefix == "coupled"
+    coupling = {"coupled": True, "relaxed": "relaxed"}.get(prefix or "",
+                                                         scene.material.membrane_coupling)
     sc = scene if model == "closed-form" else replace(
         scene, material=replace(scene.material, bending_model=target,
-                                membrane_coupling=coupled or scene.material.membrane_coupling))
+                                membrane_coupling=coupling))
     return Sheet(sc, comm=comm)
 
 

@@ -24,6 +24,13 @@ is classical lamination theory's 1/2 e.A.e + e.B.k + 1/2 k.D.k exactly, so the t
 trained networks recover the membrane-bending coupling the paper leaves out (Sec. 5.1) to first
 order; a cell symmetric about its mid-plane has C = 0.  The facet term's moment is then
 D0 k - C^T A0 (e - C k) (A0 the membrane network's Hessian at rest).
+With membrane_coupling = "relaxed" the membrane network is evaluated at eps - g(kappa), g the
+relaxed strain map fitted to the sweep's strain itself (nn/coupling.py): W = Psi(eps - g(kappa))
++ Phi(kappa) then matches both sweeps where they were measured, beyond first order.  Its
+residual int n . (d eps - G d kappa) and exact tangent, with G = dg/dkappa and the map's second
+derivatives T = sum_i n_i d2g_i/dkappa2 at the quadrature points,
+    J = int (C dq[dw]) . dq[v] + n . (d2 eps - G d2 kappa)[v, dw] - d kappa[v] . T d kappa[dw],
+dq = d eps - G d kappa; the facet term takes g's tangent at rest as its C.
 A membrane network is used relative to its rest state: Psi(eps) - Psi(0) - n(0) . eps, so a
 fit's small residual stress at eps = 0 (n(0) != 0 to ~1e-3 of the stress scale) does not make a
 flat, unloaded sheet move.
@@ -32,16 +39,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .problem import perturbation_load
+
 QUADRATURE_DEGREE = 4
 PENALTY = 10.0
-
-
-def perturbation_load(mesh, q, Lx):
-    """q sin(pi x / Lx) (Pa) as a UFL expression: the compression scenes' lateral nudge."""
-    import ufl
-
-    x = ufl.SpatialCoordinate(mesh)
-    return q * ufl.sin(ufl.pi * x[0] / Lx)
 
 
 def voigt(t):
@@ -70,11 +71,24 @@ def sweep_of(model_dir) -> str:
     return path
 
 
+def relaxed_map(sweep: str, comm):
+    """The relaxed strain map of a bending sweep (nn/coupling.py), fitted on rank 0 and sent
+    to the others (one fit, the same map on every rank)."""
+    from ..nn.coupling import from_sweep
+    from ..nn.data import file_hash
+
+    m = from_sweep(sweep, file_hash(sweep)) if comm.rank == 0 else None
+    return comm.bcast(m, root=0)
+
+
 class QuadratureNetwork:
     """A network energy of a Voigt 3-vector expression q(w) at the quadrature points: energy,
     residual and exact tangent forms, and update() to re-evaluate after w changes."""
 
-    def __init__(self, mesh, q, w, v, dw, model_dir, kind, dx, relative=False):
+    def __init__(self, mesh, q, w, v, dw, model_dir, kind, dx, relative=False, shift=None):
+        """shift: (k, g), the network evaluated at q - g(k) instead of q: k a Voigt 3-vector
+        expression of w, g a map with g(k) -> (g, dg/dk, sum_i n_i d2g_i/dk2) (nn/coupling.py
+        RelaxedStrainMap), evaluated at the quadrature points like the network."""
         import basix
         import basix.ufl
         import ufl
@@ -100,12 +114,23 @@ class QuadratureNetwork:
             fem.Function(fem.functionspace(mesh, basix.ufl.quadrature_element(
                 mesh.basix_cell(), value_shape=shape, degree=qd))) for shape in ((), (3,), (3, 3)))
         pts, _ = basix.make_quadrature(basix.CellType.triangle, qd)
-        self.expr = fem.Expression(q, pts)
-        dq_v = ufl.derivative(q, w, v)
+        dq_v, dq_dw = ufl.derivative(q, w, v), ufl.derivative(q, w, dw)
+        self.shift = shift
+        extra = 0
+        if shift is None:
+            self.expr = fem.Expression(q, pts)
+        else:
+            # q - g(k): its variation dq - G dk, its second variation d2q - G d2k - d2g[dk, dk]
+            # (G = dg/dk at the points); n . d2g[dk[v], dk[dw]] = dk[v] . T dk[dw]
+            k, self.shift_map = shift
+            self.G_q, self.T_q = (fem.Function(self.C_q.function_space) for _ in range(2))
+            self.expr = fem.Expression(ufl.as_vector([q[0], q[1], q[2], k[0], k[1], k[2]]), pts)
+            dk_v, dk_dw = ufl.derivative(k, w, v), ufl.derivative(k, w, dw)
+            dq_v, dq_dw = dq_v - self.G_q * dk_v, dq_dw - self.G_q * dk_dw
+            extra = -ufl.inner(self.T_q * dk_dw, dk_v) * dx
         R = ufl.inner(self.m_q, dq_v) * dx
         self.Pi, self.R = self.phi_q * dx, R
-        self.J = ufl.derivative(R, w, dw) + ufl.inner(self.C_q * ufl.derivative(q, w, dw),
-                                                      dq_v) * dx
+        self.J = ufl.derivative(R, w, dw) + ufl.inner(self.C_q * dq_dw, dq_v) * dx + extra
         self.max_seen = 0.0
         self._evaluated = (None, False)     # (inputs, with tangents) of the last evaluation
 
@@ -117,17 +142,26 @@ class QuadratureNetwork:
         from ..nn.model import evaluate
 
         ncell = self.mesh.topology.index_map(2).size_local
-        q = self.expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
+        width = 3 if self.shift is None else 6
+        vals = self.expr.eval(self.mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, width)
         last, had_tangents = self._evaluated
-        if last is not None and (had_tangents or not hessian) and np.array_equal(q, last):
+        if last is not None and (had_tangents or not hessian) and np.array_equal(vals, last):
             return
-        self._evaluated = (q, hessian)
+        self._evaluated = (vals, hessian)
+        q = vals[:, :3]
+        if self.shift is not None:
+            g, G, _ = self.shift_map(vals[:, 3:])
+            q = q - g
         self.max_seen = float(principal_curvatures_max(q).max()) if len(q) else 0.0
         phi, m, Hs = evaluate(self.network, q, hessian=hessian)
         phi = phi.ravel() - self.offset[0] - q @ self.offset[1]
         m = m - self.offset[1]
         fields = ((self.phi_q, phi, 1), (self.m_q, m, 3)) + (
             ((self.C_q, Hs, 9),) if hessian else ())
+        if self.shift is not None:
+            fields += ((self.G_q, G, 9),)
+            if hessian:
+                fields += ((self.T_q, self.shift_map(vals[:, 3:], m)[2], 9),)
         for f, val, bs in fields:
             # (owned cell, point) -> dof; ghost cells' points are not integrated here
             dofs = f.function_space.dofmap.list[:ncell].ravel()
@@ -177,23 +211,27 @@ class SheetEnergy:
         Pi, R_extra, J_extra = 0, 0, 0
         self.terms, self.network, self.membrane = [], None, None
         self.coupling = None
+        shift = None
         if mat.membrane_coupling and {"membrane", "bending"} <= set(effects):
             from ..nn.data import relaxed_strain_map
 
             if not (mat.membrane_model and mat.bending_model):
                 raise ValueError("membrane_coupling shifts a membrane network by a bending "
                                  "network's relaxed strain: both models are needed")
-
-            self.coupling = relaxed_strain_map(sweep_of(mat.bending_model))
+            if mat.membrane_coupling == "relaxed":
+                shift = (voigt(kappa), relaxed_map(sweep_of(mat.bending_model), mesh.comm))
+                self.coupling = shift[1].tangent0()      # the facet term's linearization
+            else:
+                self.coupling = relaxed_strain_map(sweep_of(mat.bending_model))
+            self.coupling_constant = c(self.coupling)
         if "membrane" in effects:
             if mat.membrane_model:
                 q = voigt(eps)
-                if self.coupling is not None:
-                    self.coupling_constant = c(self.coupling)
+                if self.coupling is not None and shift is None:
                     q = q - self.coupling_constant * voigt(kappa)
                 self.membrane = QuadratureNetwork(mesh, q, w, v, dw,
                                                   mat.membrane_model, "membrane", dx,
-                                                  relative=True)
+                                                  relative=True, shift=shift)
                 Pi += self.membrane.Pi
                 R_extra += self.membrane.R
                 J_extra += self.membrane.J

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..forms import jit
 from ..solve import LinearSolver
-from .sheet import DirichletProblem
+from .problem import DirichletProblem, perturbation_load
 
 SOLVERS = {
     "mumps": {},
@@ -101,7 +101,6 @@ class NativeSolid(DirichletProblem):
         if scene.perturbation:
             # the sheet's lateral pressure as a body force over the solid: the same total force
             # on the sample (the solid fills a fraction of the box for structured sheets)
-            from .energy import perturbation_load
 
             one = fem.Constant(mesh, default_scalar_type(1.0))
             vol = comm.allreduce(fem.assemble_scalar(jit.form(one * dx)))
@@ -224,7 +223,6 @@ class NativeRods(DirichletProblem):
         Pi = rod_energy(Gamma, kappa, S) * dx
         if scene.perturbation:
             # the sheet's lateral pressure as a line load: the same total force on the sample
-            from .energy import perturbation_load
 
             Lx, Ly = scene.size
             one = fem.Constant(mesh, default_scalar_type(1.0))
@@ -422,7 +420,6 @@ class NativeTiled(DirichletProblem):
         if scene.perturbation:
             # the sheet's lateral pressure: per unit area on a shell, spread through the
             # laminate's thickness as a body force (the same total force)
-            from .energy import perturbation_load
 
             per_volume = 1.0 if cm.mesh.topology.dim == 2 else 1.0 / cm.thickness
             Pi_q = -per_volume * perturbation_load(self.mesh, scene.perturbation,

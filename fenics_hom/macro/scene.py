@@ -20,7 +20,9 @@ Schema (keys not listed are refused; SI units)::
     # bending_model = "models/structured-moment"
     # membrane_model = "models/structured-membrane"   (a stretch-sweep model)
     # membrane_coupling = false          # true: the membrane network at eps - C kappa, C the
-                                         # bending sweep's relaxed strain (macro/energy.py)
+                                         # bending sweep's relaxed strain (macro/energy.py);
+                                         # "relaxed": at eps - g(kappa), g fitted to that
+                                         # strain itself (nn/coupling.py)
     [boundary]
     pinned = ["left", "right"]           # edges with u = 0 (free rotation: simply supported)
     pinned_span = 0.0107                 # m: only this much of each pinned edge, centred on
@@ -70,9 +72,10 @@ class SheetMaterial:
     # (k11, k22, 2 k12): replaces the isotropic membrane and bending energies (set by the
     # compression experiment's "laminate:CELL.toml" models, not by a scene's [material])
     laminate: tuple | None = None
-    # the membrane network evaluated at eps - C kappa, C the bending sweep's relaxed strain
-    # map (nn.data.relaxed_strain_map): membrane-bending coupling to first order
-    membrane_coupling: bool = False
+    # the membrane network evaluated at eps - C kappa (True; C the bending sweep's relaxed
+    # strain map, nn.data.relaxed_strain_map: membrane-bending coupling to first order) or at
+    # eps - g(kappa) ("relaxed"; g fitted to the relaxed strain itself, nn/coupling.py)
+    membrane_coupling: bool | str = False
 
 
 @dataclass(frozen=True)
@@ -145,8 +148,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                         _num(source, "material", m, "poisson_ratio", 0.0, lo=-1.0, hi=0.5),
                         _num(source, "material", m, "density", 0.0, lo=-1e-300),
                         m.get("bending_model"), m.get("membrane_model"),
-                        membrane_coupling=TableChecks(source).boolean(
-                            "material", m, "membrane_coupling", False))
+                        membrane_coupling=_coupling(source, m))
     for key, eff in (("bending_model", "bending"), ("membrane_model", "membrane")):
         model = getattr(mat, key)
         if model is not None and eff not in effects:
@@ -156,7 +158,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
             _check_model(source, key, model, eff)
     if mat.membrane_coupling and not (mat.membrane_model and (mat.bending_model
                                                               or bending_network)):
-        raise ConfigError(f"{source}: [material] membrane_coupling = true needs both a "
+        raise ConfigError(f"{source}: [material] membrane_coupling needs both a "
                           "membrane_model and a bending network (it shifts the one by the "
                           "other's relaxed strain)")
     if "gravity" in effects and mat.density <= 0:
@@ -198,6 +200,14 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
                  source, compression=comp, imperfection=imp, perturbation=pert,
                  pinned_span=span, pinned_depth=depth, quadrature_degree=qd)
+
+
+def _coupling(source, m) -> bool | str:
+    v = m.get("membrane_coupling", False)
+    if isinstance(v, bool) or v == "relaxed":
+        return v
+    raise ConfigError(f"{source}: [material] membrane_coupling = {v!r}: must be false, true "
+                      "(linear, eps - C kappa) or \"relaxed\" (eps - g(kappa))")
 
 
 def _check_model(source, key, model, kind):
