@@ -8,7 +8,8 @@ delta = dL + (stretch of the mid-surface) L, so a mid-plane that stretches bends
 scales sit on one side of the substrate, so bending moves the mid-plane: the bending sweep
 records where it relaxes to (its `green_strain`), and the `coupled` sheet (`[material]
 membrane_coupling`) shifts the membrane network by the linear fit C kappa of that strain
-(nn/data.py relaxed_strain_map, fitted near rest).  This study reads
+(nn/data.py relaxed_strain_map, fitted near rest), the `relaxed` sheet by a fit g(kappa) of
+the strain itself (nn/coupling.py).  This study reads
 
 1. the sweep's relaxed strain along the lattice axis on the closing side (the strips bend
    along it) beside C kappa: how far from linear it is once the scales touch;
@@ -35,7 +36,7 @@ ROOT = Path(__file__).parent.parent
 OUT = Path(__file__).parent / "results"
 RUN = ROOT / "docs" / "compression-scaled"
 DATA = ROOT / "data" / "scaled_bending_axes.h5"
-MODELS = ("native", "moment", "coupled")
+MODELS = ("native", "moment", "coupled", "relaxed")
 WIDTHS = ("w20", "w40")
 
 
@@ -126,16 +127,17 @@ def main() -> int:
         lines += ["", f"## Strip {w[1:]} mm wide ({st['length'] * 1e3:.0f} mm long)", "",
                   "Mean axial stretch of the mid-plane minus one (per cent), and kappa1 over "
                   "native's: predicted by the half sine from the stretches alone, measured.", "",
-                  "| dL (mm) | native | moment | coupled | moment: predicted / measured | "
-                  "coupled: predicted / measured |", "|---|---|---|---|---|---|"]
+                  "| dL (mm) | " + " | ".join(MODELS) + " | "
+                  + " | ".join(f"{m}: predicted / measured" for m in MODELS[1:]) + " |",
+                  "|---" * (2 * len(MODELS)) + "|"]
         for r in st["rows"]:
             def ratio(m):
                 meas = r[f"{m}_measured_ratio"]
                 return (f"{r[f'{m}_predicted_ratio']:.3f} / "
                         + (f"{meas:.3f}" if meas is not None else "-"))
             lines.append(f"| {r['dL'] * 1e3:.3f} | " + " | ".join(
-                f"{100 * r['stretch'][m]:+.3f}" for m in MODELS) + f" | {ratio('moment')} | "
-                f"{ratio('coupled')} |")
+                f"{100 * r['stretch'][m]:+.3f}" for m in MODELS) + " | "
+                + " | ".join(ratio(m) for m in MODELS[1:]) + " |")
     (OUT / "scaled_midplane.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -146,20 +146,14 @@ def test_relaxed_coupling_recovers_the_laminate_coupling(monkeypatch):
     2 int e.B.k within 3 %, as with the linear coupling (test_macro.py)."""
     from fenics_hom.experiments.compression import laminate_stiffness
     from fenics_hom.nn.coupling import from_sweep
-    from tests.test_macro import _twisted_stretch_energy
+    from tests.test_macro import _twisted_stretch_energy, odd_twist_energy
 
     a, t, size = 0.01, 0.5, 0.02
     A, B, D = (np.array(m) for m in laminate_stiffness("cells/sandwich.toml"))
     clt = (_twisted_stretch_energy(A, B, D, a, t, size)
            - _twisted_stretch_energy(A, B, D, a, -t, size))
     s = _relaxed_sheet(monkeypatch, from_sweep("data/sandwich_bending.h5"))
-    e = []
-    for tt in (t, -t):
-        s.u.interpolate(lambda x, tt=tt: np.stack([a * x[0], 0 * x[0], -tt * x[0] * x[1]]))
-        s.u.x.scatter_forward()
-        s.model.update_network()
-        e.append(s.energy())
-    assert e[0] - e[1] == pytest.approx(clt, rel=0.03)
+    assert odd_twist_energy(s, a, t) == pytest.approx(clt, rel=0.03)
 
 
 def test_scene_names_the_coupling_choices():

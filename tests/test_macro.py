@@ -321,6 +321,18 @@ def test_relaxed_strain_map_is_lamination_theory():
         assert np.abs(relaxed_strain_map(f"data/{name}_bending.h5")).max() < 1e-3 * scale
 
 
+def odd_twist_energy(s, a, t) -> float:
+    """E(t) - E(-t) of a network sheet on u = (a x, 0, -t x y): the stretch-twist coupling's
+    part of its energy (every other term is even in t)."""
+    e = []
+    for tt in (t, -t):
+        s.u.interpolate(lambda x, tt=tt: np.stack([a * x[0], 0 * x[0], -tt * x[0] * x[1]]))
+        s.u.x.scatter_forward()
+        s.model.update_network()
+        e.append(s.energy())
+    return e[0] - e[1]
+
+
 def test_coupled_networks_recover_the_laminate_coupling():
     """The sandwich's bending and membrane networks on u = (a x, 0, -t x y): separately they
     have no stretch-twist coupling (E(t) - E(-t) ~ 0), with the membrane network shifted by
@@ -344,13 +356,7 @@ def test_coupled_networks_recover_the_laminate_coupling():
         # C = 0 is the uncoupled sheet (one compiled form for both; on this smooth field the
         # facet terms, where C also enters, vanish)
         s.model.coupling_constant.value[:] = C if coupled else 0.0
-        e = []
-        for tt in (t, -t):
-            s.u.interpolate(lambda x, tt=tt: np.stack([a * x[0], 0 * x[0], -tt * x[0] * x[1]]))
-            s.u.x.scatter_forward()
-            s.model.update_network()
-            e.append(s.energy())
-        odd[coupled] = e[0] - e[1]
+        odd[coupled] = odd_twist_energy(s, a, t)
     assert abs(odd[False]) < 0.1 * abs(clt)
     assert odd[True] == pytest.approx(clt, rel=0.03)
 
