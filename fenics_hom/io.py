@@ -69,6 +69,28 @@ def machine() -> dict:
             "python": platform.python_version(), "date": datetime.date.today().isoformat()}
 
 
+def _temporary(path: Path) -> Path:
+    """This process's temporary file for an atomic write of `path`, after removing those of
+    earlier writers that are gone: a process killed outright (SIGKILL, a lost node) between
+    writing its temporary file and renaming it leaves it behind, and the next write of the
+    same file is where it is known to be garbage."""
+    for old in path.parent.glob(f".{path.name}.tmp*"):
+        pid = old.name.rsplit(".tmp", 1)[1]
+        if pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid)):
+            old.unlink(missing_ok=True)
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:          # another user's process
+        return True
+    return True
+
+
 def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,
                   failures: list[dict] | None = None) -> None:
     """Write columns under /samples, failures under /failures, attrs at the root, atomically."""
@@ -76,7 +98,7 @@ def write_dataset(path: str | Path, columns: dict[str, np.ndarray], attrs: dict,
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp = _temporary(path)
     try:
         with h5py.File(tmp, "w") as f:
             for key, val in attrs.items():
@@ -119,7 +141,7 @@ def model_at_revision(repo: str | Path, revision: str, model_dir: str, dest: str
 def atomic_write_text(path: str | Path, text: str):
     """Write a text file via a temporary file renamed over it: never half-written."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp = _temporary(path)
     tmp.write_text(text)
     os.replace(tmp, path)
 

@@ -86,10 +86,13 @@ def test_sweep_schema_resume_and_interrupt(cell, tmp_path):
     cols, attrs, _ = _read(out)           # the file left behind is complete and readable
     n_first = len(cols["ray"])
     assert 0 < n_first <= 24 and attrs["planned_samples"] == 24
-    assert not [p for p in os.listdir(tmp_path) if ".tmp" in p]
+    # a kill between writing the next version's temporary file and renaming it leaves that
+    # file (nothing catches SIGKILL); the next run removes it (io.py _temporary)
+    (tmp_path / ".sweep.h5.tmp999999999").write_text("a dead writer's leftover")
 
     r = run(args + ["--json"])
     assert r.returncode == 0, r.stderr
+    assert not [p for p in os.listdir(tmp_path) if ".tmp" in p]
     summary = json.loads(r.stdout)
     assert summary["samples"] == 24 and summary["new_samples"] == 24 - n_first
     cols, attrs, fails = _read(out)
