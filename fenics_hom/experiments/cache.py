@@ -221,6 +221,9 @@ def stale_cases(out_dir, scene_path) -> list[Path]:
     current code give (their rows were computed by other code or settings)."""
     import json
 
-    return [f for f in sorted((Path(out_dir) / "cases").glob("*.json"))
-            if json.loads(f.read_text()).get("stamp")
-            != current_stamp(json.loads(f.read_text()), scene_path)]
+    stale = []
+    for f in sorted((Path(out_dir) / "cases").glob("*.json")):
+        case = json.loads(f.read_text())
+        if case.get("stamp") != current_stamp(case, scene_path):
+            stale.append(f)
+    return stale
