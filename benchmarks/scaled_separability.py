@@ -9,7 +9,8 @@ at the bending probe's relaxed strain eps*(kappa) (the `relaxed` coupling, nn/co
 it (kappa = 0, or eps = eps*) and assumes elsewhere that the cell's membrane response to a
 strain away from eps* is the flat cell's.  This study measures it away from eps*: the cell
 bent along the lattice axis towards its scales with the macro stretch held at zero
-(`fenics-hom probe --fix-macro`, eps = 0), against what the separable forms predict there from
+(`fenics-hom probe --fix-macro`, eps = 0; walked from rest on the sweep's own path), against
+what the separable forms predict there from
 the sweeps' own data (no network fit in between for Phi: the sweep's psi at eps*; the
 membrane network of the stretch sweep for Psi):
 
@@ -22,8 +23,8 @@ harder, so a separable Psi taken from the flat cell misjudges both the energy an
 
     docker/run python3 benchmarks/scaled_separability.py
 
-writes benchmarks/results/scaled_separability.{json,md} (about a minute: one probe per
-curvature, each by continuation from rest).
+writes benchmarks/results/scaled_separability.{json,md} (a few minutes: the 40 samples of
+the held ray).
 """
 from __future__ import annotations
 
@@ -41,6 +42,7 @@ CELL = ROOT / "cells" / "scaled.toml"
 DATA = ROOT / "data" / "scaled_bending_axes.h5"
 MEMBRANE = ROOT / "models" / "scaled-membrane"
 CURVATURES = (-2.5, -5.0, -10.0, -15.0, -17.5, -20.0, -22.5, -25.0)   # 1/m, closing side
+SPACING = 0.625      # 1/m: the bending sweep's (25 1/m in 40 steps)
 
 
 def sweep_on_axis():
@@ -54,6 +56,29 @@ def sweep_on_axis():
     on = np.abs(a) < 1e-9
     return {round(float(kk), 6): (float(p), e, int(c))
             for kk, p, e, c in zip(k[on], psi[on], E[on], pairs[on])}
+
+
+def held_ray(probe):
+    """{k: ProbeResult} of the held cell along the closing axis ray, on the bending sweep's
+    own path (steps of SPACING from rest, each warm-started by extrapolating the last two
+    states, as fenics_hom/sweep.py does): in full contact the jammed scales have many
+    equilibria, and the path decides which one a probe reaches (a probe from rest in two
+    10 1/m steps reached psi = 2.2 J/m^2 at -20 1/m in session 29's run of this study, and
+    at -22.5 and -25 1/m states whose scales intersected, which the probe now refuses)."""
+    out, hist = {}, [(0.0, None)]
+    n = int(round(abs(min(CURVATURES)) / SPACING))
+    for j in range(1, n + 1):
+        k = -SPACING * j
+        x0 = None
+        if len(hist) >= 3:
+            (k1, x1), (k2, x2) = hist[-2:]
+            x0 = x2 + (x2 - x1) * (k - k2) / (k2 - k1)
+        elif len(hist) == 2:
+            x0 = hist[-1][1] * (k / hist[-1][0])
+        res = probe.bend(k, 0.0, x0)
+        hist.append((k, probe.state()))
+        out[round(k, 6)] = res
+    return out
 
 
 def membrane(eps: np.ndarray):
@@ -80,10 +105,11 @@ def main(argv=None) -> int:
     sweep = sweep_on_axis()
     C = relaxed_strain_map(DATA)
     probe = Probe(load(CELL), fix_macro=True)
+    held = held_ray(probe)
     rows = []
     for k in CURVATURES:
         psi_free, eps_star, pairs_free = sweep[round(k, 6)]
-        res = probe.bend(k, 0.0)
+        res = held[round(k, 6)]
         kap = np.array([k, 0.0, 0.0])
         lin = C @ kap
         (Wr, Wc), (nr, nc) = zip(*[(e[0], s[0]) for e, s in
@@ -109,7 +135,8 @@ def main(argv=None) -> int:
           f"Written by `docker/run python3 benchmarks/scaled_separability.py` "
           f"({out['platform']}, {out['wall_time_s']:.0f} s).  The cell bent along the lattice "
           "axis towards its scales (theta = 0, k < 0) with the macro stretch held at zero "
-          "(`--fix-macro`), against the separable energies' prediction at eps = 0 from the "
+          "(`--fix-macro`), walked from rest in the bending sweep's own steps of "
+          f"{SPACING} 1/m, against the separable energies' prediction at eps = 0 from the "
           f"sweeps' own data: the bending sweep's psi at its relaxed strain eps* "
           f"(`{DATA.name}`) plus the stretch network's Psi (`models/{MEMBRANE.name}`, "
           "relative to rest) at -eps* (relaxed coupling) or at -C kappa (linear coupling).  "

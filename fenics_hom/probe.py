@@ -228,24 +228,60 @@ class Probe:
         A cold start at large curvature (Newton from the flat cell is far from quadratic
         convergence there) goes by continuation along the ray, in steps of k h <= 0.04 (h the
         thickness; 10 1/m for the 4 mm structured sheet) with extrapolated guesses, as a sweep
-        does.  The step is dimensionless, so the path, too, is independent of units."""
-        n = math.ceil(abs(k) * self.cell.thickness / 0.04)
-        if x0 is not None or not continuation or n <= 1:
+        does.  The step is dimensionless, so the path, too, is independent of units.  With
+        contact the steps shrink as the scales close in, to the sweep's spacing once they
+        touch (_contact_step): a coarser path lands on other equilibria of the jammed scales
+        (measured on cells/scaled.toml at -20 1/m, free: psi 10.5 J/m^2 from two 10 1/m
+        steps, 0.687 on the sweep's path), so the state reached from rest is the one a
+        sweep's small steps reach."""
+        coarse = abs(k) * self.cell.thickness / 0.04
+        if x0 is not None or not continuation or (coarse <= 1 and not self.extras):
             return self._bend(k, theta, x0)
         tic = time.perf_counter()
         its = 0
         xs, ks = [np.zeros(self.n_free)], [0.0]
-        for j in range(1, n + 1):
-            kj = k * j / n
-            guess = xs[-1] if len(xs) < 2 else xs[-1] + (xs[-1] - xs[-2]) * (kj - ks[-1]) / (
+        step = abs(k) / max(1, math.ceil(coarse))
+        distance = self._rest_distance() if self.extras else math.inf
+        while abs(ks[-1]) < abs(k):
+            dk = min(step, self._contact_step(distance)) if self.extras else step
+            kj = math.copysign(min(abs(k), abs(ks[-1]) + dk), k)
+            if abs(k) - abs(kj) < 1e-9 * abs(k):
+                kj = k
+            # the first step from rest (None: checked against the flat cell, not against
+            # whatever this probe solved before)
+            guess = None if len(xs) < 2 else xs[-1] + (xs[-1] - xs[-2]) * (kj - ks[-1]) / (
                 ks[-1] - ks[-2])
             res = self._bend(kj, theta, guess)
             its += res.newton_iterations
             xs.append(self.state())
             ks.append(kj)
+            distance = res.min_distance
         res.wall_time_s = time.perf_counter() - tic
         res.newton_iterations = its
         return res
+
+    def _rest_distance(self) -> float:
+        """The scales' smallest distance in the flat, unloaded cell (m)."""
+        self._set_load(0.0, 0.0, np.zeros(3))
+        self.update(np.zeros(self.n_free))
+        return min(e.report()["min_distance"] for e in self.extras)
+
+    # a continuation step once the scales touch, as k h: about the scaled sheet's sweep
+    # spacing (0.625 1/m x 2.5 mm = 0.0016), so a probe from rest follows the sweep's branch
+    CONTACT_STEP = 0.0025
+
+    def _contact_step(self, distance: float) -> float:
+        """A curvature step (1/m) that moves no mapped contact vertex by more than the
+        scales' distance at the last state (|dx/dk| <= |w3| s + s^2 / 2 at s = |(w1, w2)|
+        from the map's axis, the cylinder map's first order in k, over the collision meshes
+        at rest), and not below CONTACT_STEP / h: coarse steps up to contact onset, the
+        sweep's spacing through it."""
+        rate = 0.0
+        for e in self.extras:
+            s = np.linalg.norm(e.X[:, :2], axis=1)
+            rate = max(rate, float(np.max(np.abs(e.X[:, 2]) * s + 0.5 * s * s)))
+        fine = self.CONTACT_STEP / self.cell.thickness
+        return max(distance / rate, fine) if rate > 0 else math.inf
 
     def _bend(self, k: float, theta: float, x0: np.ndarray | None) -> ProbeResult:
         tic = time.perf_counter()
@@ -259,13 +295,23 @@ class Probe:
         equilibrium near the guess, and descending the energy reaches the stable one beyond
         it), then, with contact, by bisecting the curvature step from the last converged
         sample on the same ray (contact onset can bring a whole edge into the barrier's range
-        within one step)."""
+        within one step).  With contact the load change itself is checked too: a new
+        curvature moves every mapped point before Newton takes a step, so a guess whose
+        straight path from the last converged configuration crosses a contact is reached
+        through a bisected step instead (_approach), and a converged state whose scales
+        intersect is refused as a failed solve."""
         from .solve import ConvergenceError
 
         self._set_load(k, theta, np.zeros(3))
         ref = self._reference_scale(np.zeros(self.n_free))
         guess = np.zeros(self.n_free) if x0 is None else x0
         label = f"k={k:g} 1/m theta={theta:.4f}"
+        last = getattr(self, "_last_bend", None)
+        # the ray's last converged sample, or rest: where a bisected step starts
+        start = (last[0], last[2]) if (x0 is not None and last is not None
+                                       and last[1] == theta) else (0.0, np.zeros(self.n_free))
+        if self._load_path_free(k, theta, np.zeros(3), guess, x0 is None) < 1.0:
+            return self._approach(k, theta, start, guess, depth, label)
         try:
             try:
                 res = newton(self, guess, ref, rtol=self.config.solver.rtol,
@@ -279,8 +325,10 @@ class Probe:
                              max_iterations=self.config.solver.max_iterations,
                              linear=self.linear, verbose=self.verbose,
                              label=label + " (minimizing)", minimize=True)
+            res = self._stable(res, ref, label)
+            self.update(res.x)
+            self._refuse_intersections(label)
         except ConvergenceError:
-            last = getattr(self, "_last_bend", None)
             if (not self.extras or x0 is None or last is None or last[1] != theta
                     or depth >= 6 or abs(last[0] - k) < 1e-12):
                 raise
@@ -290,9 +338,76 @@ class Probe:
             self._last_bend = (mid, theta, r_mid.x.copy())
             res = self._solve_bend(k, theta, r_mid.x, depth + 1)
             return res
-        res = self._stable(res, ref, label)
-        self.update(res.x)
+        self._remember_configuration(k, theta, np.zeros(3))
         return res
+
+    # ------------------------------------------------------- contact along the load path
+    # Newton's line search never crosses a contact (collision detection bounds each step at
+    # a fixed load), but a new load moves every mapped point at once: from the flat cell
+    # straight to -25 1/m the scaled cell's scales would pass through each other before
+    # Newton starts, and the converged "state" would be interpenetrated (measured: psi
+    # 1.08 J/m^2 there against 3.46 on the sweep's path of 0.625 1/m steps).
+    MAX_APPROACH_DEPTH = 10
+
+    def _positions_at(self, k: float, theta: float, h: np.ndarray, x: np.ndarray):
+        """The contact extras' mapped vertex positions of state x at the load (k, theta, h);
+        the probe's load and state are restored."""
+        saved_k, saved_cs, saved_z = float(self.forms.k.value), self.forms.cs.value.copy(), \
+            self.z.copy()
+        self._set_load(k, theta, h)
+        self.update(x)
+        out = [e.positions() for e in self.extras]
+        self.forms.k.value = saved_k
+        self.forms.cs.value[:] = saved_cs
+        self.z[:] = saved_z
+        self.update(saved_z[: self.n_free])
+        return out
+
+    def _remember_configuration(self, k: float, theta: float, h: np.ndarray):
+        if self.extras:
+            self._last_configuration = [e.positions() for e in self.extras]
+
+    def _load_path_free(self, k, theta, h, guess, from_rest: bool) -> float:
+        """The fraction of the straight path from the last converged configuration (the flat,
+        unloaded cell when from_rest or before any solve) to the guess at the new load that
+        is free of intersections: 1 without contact or when nothing is crossed."""
+        if not self.extras:
+            return 1.0
+        before = None if from_rest else getattr(self, "_last_configuration", None)
+        if before is None:
+            before = self._positions_at(0.0, 0.0, np.zeros(3), np.zeros(self.n_free))
+        after = self._positions_at(k, theta, h, guess)
+        return min(e.max_step(a, b) for e, a, b in zip(self.extras, before, after))
+
+    def _approach(self, k, theta, start, guess, depth, label):
+        """Reach (k, theta) through the curvature halfway from start = (k0, x0), whose
+        configuration the check was made from, the guess halfway too; then k from there."""
+        from .solve import ConvergenceError
+
+        k0, x0 = start
+        self.timers["load_path_cuts"] += 1
+        if depth >= self.MAX_APPROACH_DEPTH or abs(k - k0) <= 1e-9 * max(abs(k), 1.0):
+            raise ConvergenceError(
+                f"{label}: the load step from k={k0:g} 1/m would carry scales through each "
+                f"other even when cut {depth} times (collision detection on the load path)",
+                [])
+        mid = 0.5 * (k0 + k)
+        r_mid = self._solve_bend(mid, theta, 0.5 * (x0 + guess), depth + 1)
+        self._last_bend = (mid, theta, r_mid.x.copy())
+        return self._solve_bend(k, theta, r_mid.x, depth + 1)
+
+    def _refuse_intersections(self, label: str):
+        """A converged state whose scales intersect is a failed solve, never a result."""
+        if not self.extras:
+            return
+        import ipctk
+
+        from .solve import ConvergenceError
+
+        for e in self.extras:
+            if ipctk.has_intersections(e.mesh, np.asfortranarray(e.positions())):
+                raise ConvergenceError(f"{label}: the converged state has scales passing "
+                                       "through each other", [])
 
     def _stable(self, res, ref: float, label: str):
         """``[solver] stability``: "report" counts the negative eigenvalues of the reduced
@@ -352,6 +467,8 @@ class Probe:
                      verbose=self.verbose, label=f"h={np.round(h, 6).tolist()}")
         res = self._stable(res, ref, f"h={np.round(h, 6).tolist()}")
         self.update(res.x)
+        self._refuse_intersections(f"h={np.round(h, 6).tolist()}")
+        self._remember_configuration(k, theta, h)
         return self._result("stretch", k, theta, res, time.perf_counter() - tic)
 
     # ----------------------------------------------------------------- post-processing

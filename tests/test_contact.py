@@ -241,6 +241,41 @@ def test_a_step_that_collision_detection_must_cut(capsys):
     assert r.relative_residual < 1e-6
 
 
+def _intersecting(p) -> bool:
+    import ipctk
+
+    e = p.extras[0]
+    return bool(ipctk.has_intersections(e.mesh, np.asfortranarray(e.positions())))
+
+
+@pytest.mark.parametrize("checks", ["both", "state only", "none"])
+def test_a_load_step_never_carries_scales_through_each_other(closing_ray, checks):
+    """The states at -100 and -110 1/m carried straight to -150 1/m (a coarse continuation's
+    extrapolated guess): the new curvature moves every mapped point before Newton's first
+    step, which collision detection, bounding Newton's steps at a fixed load, does not see.
+    With neither of the probe's checks ("none") Newton converges to a state whose scales
+    intersect: the case the checks exist for.  The load path's check alone reaches -150 1/m
+    through cut steps; with only the converged state's check, the intersecting state is
+    refused and the step bisection recovers.  Either way: a converged state, no
+    intersection."""
+    _, _, states = closing_ray
+    p = probe()
+    if checks != "both":
+        p._load_path_free = lambda *args: 1.0
+    if checks == "none":
+        p._refuse_intersections = lambda *args: None
+    p.bend(-110.0, 0.0, states[-110.0])
+    guess = states[-110.0] + 4.0 * (states[-110.0] - states[-100.0])
+    r = p.bend(-150.0, 0.0, guess)
+    if checks == "none":
+        assert _intersecting(p)
+        return
+    assert not _intersecting(p)
+    assert r.relative_residual < 1e-6 and r.min_distance > 0 and np.isfinite(r.energy_density)
+    if checks == "both":
+        assert p.timers["load_path_cuts"] > 0
+
+
 def test_periodic_weights_keep_the_barrier_continuous_across_a_shared_edge():
     """A vertex passing over the edge two faces share, as a periodic cell sees it: the central
     scale's vertex over an image's faces, and its translate, the image's vertex over the
