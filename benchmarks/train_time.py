@@ -3,7 +3,8 @@
 in <= 5 min on 2 cores; the paper's Sec. 4.2: about 15 min on a laptop).
 
 Each shipped 750-sample bending sweep is trained once, one after another, with the command a
-user runs (`fenics-hom train DATA --out DIR --threads 2`, no other flags), into a scratch
+user runs (`fenics-hom train DATA --out DIR`, no flags: on this two-core machine its
+polish takes both cores, as `--threads 2`, given explicitly here), into a scratch
 directory: the committed models are not touched.  Beside each time: the validation maxima of
 this run and of the committed model (trained earlier, often two at a time on one thread each,
 docs/table1.md), so a reader sees that the time was not bought with fit.

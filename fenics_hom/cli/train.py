@@ -2,6 +2,8 @@
 neural energy density.  Every flag left out keeps the preset's value (fenics_hom/nn/train.py)."""
 from __future__ import annotations
 
+import os
+
 # flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
 _OVERRIDES = {
     "epochs": (int, "Adam epochs at --lr"),
@@ -55,9 +57,10 @@ def add_args(p):
                    "everywhere by construction (not with --parity even); none: the plain MLP")
     p.add_argument("--polish", choices=("lm", "lbfgs"),
                    help="polish method: Levenberg-Marquardt (default) or L-BFGS")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--threads", type=int, default=None,
                    help="threads of the polish's dense algebra (J J^T, Cholesky); the rest "
-                   "runs on one (small nets: one is fastest).  2 on an idle two-core machine")
+                   "runs on one (small nets: one is fastest).  Default: the cores this "
+                   "process may run on (give 1 when other jobs share them)")
 
 
 def _check(s, data_path):
@@ -110,6 +113,8 @@ def run(args) -> int:
     from ..nn.train import save, train
 
     one_thread()
+    if args.threads is None:        # the cores this process may use (affinity, cgroup cpuset)
+        args.threads = len(os.sched_getaffinity(0))
     if args.threads < 1:
         raise ConfigError(f"{args.data}: --threads = {args.threads}: must be >= 1")
     s = settings(args, "bending")
