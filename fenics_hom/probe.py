@@ -21,6 +21,17 @@ from .solve import LinearSolver, newton
 
 
 @dataclass
+class _LoadStart:
+    """Where a solve's guess continues from: curvature, reduced state, the contact extras'
+    mapped positions there, and whether it lies on the solve's own ray (a bisected step can
+    start from it)."""
+    k: float
+    x: np.ndarray
+    positions: list
+    same_ray: bool
+
+
+@dataclass
 class ProbeResult:
     mode: str
     curvature_magnitude: float
@@ -289,7 +300,7 @@ class Probe:
         self._last_bend = (k, theta, res.x.copy())
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
-    def _solve_bend(self, k: float, theta: float, x0, depth: int = 0):
+    def _solve_bend(self, k: float, theta: float, x0, depth: int = 0, start=None):
         """Newton at (k, theta).  A failed solve is retried by the minimizing Newton from the
         same guess (``[solver] stability = "leave"``: past a fold of the branch there is no
         equilibrium near the guess, and descending the energy reaches the stable one beyond
@@ -299,7 +310,8 @@ class Probe:
         curvature moves every mapped point before Newton takes a step, so a guess whose
         straight path from the last converged configuration crosses a contact is reached
         through a bisected step instead (_approach), and a converged state whose scales
-        intersect is refused as a failed solve."""
+        intersect is refused as a failed solve.  start: the state the guess continues from
+        (_LoadStart; default: rest without x0, else the last converged state)."""
         from .solve import ConvergenceError
 
         self._set_load(k, theta, np.zeros(3))
@@ -307,10 +319,9 @@ class Probe:
         guess = np.zeros(self.n_free) if x0 is None else x0
         label = f"k={k:g} 1/m theta={theta:.4f}"
         last = getattr(self, "_last_bend", None)
-        # the ray's last converged sample, or rest: where a bisected step starts
-        start = (last[0], last[2]) if (x0 is not None and last is not None
-                                       and last[1] == theta) else (0.0, np.zeros(self.n_free))
-        if self._load_path_free(k, theta, np.zeros(3), guess, x0 is None) < 1.0:
+        if start is None:
+            start = self._load_start(theta, x0)
+        if self._load_path_free(k, theta, np.zeros(3), guess, start) < 1.0:
             return self._approach(k, theta, start, guess, depth, label)
         try:
             try:
@@ -338,7 +349,7 @@ class Probe:
             self._last_bend = (mid, theta, r_mid.x.copy())
             res = self._solve_bend(k, theta, r_mid.x, depth + 1)
             return res
-        self._remember_configuration(k, theta, np.zeros(3))
+        self._remember_configuration(k, theta, bend=True)
         return res
 
     # ------------------------------------------------------- contact along the load path
@@ -363,38 +374,50 @@ class Probe:
         self.update(saved_z[: self.n_free])
         return out
 
-    def _remember_configuration(self, k: float, theta: float, h: np.ndarray):
+    def _remember_configuration(self, k: float, theta: float, bend: bool):
+        """The converged state just solved (bend or stretch), as the next warm start's start."""
         if self.extras:
-            self._last_configuration = [e.positions() for e in self.extras]
+            self._last_solved = (k, theta, bend, self.state(),
+                                 [e.positions() for e in self.extras])
 
-    def _load_path_free(self, k, theta, h, guess, from_rest: bool) -> float:
-        """The fraction of the straight path from the last converged configuration (the flat,
-        unloaded cell when from_rest or before any solve) to the guess at the new load that
-        is free of intersections: 1 without contact or when nothing is crossed."""
+    def _load_start(self, theta: float, x0) -> _LoadStart:
+        """What a solve's guess continues from: the flat, unloaded cell without x0 (or before
+        any solve), else this probe's last converged state (a warm start continues it; a
+        bisected step can start from it when it was a bend along the same direction)."""
+        last = getattr(self, "_last_solved", None)
+        if x0 is None or last is None:
+            rest = self._positions_at(0.0, theta, np.zeros(3), np.zeros(self.n_free))
+            return _LoadStart(0.0, np.zeros(self.n_free), rest, True)
+        k, th, bend, x, positions = last
+        return _LoadStart(k if bend else 0.0, x, positions, bend and th == theta)
+
+    def _load_path_free(self, k, theta, h, guess, start: _LoadStart) -> float:
+        """The fraction of the straight path from the start's configuration to the guess at
+        the new load that is free of intersections: 1 without contact or when nothing is
+        crossed."""
         if not self.extras:
             return 1.0
-        before = None if from_rest else getattr(self, "_last_configuration", None)
-        if before is None:
-            before = self._positions_at(0.0, 0.0, np.zeros(3), np.zeros(self.n_free))
         after = self._positions_at(k, theta, h, guess)
-        return min(e.max_step(a, b) for e, a, b in zip(self.extras, before, after))
+        return min(e.max_step(a, b) for e, a, b in zip(self.extras, start.positions, after))
 
-    def _approach(self, k, theta, start, guess, depth, label):
-        """Reach (k, theta) through the curvature halfway from start = (k0, x0), whose
-        configuration the check was made from, the guess halfway too; then k from there."""
+    def _approach(self, k, theta, start: _LoadStart, guess, depth, label):
+        """Reach (k, theta) through the curvature halfway from the start along its ray, the
+        guess halfway too; then k from there."""
         from .solve import ConvergenceError
 
-        k0, x0 = start
         self.timers["load_path_cuts"] += 1
-        if depth >= self.MAX_APPROACH_DEPTH or abs(k - k0) <= 1e-9 * max(abs(k), 1.0):
-            raise ConvergenceError(
-                f"{label}: the load step from k={k0:g} 1/m would carry scales through each "
-                f"other even when cut {depth} times (collision detection on the load path)",
-                [])
-        mid = 0.5 * (k0 + k)
-        r_mid = self._solve_bend(mid, theta, 0.5 * (x0 + guess), depth + 1)
+        where = f"{label}: the step from k={start.k:g} 1/m would carry scales through each other"
+        if not start.same_ray:
+            raise ConvergenceError(f"{where} (a state of another direction or of a stretch: "
+                                   "reach this load along its own ray)", [])
+        if depth >= self.MAX_APPROACH_DEPTH or abs(k - start.k) <= 1e-9 * max(abs(k), 1.0):
+            raise ConvergenceError(f"{where} even when cut {depth} times (collision detection "
+                                   "on the load path)", [])
+        mid = 0.5 * (start.k + k)
+        r_mid = self._solve_bend(mid, theta, 0.5 * (start.x + guess), depth + 1, start)
         self._last_bend = (mid, theta, r_mid.x.copy())
-        return self._solve_bend(k, theta, r_mid.x, depth + 1)
+        reached = _LoadStart(mid, r_mid.x.copy(), self._last_solved[4], True)
+        return self._solve_bend(k, theta, r_mid.x, depth + 1, reached)
 
     def _refuse_intersections(self, label: str):
         """A converged state whose scales intersect is a failed solve, never a result."""
@@ -468,7 +491,7 @@ class Probe:
         res = self._stable(res, ref, f"h={np.round(h, 6).tolist()}")
         self.update(res.x)
         self._refuse_intersections(f"h={np.round(h, 6).tolist()}")
-        self._remember_configuration(k, theta, h)
+        self._remember_configuration(k, theta, bend=False)
         return self._result("stretch", k, theta, res, time.perf_counter() - tic)
 
     # ----------------------------------------------------------------- post-processing
