@@ -297,16 +297,15 @@ class Probe:
     def _bend(self, k: float, theta: float, x0: np.ndarray | None) -> ProbeResult:
         tic = time.perf_counter()
         res = self._solve_bend(k, theta, x0)
-        self._last_bend = (k, theta, res.x.copy())
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
     def _solve_bend(self, k: float, theta: float, x0, depth: int = 0, start=None):
         """Newton at (k, theta).  A failed solve is retried by the minimizing Newton from the
         same guess (``[solver] stability = "leave"``: past a fold of the branch there is no
         equilibrium near the guess, and descending the energy reaches the stable one beyond
-        it), then, with contact, by bisecting the curvature step from the last converged
-        sample on the same ray (contact onset can bring a whole edge into the barrier's range
-        within one step).  With contact the load change itself is checked too: a new
+        it), then, with contact, by bisecting the curvature step from the start on the same
+        ray (contact onset can bring a whole edge into the barrier's range within one
+        step).  With contact the load change itself is checked too: a new
         curvature moves every mapped point before Newton takes a step, so a guess whose
         straight path from the last converged configuration crosses a contact is reached
         through a bisected step instead (_approach), and a converged state whose scales
@@ -318,7 +317,6 @@ class Probe:
         ref = self._reference_scale(np.zeros(self.n_free))
         guess = np.zeros(self.n_free) if x0 is None else x0
         label = f"k={k:g} 1/m theta={theta:.4f}"
-        last = getattr(self, "_last_bend", None)
         if start is None:
             start = self._load_start(theta, x0)
         if self._load_path_free(k, theta, np.zeros(3), guess, start) < 1.0:
@@ -340,15 +338,10 @@ class Probe:
             self.update(res.x)
             self._refuse_intersections(label)
         except ConvergenceError:
-            if (not self.extras or x0 is None or last is None or last[1] != theta
-                    or depth >= 6 or abs(last[0] - k) < 1e-12):
+            if (not self.extras or x0 is None or not start.same_ray or depth >= 6
+                    or abs(start.k - k) < 1e-12):
                 raise
-            k0, _, xl = last
-            mid = 0.5 * (k0 + k)
-            r_mid = self._solve_bend(mid, theta, xl, depth + 1)
-            self._last_bend = (mid, theta, r_mid.x.copy())
-            res = self._solve_bend(k, theta, r_mid.x, depth + 1)
-            return res
+            return self._through_midpoint(k, theta, start, start.x, depth)
         self._remember_configuration(k, theta, bend=True)
         return res
 
@@ -413,24 +406,30 @@ class Probe:
         if depth >= self.MAX_APPROACH_DEPTH or abs(k - start.k) <= 1e-9 * max(abs(k), 1.0):
             raise ConvergenceError(f"{where} even when cut {depth} times (collision detection "
                                    "on the load path)", [])
+        return self._through_midpoint(k, theta, start, 0.5 * (start.x + guess), depth)
+
+    def _through_midpoint(self, k, theta, start: _LoadStart, mid_guess, depth):
+        """Solve at the curvature halfway from the start along its ray (from mid_guess), then
+        at k from there: the bisected step of both a failed solve and a crossing load path."""
         mid = 0.5 * (start.k + k)
-        r_mid = self._solve_bend(mid, theta, 0.5 * (start.x + guess), depth + 1, start)
-        self._last_bend = (mid, theta, r_mid.x.copy())
+        r_mid = self._solve_bend(mid, theta, mid_guess, depth + 1, start)
         reached = _LoadStart(mid, r_mid.x.copy(), self._last_solved[4], True)
         return self._solve_bend(k, theta, r_mid.x, depth + 1, reached)
 
-    def _refuse_intersections(self, label: str):
-        """A converged state whose scales intersect is a failed solve, never a result."""
-        if not self.extras:
-            return
+    def scales_intersect(self) -> bool:
+        """Whether the scales of the current state intersect (False without contact)."""
         import ipctk
 
+        return any(ipctk.has_intersections(e.mesh, np.asfortranarray(e.positions()))
+                   for e in self.extras)
+
+    def _refuse_intersections(self, label: str):
+        """A converged state whose scales intersect is a failed solve, never a result."""
         from .solve import ConvergenceError
 
-        for e in self.extras:
-            if ipctk.has_intersections(e.mesh, np.asfortranarray(e.positions())):
-                raise ConvergenceError(f"{label}: the converged state has scales passing "
-                                       "through each other", [])
+        if self.scales_intersect():
+            raise ConvergenceError(f"{label}: the converged state has scales passing "
+                                   "through each other", [])
 
     def _stable(self, res, ref: float, label: str):
         """``[solver] stability``: "report" counts the negative eigenvalues of the reduced

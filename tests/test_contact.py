@@ -241,22 +241,15 @@ def test_a_step_that_collision_detection_must_cut(capsys):
     assert r.relative_residual < 1e-6
 
 
-def _intersecting(p) -> bool:
-    import ipctk
-
-    e = p.extras[0]
-    return bool(ipctk.has_intersections(e.mesh, np.asfortranarray(e.positions())))
-
-
 @pytest.mark.parametrize("checks", ["both", "state only", "none"])
 def test_a_load_step_never_carries_scales_through_each_other(closing_ray, checks):
     """The states at -100 and -110 1/m carried straight to -150 1/m (a coarse continuation's
     extrapolated guess): the new curvature moves every mapped point before Newton's first
     step, which collision detection, bounding Newton's steps at a fixed load, does not see.
     With neither of the probe's checks ("none") Newton converges to a state whose scales
-    intersect: the case the checks exist for.  The load path's check alone reaches -150 1/m
-    through cut steps; with only the converged state's check, the intersecting state is
-    refused and the step bisection recovers.  Either way: a converged state, no
+    intersect: the case the checks exist for.  With both, the load path's check reaches
+    -150 1/m through cut steps; with only the converged state's check, the intersecting state
+    is refused and the step bisection recovers.  Either way: a converged state, no
     intersection."""
     _, _, states = closing_ray
     p = probe()
@@ -268,9 +261,9 @@ def test_a_load_step_never_carries_scales_through_each_other(closing_ray, checks
     guess = states[-110.0] + 4.0 * (states[-110.0] - states[-100.0])
     r = p.bend(-150.0, 0.0, guess)
     if checks == "none":
-        assert _intersecting(p)
+        assert p.scales_intersect()
         return
-    assert not _intersecting(p)
+    assert not p.scales_intersect()
     assert r.relative_residual < 1e-6 and r.min_distance > 0 and np.isfinite(r.energy_density)
     if checks == "both":
         assert p.timers["load_path_cuts"] > 0
