@@ -53,7 +53,9 @@ def probe_ray(probe, theta: float, to: float, record, log, on_step=None):
         elif xs:
             guess = xs[-1] * (k / ks[-1])
         try:
-            res = probe.bend(k, theta, guess, continuation=False)
+            # the guess continues this ray's last state, whatever on_step solved since
+            res = probe.bend(k, theta, guess, continuation=False,
+                             continues=(ks[-1], xs[-1]) if xs else None)
         except ConvergenceError as exc:
             log(f"  theta {math.degrees(theta):.3f} deg: failed at k = {k:g}: {exc}")
             break

@@ -233,8 +233,11 @@ class Probe:
         return x
 
     def bend(self, k: float, theta: float, x0: np.ndarray | None = None,
-             continuation: bool = True) -> ProbeResult:
+             continuation: bool = True, continues: tuple | None = None) -> ProbeResult:
         """Uniaxial curvature k (1/m) along theta (rad); x0 warm-starts the reduced state.
+        continues: (k_prev, x_prev), the converged state of this ray that x0 continues, when
+        it is not this probe's last solve (a caller that solves other loads between a ray's
+        steps); the contact checks start the load path there.
 
         A cold start at large curvature (Newton from the flat cell is far from quadratic
         convergence there) goes by continuation along the ray, in steps of k h <= 0.04 (h the
@@ -247,7 +250,7 @@ class Probe:
         sweep's small steps reach."""
         coarse = abs(k) * self.cell.thickness / 0.04
         if x0 is not None or not continuation or (coarse <= 1 and not self.extras):
-            return self._bend(k, theta, x0)
+            return self._bend(k, theta, x0, continues)
         tic = time.perf_counter()
         its = 0
         xs, ks = [np.zeros(self.n_free)], [0.0]
@@ -294,9 +297,15 @@ class Probe:
         fine = self.CONTACT_STEP / self.cell.thickness
         return max(distance / rate, fine) if rate > 0 else math.inf
 
-    def _bend(self, k: float, theta: float, x0: np.ndarray | None) -> ProbeResult:
+    def _bend(self, k: float, theta: float, x0: np.ndarray | None,
+              continues: tuple | None = None) -> ProbeResult:
         tic = time.perf_counter()
-        res = self._solve_bend(k, theta, x0)
+        start = None
+        if continues is not None and self.extras:
+            k_prev, x_prev = continues
+            start = _LoadStart(float(k_prev), np.asarray(x_prev), self._positions_at(
+                float(k_prev), theta, np.zeros(3), np.asarray(x_prev)), True)
+        res = self._solve_bend(k, theta, x0, start=start)
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
     def _solve_bend(self, k: float, theta: float, x0, depth: int = 0, start=None):

@@ -269,6 +269,34 @@ def test_a_load_step_never_carries_scales_through_each_other(closing_ray, checks
         assert p.timers["load_path_cuts"] > 0
 
 
+def test_a_ray_continued_after_another_directions_solve(closing_ray):
+    """A caller that solves another direction between a ray's steps (a study continuing a
+    ray's states sideways) names the state its guess continues (`continues`): the load path
+    is then checked from there, and the crossing step of the test above is cut along the ray
+    to a converged, clean state.  Without it the probe can only compare with its last solve,
+    of another direction, and must refuse the step.  (Not compared with the energy reached
+    without the interleaved solve: from this 4x extrapolated guess into full contact the
+    jammed scales have many equilibria, and start states 4e-11 apart were measured to reach
+    psi 1.03 and 1.24 J/m^2.)"""
+    from fenics_hom.solve import ConvergenceError
+
+    _, _, states = closing_ray
+    guess = states[-110.0] + 4.0 * (states[-110.0] - states[-100.0])
+    p = probe()
+    for named in (False, True):
+        p.bend(-110.0, 0.0, states[-110.0])
+        p.bend(-110.0, 0.02, p.state())     # another direction, solved in between
+        if not named:
+            with pytest.raises(ConvergenceError, match="another direction"):
+                p.bend(-150.0, 0.0, guess)
+            continue
+        cuts = p.timers["load_path_cuts"]
+        r = p.bend(-150.0, 0.0, guess, continues=(-110.0, states[-110.0]))
+        assert p.timers["load_path_cuts"] > cuts and not p.scales_intersect()
+        assert r.relative_residual < 1e-6 and r.min_distance > 0
+        assert np.isfinite(r.energy_density)
+
+
 def test_periodic_weights_keep_the_barrier_continuous_across_a_shared_edge():
     """A vertex passing over the edge two faces share, as a periodic cell sees it: the central
     scale's vertex over an image's faces, and its translate, the image's vertex over the
