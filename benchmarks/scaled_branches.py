@@ -18,7 +18,9 @@ exactly along the axis.
 
     docker/run python3 benchmarks/scaled_branches.py
 
-writes benchmarks/results/scaled_branches.{json,md}.
+writes benchmarks/results/scaled_branches.{json,md}.  Each source direction's rows are kept
+in scaled_branches.partial.json as soon as it is done (a source takes tens of minutes in full
+contact), so a stopped run resumes with the next source.
 """
 from __future__ import annotations
 
@@ -156,26 +158,39 @@ def main(argv=None) -> int:
     from fenics_hom.config import load
     from fenics_hom.probe import Probe
 
+    from fenics_hom.io import atomic_write_text
+
     tic = time.perf_counter()
     data = sweep_samples(DATA)
     probe = Probe(load(str(ROOT / "cells" / "scaled.toml")))
-    rows = []
+    partial = OUT / "scaled_branches.partial.json"
+    done = json.loads(partial.read_text()) if partial.exists() else {"to": args.to, "rows": {}}
+    if done["to"] != args.to:
+        raise SystemExit(f"{partial}: a run to {done['to']:g} 1/m; remove it to run to "
+                         f"{args.to:g}")
     for src, targets in TARGETS.items():
-        rows += follow(probe, src, targets, args.to,
-                       lambda s: print(s, file=sys.stderr, flush=True))
+        if str(src) in done["rows"]:
+            continue
+        got = follow(probe, src, targets, args.to,
+                     lambda s: print(s, file=sys.stderr, flush=True))
+        done["rows"][str(src)] = [{**r, "targets": {str(t): c for t, c in r["targets"].items()}}
+                                  for r in got]
+        OUT.mkdir(exist_ok=True)
+        atomic_write_text(partial, json.dumps(done))
+    rows = [r for src in TARGETS for r in done["rows"][str(src)]]
     network_errors(rows)
     gaps = []
     for r in rows:
         r["sweep"] = {}
         for t, c in r["targets"].items():
-            s = data.get((round(r["k"], 4), round(t, 2)))
-            r["sweep"][str(t)] = s[0] if s else None
+            s = data.get((round(r["k"], 4), round(float(t), 2)))
+            r["sweep"][t] = s[0] if s else None
             if s and c:
                 gaps.append(c["psi"] / s[0] - 1)
-        r["targets"] = {str(t): c for t, c in r["targets"].items()}
     write({"rows": rows, "gaps": gaps, "wall_time_s": time.perf_counter() - tic,
            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
            "targets": {str(k): v for k, v in TARGETS.items()}})
+    partial.unlink()
     return 0
 
 

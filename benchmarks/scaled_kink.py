@@ -15,14 +15,25 @@ holds the fit back, the second network is much tighter on the shared samples.  (
 ray, as `nn_fidelity.py`'s scaled rows, would not do: its closing rays lie 4.5 deg and more
 from the axes.)
 
+A third network ("lowest branch") keeps every sample but replaces each excluded one by the
+lowest equilibrium known at its curvature: the homogenized energy is the minimum over the
+fluctuations (paper Eq. 1), and from -20 1/m on the lattice axis's own state, continued
+sideways in angle to 0.9 deg, lies below the sweep's sample there
+(`benchmarks/scaled_branches.py`, whose JSON this reads: run it first).  Its images under the
+square cell's symmetries (fenics_hom.symmetry) give the other three rays 0.9 deg from an axis.
+If the branch crossing is what holds the fit back, this network is tight on the shared
+samples and on its own replaced ones.
+
+    docker/run python3 benchmarks/scaled_branches.py     # once, for the third network
     docker/run python3 benchmarks/scaled_kink.py
 
-writes benchmarks/results/scaled_kink.{json,md}; the two trainings run at once, one thread
-each (models in out/scaled_kink/, not committed).
+writes benchmarks/results/scaled_kink.{json,md}; the trainings run at once, one thread each
+(models in out/scaled_kink/, not committed; a trained one is kept).
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import platform
 import subprocess
@@ -36,6 +47,7 @@ ROOT = Path(__file__).parent.parent
 OUT = Path(__file__).parent / "results"
 WORK = ROOT / "out" / "scaled_kink"
 DATA = ROOT / "data" / "scaled_bending_offset.h5"
+BRANCHES = OUT / "scaled_branches.json"     # the axis state continued sideways
 DIRECTIONS = 100            # the sweep's regular directions; ray = 2 i (k > 0), 2 i + 1
 EXCLUDE_DEG = 3.0           # degrees from the nearest lattice axis
 K_CONTACT = -17.0           # 1/m: contact onset along the axes (scaled_axis.md)
@@ -52,25 +64,53 @@ def masks(f) -> tuple[np.ndarray, np.ndarray]:
     return (direction < DIRECTIONS) & np.isin(direction % 10, (0, 9)), near
 
 
-def subset(dst: Path, keep: np.ndarray) -> int:
-    """The samples of DATA where `keep`, written to `dst` (atomically)."""
-    from fenics_hom.io import read_dataset, write_dataset
+def subset(dst: Path, cols: dict, attrs: dict, keep: np.ndarray) -> int:
+    """The samples of `cols` where `keep`, written to `dst` (atomically)."""
+    from fenics_hom.io import write_dataset
 
-    cols, attrs, _ = read_dataset(DATA)
     write_dataset(dst, {name: v[keep] for name, v in cols.items()}, attrs)
     return int(keep.sum())
 
 
-def errors(model_dir: Path, sel: np.ndarray) -> dict:
-    from fenics_hom.nn.data import load_bending
+def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
+    """`cols` with each sample where `near` replaced by the lattice axis's branch continued to
+    its direction and curvature (BRANCHES: 0 deg -> 0.9 deg, and its images under the square's
+    symmetries), where that branch's energy is lower; returns (columns, samples replaced)."""
+    from fenics_hom.symmetry import angle_image, group, voigt_image
+
+    rows = json.loads(BRANCHES.read_text())["rows"]
+    out = {name: v.copy() for name, v in cols.items()}
+    angle = np.degrees(cols["angle"])
+    replaced = 0
+    for r in rows:
+        c = r["targets"].get("0.9") if r["source_deg"] == 0.0 else None
+        if c is None:
+            continue
+        for Q in group(("mirror", "quarter")):
+            a = math.degrees(angle_image(Q, math.radians(0.9)))
+            at = np.flatnonzero(near & np.isclose(angle, a, atol=1e-6)
+                                & np.isclose(cols["curvature_magnitude"], r["k"], atol=1e-9))
+            for i in at:
+                kap = voigt_image(Q, np.array(c["curvature"]))
+                if not np.allclose(kap, cols["curvature"][i], rtol=1e-9, atol=1e-9):
+                    raise ValueError(f"{BRANCHES}: the image of the 0.9 deg state at k "
+                                     f"{r['k']:g} is not the sample's curvature at {a:g} deg")
+                if c["psi"] < cols["energy_density"][i]:
+                    out["energy_density"][i] = c["psi"]
+                    out["moment_conjugate"][i] = voigt_image(Q, np.array(c["m"]))
+                    replaced += 1
+    return out, replaced
+
+
+def errors(model_dir: Path, cols: dict, sel: np.ndarray) -> dict:
     from fenics_hom.nn.model import evaluate
     from fenics_hom.nn.train import load_model
 
-    data = load_bending(DATA)
     model, _ = load_model(model_dir)
-    phi, m, _ = evaluate(model, data.curvature[sel], hessian=False)
-    e = np.abs(phi - data.energy[sel]) / data.energy[sel]
-    mm = np.linalg.norm(m - data.moment[sel], axis=1) / np.linalg.norm(data.moment[sel], axis=1)
+    psi, mom = cols["energy_density"][sel], cols["moment_conjugate"][sel]
+    phi, m, _ = evaluate(model, cols["curvature"][sel], hessian=False)
+    e = np.abs(phi - psi) / psi
+    mm = np.linalg.norm(m - mom, axis=1) / np.linalg.norm(mom, axis=1)
     return {"energy_max": float(e.max()), "moment_max": float(mm.max()),
             "energy_mean": float(e.mean()), "moment_mean": float(mm.mean()),
             "samples": int(sel.sum())}
@@ -79,16 +119,23 @@ def errors(model_dir: Path, sel: np.ndarray) -> dict:
 def main() -> int:
     import h5py
 
+    from fenics_hom.io import read_dataset
+
     tic = time.perf_counter()
     WORK.mkdir(parents=True, exist_ok=True)
     with h5py.File(DATA, "r") as f:
         fifth, near = masks(f)
-    sets = {"all": fifth, "no axis contact": fifth & ~near}
+    cols, attrs, _ = read_dataset(DATA)
+    lowest, replaced = lowest_branch(cols, fifth & near)
+    # name -> (samples kept, their values)
+    sets = {"all": (fifth, cols), "no axis contact": (fifth & ~near, cols),
+            "lowest branch": (fifth, lowest)}
     procs, info = {}, {}
-    for name, keep in sets.items():
+    for name, (keep, values) in sets.items():
         slug = name.replace(" ", "-")
         data, model = WORK / f"{slug}.h5", WORK / f"model-{slug}"
-        info[name] = {"samples": subset(data, keep) if not data.exists() else int(keep.sum())}
+        info[name] = {"samples": subset(data, values, attrs, keep) if not data.exists()
+                      else int(keep.sum())}
         if not (model / "model.json").exists():
             procs[name] = subprocess.Popen(
                 [sys.executable, "-m", "fenics_hom", "train", str(data), "--out", str(model),
@@ -100,13 +147,15 @@ def main() -> int:
             return 3
     shared, excluded = fifth & ~near, fifth & near
     rows = {}
-    for name in sets:
+    for name, (_, values) in sets.items():
         model = WORK / f"model-{name.replace(' ', '-')}"
         meta = json.loads((model / "model.json").read_text())
         rows[name] = {**info[name], "train_time_s": meta["train_time_s"],
                       "validation": meta["errors"]["validation"],
-                      "shared": errors(model, shared), "excluded": errors(model, excluded)}
+                      "shared": errors(model, values, shared),
+                      "excluded": errors(model, values, excluded)}
     result = {"rows": rows, "exclude_deg": EXCLUDE_DEG, "k_contact": K_CONTACT,
+              "lowest_branch_replaced": replaced,
               "machine": f"{platform.processor() or platform.machine()}, "
                          f"{os.cpu_count()} cores", "wall_time_s": time.perf_counter() - tic}
     OUT.mkdir(exist_ok=True)
@@ -117,13 +166,15 @@ def main() -> int:
 
     lines = ["# The scaled sheet's fit without its samples next to the axes in full contact", "",
              f"Written by `docker/run python3 benchmarks/scaled_kink.py` ({result['machine']}, "
-             f"{result['wall_time_s']:.0f} s, both trainings at once on one thread each).  "
+             f"{result['wall_time_s']:.0f} s, the trainings at once on one thread each).  "
              "The directions i mod 10 in {0, 9} of `data/scaled_bending_offset.h5` (0.9 deg "
              "from each axis), the default training at batch 128; 'no axis contact' leaves "
              f"out its samples within {EXCLUDE_DEG:g} deg of a lattice axis at k <= "
              f"{K_CONTACT:g} 1/m.  Errors |Phi - psi| / psi and |dPhi/dk - m| / |m|, energy / "
-             "moment; 'shared': the samples both were trained or validated on; 'excluded': "
-             "the left-out ones.", "",
+             "moment; 'shared': the samples all three were trained or validated on; "
+             "'excluded': the left-out ones, against the sweep's values, and for 'lowest "
+             f"branch' against its own ({replaced} of them replaced by the axis branch "
+             "continued there, where lower: `scaled_branches.md`).", "",
              "| network | samples | train (s) | validation max (own split) | shared: max | "
              "shared: mean | excluded: max | excluded: mean |",
              "|---|---|---|---|---|---|---|---|"]
