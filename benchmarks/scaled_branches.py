@@ -156,9 +156,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     from fenics_hom.config import load
-    from fenics_hom.probe import Probe
-
     from fenics_hom.io import atomic_write_text
+    from fenics_hom.probe import Probe
 
     tic = time.perf_counter()
     data = sweep_samples(DATA)
