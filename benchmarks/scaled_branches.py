@@ -188,7 +188,9 @@ def main(argv=None) -> int:
                 gaps.append(c["psi"] / s[0] - 1)
     write({"rows": rows, "gaps": gaps, "wall_time_s": time.perf_counter() - tic,
            "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
-           "targets": {str(k): v for k, v in TARGETS.items()}})
+           "targets": {str(k): v for k, v in TARGETS.items()},
+           # solved with the probe's contact checks on the load path (session 31 on)
+           "load_path_checks": True})
     partial.unlink()
     return 0
 

@@ -78,7 +78,11 @@ def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
     symmetries), where that branch's energy is lower; returns (columns, samples replaced)."""
     from fenics_hom.symmetry import angle_image, group, voigt_image
 
-    rows = json.loads(BRANCHES.read_text())["rows"]
+    branches = json.loads(BRANCHES.read_text())
+    if not branches.get("load_path_checks"):
+        raise SystemExit(f"{BRANCHES}: solved without the probe's load-path contact checks "
+                         "(states that may interpenetrate); rerun benchmarks/scaled_branches.py")
+    rows = branches["rows"]
     out = {name: v.copy() for name, v in cols.items()}
     angle = np.degrees(cols["angle"])
     replaced = 0
