@@ -276,8 +276,8 @@ def test_a_ray_continued_after_another_directions_solve(closing_ray):
     to a converged, clean state.  Without it the probe can only compare with its last solve,
     of another direction, and must refuse the step.  (Not compared with the energy reached
     without the interleaved solve: from this 4x extrapolated guess into full contact the
-    jammed scales have many equilibria, and start states 4e-11 apart were measured to reach
-    psi 1.03 and 1.24 J/m^2.)"""
+    jammed scales have many equilibria, and start states that differ at round-off were seen
+    to reach different ones.)"""
     from fenics_hom.solve import ConvergenceError
 
     _, _, states = closing_ray
