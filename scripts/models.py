@@ -33,6 +33,11 @@ MODELS = {
     # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend
     "scaled-moment": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
+    # the same plan swept again with the probe's contact checks (the 30 interpenetrated
+    # samples of the file above corrected); trained alike, not yet the scene's network: its
+    # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
+    "scaled-moment-checked": ("data/scaled_bending_checked.h5", ["--batch-size", "128"],
+                              "models/scaled-moment-checked/report"),
     "scaled-membrane": ("data/scaled_stretch.h5", [], None),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
     "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],
