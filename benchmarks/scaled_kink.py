@@ -78,11 +78,7 @@ def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
     symmetries), where that branch's energy is lower; returns (columns, samples replaced)."""
     from fenics_hom.symmetry import angle_image, group, voigt_image
 
-    branches = json.loads(BRANCHES.read_text())
-    if not branches.get("load_path_checks"):
-        raise SystemExit(f"{BRANCHES}: solved without the probe's load-path contact checks "
-                         "(states that may interpenetrate); rerun benchmarks/scaled_branches.py")
-    rows = branches["rows"]
+    rows = _branch_rows()
     out = {name: v.copy() for name, v in cols.items()}
     angle = np.degrees(cols["angle"])
     replaced = 0
@@ -104,6 +100,21 @@ def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
                     out["moment_conjugate"][i] = voigt_image(Q, np.array(c["m"]))
                     replaced += 1
     return out, replaced
+
+
+def _branch_rows() -> list:
+    """The branch study's rows solved with the probe's load-path contact checks: its finished
+    file, or the lattice axis's source from an unfinished run (all this study reads)."""
+    full = json.loads(BRANCHES.read_text()) if BRANCHES.exists() else {}
+    if full.get("load_path_checks"):
+        return full["rows"]
+    partial = BRANCHES.with_suffix(".partial.json")
+    rows = json.loads(partial.read_text())["rows"] if partial.exists() else {}
+    if "0.0" in rows:
+        return rows["0.0"]
+    raise SystemExit(f"{BRANCHES}: no lattice-axis states solved with the probe's load-path "
+                     "contact checks (earlier states may interpenetrate); run "
+                     "benchmarks/scaled_branches.py")
 
 
 def errors(model_dir: Path, cols: dict, sel: np.ndarray) -> dict:
