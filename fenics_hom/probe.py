@@ -300,11 +300,7 @@ class Probe:
     def _bend(self, k: float, theta: float, x0: np.ndarray | None,
               continues: tuple | None = None) -> ProbeResult:
         tic = time.perf_counter()
-        start = None
-        if continues is not None and self.extras:
-            k_prev, x_prev = continues
-            start = _LoadStart(float(k_prev), np.asarray(x_prev), self._positions_at(
-                float(k_prev), theta, np.zeros(3), np.asarray(x_prev)), True)
+        start = None if continues is None else self._load_start(theta, x0, continues)
         res = self._solve_bend(k, theta, x0, start=start)
         return self._result("bending", k, theta, res, time.perf_counter() - tic)
 
@@ -382,11 +378,19 @@ class Probe:
             self._last_solved = (k, theta, bend, self.state(),
                                  [e.positions() for e in self.extras])
 
-    def _load_start(self, theta: float, x0) -> _LoadStart:
+    def _load_start(self, theta: float, x0, continues: tuple | None = None) -> _LoadStart:
         """What a solve's guess continues from: the flat, unloaded cell without x0 (or before
-        any solve), else this probe's last converged state (a warm start continues it; a
-        bisected step can start from it when it was a bend along the same direction)."""
+        any solve), else the ray's state `continues` = (k, x) when given, else this probe's
+        last converged state (a warm start continues it; a bisected step can start from it
+        when it was a bend along the same direction).  Without contact nothing reads the
+        positions, so none are computed."""
+        if not self.extras:
+            return _LoadStart(0.0, np.zeros(self.n_free), [], True)
         last = getattr(self, "_last_solved", None)
+        if x0 is not None and continues is not None:
+            k_prev, x_prev = float(continues[0]), np.asarray(continues[1])
+            return _LoadStart(k_prev, x_prev, self._positions_at(k_prev, theta, np.zeros(3),
+                                                                 x_prev), True)
         if x0 is None or last is None:
             rest = self._positions_at(0.0, theta, np.zeros(3), np.zeros(self.n_free))
             return _LoadStart(0.0, np.zeros(self.n_free), rest, True)
