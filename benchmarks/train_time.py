@@ -80,6 +80,15 @@ def calibrate() -> dict:
             "torch": torch.__version__}
 
 
+def revision() -> str:
+    """The commit the library ran from ("+changes": with uncommitted edits to fenics_hom/)."""
+    def git(*a):
+        return subprocess.run(["git", "-C", str(ROOT), *a], capture_output=True, text=True,
+                              check=False).stdout.strip()
+    rev = git("rev-parse", "--short", "HEAD") or "unknown"
+    return rev + ("+changes" if git("status", "--porcelain", "--", "fenics_hom") else "")
+
+
 def _timed(f) -> float:
     t = time.perf_counter()
     f()
@@ -101,11 +110,11 @@ def write(rows: dict, earlier: list) -> None:
           "750 samples in 300 s.  Validation maxima (energy / moment) of this run beside the "
           "committed model's.  Machine: the row's, with its speed measured before the "
           "training (float64 dgemm on two threads, GFLOP/s; forward/backward passes a second "
-          "of a 4 x 32 MLP on a batch of 32 on one thread).\n",
+          "of a 4 x 32 MLP on a batch of 32 on one thread); code: the commit trained with.\n",
           "| dataset | samples | train (s) | wall (s) | within 300 s | val energy / moment "
           "(this run) | committed model (its train time, threads) | machine | dgemm GFLOP/s, "
-          "MLP passes/s | date |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "MLP passes/s | date | code |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     listed = list(rows.items()) + [(f"{r['name']} (earlier run)", r) for r in earlier]
     for name, r in listed:
         v, c = r["validation"], r["committed"]
@@ -119,7 +128,7 @@ def write(rows: dict, earlier: list) -> None:
                   f"({c['train_time_s']:.0f} s, {c['threads']} thr) | "
                   f"{m.get('cpu')}, {m.get('cores')} cores, torch {cal['torch']} | "
                   f"{cal['dgemm_gflops_2_threads']:.1f}, {cal['small_mlp_passes_per_s']:.0f} | "
-                  f"{m.get('date')} |")
+                  f"{m.get('date')} | {r.get('code', '-')} |")
     (OUT / "train_time.md").write_text("\n".join(md) + "\n")
 
 
@@ -133,6 +142,7 @@ def main(argv=None) -> int:
     old = json.loads(path.read_text()) if path.exists() else {}
     rows, earlier = old.get("rows", {}), old.get("earlier", [])
     here = {**machine(), "calibration": calibrate()}
+    code = revision()
     for name in args.only or RUNS:
         if name in rows and not args.only:
             continue                       # resume: finished rows are kept
@@ -141,6 +151,7 @@ def main(argv=None) -> int:
             r = train_once(data, Path(tmp) / name)
         r["committed"] = committed(model_dir)
         r["machine"] = here
+        r["code"] = code
         if name in rows:
             earlier.append({"name": name, **rows[name]})
         rows[name] = r

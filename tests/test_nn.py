@@ -173,6 +173,34 @@ def test_lm_jacobian_matches_finite_differences(tmp_path, variant, extra):
     assert J.shape == (len(residual(flat)), flat.numel())
 
 
+@pytest.mark.parametrize("variant, arch", [
+    ("moment", {"parity": "even"}), ("moment", {"parity": "none", "output": "softplus"}),
+    ("no-third-order", {"parity": "none"}), ("nhylc", {"parity": "none", "rest": False}),
+    ("energy-only", {"parity": "even", "quadratic": False})])
+def test_lm_rows_by_one_reverse_pass_match_vmapped_reverse_mode(tmp_path, variant, arch):
+    """jacobian.py's data rows (one Taylor-mode forward pass, one reverse pass, outer products)
+    against torch.func's reverse mode vmapped over the rows, with Lawson-like row factors and
+    weights moved off their initial values (a rest or quadratic column out of place, or a
+    wrong order-1 adjoint, shows as an O(1) difference)."""
+    from fenics_hom.nn.train import _Objective, build_model, lm_problem, objective_moment_rows
+
+    data = _data(tmp_path, "rows", isotropic_D(1e6, 0.4, 4e-3))
+    s = preset("default", variant=variant, polish_points=5, **arch)
+    torch.manual_seed(0)
+    model = build_model(data, s)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    objective = _Objective(model, data, s)
+    tr = np.arange(9)
+    w = 0.5 + torch.rand(len(tr), 1 + objective_moment_rows(objective), dtype=torch.float64)
+    J = [lm_problem(model, objective, tr, s, torch.Generator().manual_seed(1), weights=w,
+                    fast_rows=fast)[1](torch.nn.utils.parameters_to_vector(model.parameters()))
+         for fast in (False, True)]
+    assert J[0].shape == J[1].shape
+    assert torch.allclose(J[1], J[0], rtol=1e-10, atol=1e-12 * J[0].abs().max().item())
+
+
 def test_levenberg_marquardt_on_a_zero_residual_problem():
     """lm.py on an exponential fit with exact data converges to the parameters (zero-residual
     Gauss-Newton: quadratic convergence, the loss floor reached in a few Jacobians)."""

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from .data import BendingData, is_even, split
+from .jacobian import data_rows, supported
 from .model import EnergyMLP, evaluate
 from .taylor import energy_directional, moments, principal_third_derivatives
 
@@ -418,6 +419,9 @@ class _Residuals(torch.nn.Module):
 
     def forward(self, part, *t):
         o = self.objective
+        if part == "data_jacobian":     # jacobian.py's rows of the "data" part
+            *columns, row_factors, out = t
+            return data_rows(self.model, o.s.variant, *columns, self.ws, row_factors, out)
         if part == "data":
             kap, m, psi, u, slope = t
             re, rm, _, _ = residual_terms(self.model, o.s.variant, kap, m, psi, u, slope)
@@ -434,7 +438,8 @@ class _Residuals(torch.nn.Module):
         return torch.cat(parts, dim=1).reshape(-1)      # rows point by point
 
 
-def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, weights=None):
+def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, weights=None,
+               fast_rows: bool = True):
     """The polish's least-squares problem on the training samples `tr` and a fixed set of
     regularization points: (residual(flat), jacobian(flat), flat0, third), flat the model's
     parameters as one vector (torch's parameters order), third the regularization points (or
@@ -454,6 +459,7 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
     res = _Residuals(model, objective, len(idx), 0 if third is None else len(third[0]))
     names = [n for n, _ in res.named_parameters()]
     shapes = [p.shape for _, p in res.named_parameters()]
+    fast = fast_rows and supported(model)
 
     def unflat(flat):
         out, i = {}, 0
@@ -485,16 +491,24 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
         # the per-sample Jacobians are many small products: one BLAS thread is faster there
         blas_threads(1)
         try:
+            reg = None if third is None else rows(vmap(jacrev(one("reg")),
+                                                       in_dims=(None, 0, 0, 0))(params, *third))
+            if fast:
+                # written into one array: each pass over it costs as much as its rows
+                n_data = len(idx) * (1 + objective_moment_rows(objective))
+                J = torch.empty(n_data + (0 if reg is None else len(reg)), flat.numel(),
+                                dtype=torch.float64)
+                functional_call(res, params, ("data_jacobian", *data, weights, J[:n_data]))
+                if reg is not None:
+                    J[n_data:] = reg
+                return J
             out = [rows(vmap(jacrev(one("data")), in_dims=(None,) + (0,) * len(data))(
                 params, *data))]
             if weights is not None:
                 out[0] = out[0] * weights.reshape(-1, 1)
-            if third is not None:
-                out.append(rows(vmap(jacrev(one("reg")), in_dims=(None, 0, 0, 0))(
-                    params, *third)))
         finally:
             blas_threads(threads)
-        return torch.cat(out)
+        return torch.cat(out + ([] if reg is None else [reg]))
 
     return residual, jacobian, parameters_to_vector(res.parameters()).detach(), third
 
