@@ -70,11 +70,14 @@ def one(path: str) -> dict:
     row["jacobian_shape"] = list(Jt.shape)
     blas_threads(2)
     dual = Jt.shape[0] < Jt.shape[1]
-    row["gram_s"], G = best(lambda: _gram(Jt, dual))
+    # into arrays kept from step to step, as the polish does (lm._Buffers)
+    n = min(Jt.shape)
+    gram, work = np.zeros((n, n), order="F"), np.zeros((n, n), order="F")
+    row["gram_s"], G = best(lambda: _gram(Jt, dual, gram))
     r = residual(flat).detach()
     rhs = (r if dual else Jt.T @ r).numpy()
     shift = 1e-3 * float(np.diagonal(G).mean())
-    row["cholesky_solve_s"], _ = best(lambda: _damped_solve(G, shift, rhs))
+    row["cholesky_solve_s"], _ = best(lambda: _damped_solve(G, shift, rhs, work))
     row["residual_s"], _ = best(lambda: residual(flat))
     blas_threads(1)
     row["jacobian_speedup"] = row["jacobian_vmap_s"] / row["jacobian_rows_s"]
@@ -104,9 +107,11 @@ def main(argv=None) -> int:
           f"{result['machine'].get('cpu')} ({result['machine'].get('cores')} cores), "
           f"{result['machine'].get('date')}, torch {result['torch']}.  Best of {REPEATS}, in "
           "seconds.  The Jacobian two ways in the same process (the vmapped reverse mode, the "
-          "baseline, and jacobian.py's rows), then the step's other parts (Gram J J^T, "
-          "Cholesky and solve, one residual); a step = Jacobian + Gram + Cholesky + "
-          "residual (a rejected step adds a solve and a residual).\n",
+          "baseline, and jacobian.py's rows, into the array the polish keeps from step to "
+          "step), then the step's other parts (Gram J J^T, Cholesky and solve, into kept "
+          "arrays too, one residual); a step = Jacobian + Gram + Cholesky + residual (a "
+          "rejected step adds a solve and a residual).  The host's speed varies by 10-20 % "
+          "from one run to the next: compare within a row.\n",
           "| dataset | J rows x params | J vmap | J rows | speed-up | rows = vmap (max rel) "
           "| Gram | Cholesky | residual | step before | step now | step speed-up |",
           "|---|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -443,10 +443,12 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
     """The polish's least-squares problem on the training samples `tr` and a fixed set of
     regularization points: (residual(flat), jacobian(flat), flat0, third), flat the model's
     parameters as one vector (torch's parameters order), third the regularization points (or
-    None).  Jacobian rows per sample by
-    torch.func (vmap of reverse mode over samples), in residual's row order.  weights: a
-    mutable (n_samples, 1 + moment rows) tensor of per-row factors of the data residuals
-    (read at every call; None: all ones)."""
+    None).  Jacobian rows in residual's row order: the data rows by jacobian.py where it
+    covers the model (fast_rows), else by torch.func (vmap of reverse mode over samples), as
+    the regularization rows always; with jacobian.py's rows the returned array is the same
+    one at every call, overwritten by the next (first touching a fresh one costs about as
+    much as the rows).  weights: a mutable (n_samples, 1 + moment rows) tensor of per-row
+    factors of the data residuals (read at every call; None: all ones)."""
     from torch.func import functional_call, jacrev, vmap
     from torch.nn.utils import parameters_to_vector
 
@@ -486,6 +488,8 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
         blocks = [jac[n].reshape(jac[n].shape[0], jac[n].shape[1], -1) for n in names]
         return torch.cat(blocks, dim=2).reshape(-1, sum(b.shape[2] for b in blocks))
 
+    buffer: list[torch.Tensor] = []
+
     def jacobian(flat):
         params = unflat(flat)
         # the per-sample Jacobians are many small products: one BLAS thread is faster there
@@ -496,8 +500,10 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
             if fast:
                 # written into one array: each pass over it costs as much as its rows
                 n_data = len(idx) * (1 + objective_moment_rows(objective))
-                J = torch.empty(n_data + (0 if reg is None else len(reg)), flat.numel(),
-                                dtype=torch.float64)
+                shape = (n_data + (0 if reg is None else len(reg)), flat.numel())
+                if not buffer or buffer[0].shape != shape:
+                    buffer[:] = [torch.empty(shape, dtype=torch.float64)]
+                J = buffer[0]
                 functional_call(res, params, ("data_jacobian", *data, weights, J[:n_data]))
                 if reg is not None:
                     J[n_data:] = reg
