@@ -36,10 +36,15 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 
 
 def supported(model) -> bool:
-    """True for the networks these rows cover (the plain MLP of SiLU layers)."""
+    """True for the networks these rows cover: the plain MLP of SiLU layers, with no
+    parameters but its layers' and the quadratic term's (every column is written)."""
     from .model import EnergyMLP
 
-    return isinstance(model, EnergyMLP) and not model.convex
+    if not isinstance(model, EnergyMLP) or model.convex:
+        return False
+    layers = [i for i, m in enumerate(model.net) if isinstance(m, torch.nn.Linear)]
+    known = {f"net.{i}.{p}" for i in layers for p in ("weight", "bias")} | {"quad"}
+    return {name for name, _ in model.named_parameters()} <= known
 
 
 def _columns(model) -> dict:
