@@ -24,6 +24,11 @@ square cell's symmetries (fenics_hom.symmetry) give the other three rays 0.9 deg
 If the branch crossing is what holds the fit back, this network is tight on the shared
 samples and on its own replaced ones.
 
+A fourth ("lowest orbit") also takes, in each orbit of samples under those symmetries, the
+lowest member's state for all of them (fenics_hom.symmetry.symmetrize): the mirrored rays
+89.1 and 179.1 deg reached branches below the axis state continued to 0.9 deg, so the
+continuation alone leaves the four rays next to an axis on different branches.
+
     docker/run python3 benchmarks/scaled_branches.py     # once, for the third network
     docker/run python3 benchmarks/scaled_kink.py
 
@@ -102,6 +107,27 @@ def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
     return out, replaced
 
 
+def lowest_orbit(cols: dict, keep: np.ndarray) -> tuple[dict, dict]:
+    """`cols` with the samples where `keep` symmetrized (fenics_hom.symmetry: each orbit under
+    the square cell's mirror and quarter turn gets its lowest branch's images), the rest as
+    they were; returns (columns, the symmetrization's summary with the samples it changed)."""
+    from fenics_hom.symmetry import symmetrize
+
+    sub = {name: v[keep] for name, v in cols.items()}
+    out, summary = symmetrize(sub, ("mirror", "quarter"))
+    for name in ("angle", "curvature_magnitude"):
+        if out[name].shape != sub[name].shape or not np.allclose(out[name], sub[name]):
+            raise ValueError(f"{DATA}: the symmetrized subset's samples are not the subset's "
+                             f"({name} differs): a position was filled or lost")
+    full = {name: v.copy() for name, v in cols.items()}
+    for name in cols:
+        full[name][keep] = out[name]
+    rel = np.abs(out["energy_density"] / sub["energy_density"] - 1.0)
+    summary["changed_by_more_than_1e-6"] = int((rel > 1e-6).sum())
+    summary["largest_change"] = float(rel.max())
+    return full, summary
+
+
 def _branch_rows() -> list:
     """The branch study's rows solved with the probe's load-path contact checks: its finished
     file, or the lattice axis's source from an unfinished run (all this study reads)."""
@@ -142,9 +168,10 @@ def main() -> int:
         fifth, near = masks(f)
     cols, attrs, _ = read_dataset(DATA)
     lowest, replaced = lowest_branch(cols, fifth & near)
+    orbit, orbit_summary = lowest_orbit(lowest, fifth)
     # name -> (samples kept, their values)
     sets = {"all": (fifth, cols), "no axis contact": (fifth & ~near, cols),
-            "lowest branch": (fifth, lowest)}
+            "lowest branch": (fifth, lowest), "lowest orbit": (fifth, orbit)}
     procs, info = {}, {}
     for name, (keep, values) in sets.items():
         slug = name.replace(" ", "-")
@@ -170,7 +197,7 @@ def main() -> int:
                       "shared": errors(model, values, shared),
                       "excluded": errors(model, values, excluded)}
     result = {"rows": rows, "exclude_deg": EXCLUDE_DEG, "k_contact": K_CONTACT,
-              "lowest_branch_replaced": replaced,
+              "lowest_branch_replaced": replaced, "lowest_orbit": orbit_summary,
               "machine": f"{platform.processor() or platform.machine()}, "
                          f"{os.cpu_count()} cores", "wall_time_s": time.perf_counter() - tic}
     OUT.mkdir(exist_ok=True)
@@ -189,7 +216,12 @@ def main() -> int:
              "moment; 'shared': the samples all three were trained or validated on; "
              "'excluded': the left-out ones, against the sweep's values, and for 'lowest "
              f"branch' against its own ({replaced} of them replaced by the axis branch "
-             "continued there, where lower: `scaled_branches.md`).", "",
+             "continued there, where lower: `scaled_branches.md`).  'lowest orbit': the "
+             "'lowest branch' set symmetrized (each orbit under the square's mirror and "
+             "quarter turn takes its lowest member's images, fenics_hom.symmetry; "
+             f"{orbit_summary['changed_by_more_than_1e-6']} samples changed by more than "
+             f"1e-6, at most {100 * orbit_summary['largest_change']:.2f} %), against its "
+             "own values.", "",
              "| network | samples | train (s) | validation max (own split) | shared: max | "
              "shared: mean | excluded: max | excluded: mean |",
              "|---|---|---|---|---|---|---|---|"]
