@@ -27,7 +27,10 @@ samples and on its own replaced ones.
 A fourth ("lowest orbit") also takes, in each orbit of samples under those symmetries, the
 lowest member's state for all of them (fenics_hom.symmetry.symmetrize): the mirrored rays
 89.1 and 179.1 deg reached branches below the axis state continued to 0.9 deg, so the
-continuation alone leaves the four rays next to an axis on different branches.
+continuation alone leaves the four rays next to an axis on different branches.  A fifth
+("lowest orbit where branched") does so only for the orbits whose rays reached more than one
+branch, and keeps the others as solved (the image average moves every sample by the mesh's
+asymmetry).
 
     docker/run python3 benchmarks/scaled_branches.py     # once, for the third network
     docker/run python3 benchmarks/scaled_kink.py
@@ -56,6 +59,7 @@ BRANCHES = OUT / "scaled_branches.json"     # the axis state continued sideways
 DIRECTIONS = 100            # the sweep's regular directions; ray = 2 i (k > 0), 2 i + 1
 EXCLUDE_DEG = 3.0           # degrees from the nearest lattice axis
 K_CONTACT = -17.0           # 1/m: contact onset along the axes (scaled_axis.md)
+ORBIT = 4                   # rays per orbit of the kept directions (none lies on a mirror)
 FLAGS = ("--batch-size", "128", "--threads", "1")
 
 
@@ -107,10 +111,12 @@ def lowest_branch(cols: dict, near: np.ndarray) -> tuple[dict, int]:
     return out, replaced
 
 
-def lowest_orbit(cols: dict, keep: np.ndarray) -> tuple[dict, dict]:
+def lowest_orbit(cols: dict, keep: np.ndarray, only_branched: bool = False
+                 ) -> tuple[dict, dict]:
     """`cols` with the samples where `keep` symmetrized (fenics_hom.symmetry: each orbit under
     the square cell's mirror and quarter turn gets its lowest branch's images), the rest as
-    they were; returns (columns, the symmetrization's summary with the samples it changed)."""
+    they were; only_branched: only the orbits whose members lie on more than one branch;
+    returns (columns, the symmetrization's summary with the samples it changed)."""
     from fenics_hom.symmetry import symmetrize
 
     sub = {name: v[keep] for name, v in cols.items()}
@@ -119,6 +125,10 @@ def lowest_orbit(cols: dict, keep: np.ndarray) -> tuple[dict, dict]:
         if out[name].shape != sub[name].shape or not np.allclose(out[name], sub[name]):
             raise ValueError(f"{DATA}: the symmetrized subset's samples are not the subset's "
                              f"({name} differs): a position was filled or lost")
+    if only_branched:       # orbits whose members all lie on one branch keep their solves
+        one = out["symmetry_members"] == ORBIT
+        out = {name: np.where(one.reshape(-1, *[1] * (v.ndim - 1)), sub[name], out[name])
+               if name in sub else v for name, v in out.items()}
     full = {name: v.copy() for name, v in cols.items()}
     for name in cols:
         full[name][keep] = out[name]
@@ -169,9 +179,11 @@ def main() -> int:
     cols, attrs, _ = read_dataset(DATA)
     lowest, replaced = lowest_branch(cols, fifth & near)
     orbit, orbit_summary = lowest_orbit(lowest, fifth)
+    branched, branched_summary = lowest_orbit(lowest, fifth, only_branched=True)
     # name -> (samples kept, their values)
     sets = {"all": (fifth, cols), "no axis contact": (fifth & ~near, cols),
-            "lowest branch": (fifth, lowest), "lowest orbit": (fifth, orbit)}
+            "lowest branch": (fifth, lowest), "lowest orbit": (fifth, orbit),
+            "lowest orbit where branched": (fifth, branched)}
     procs, info = {}, {}
     for name, (keep, values) in sets.items():
         slug = name.replace(" ", "-")
@@ -198,6 +210,7 @@ def main() -> int:
                       "excluded": errors(model, values, excluded)}
     result = {"rows": rows, "exclude_deg": EXCLUDE_DEG, "k_contact": K_CONTACT,
               "lowest_branch_replaced": replaced, "lowest_orbit": orbit_summary,
+              "lowest_orbit_where_branched": branched_summary,
               "machine": f"{platform.processor() or platform.machine()}, "
                          f"{os.cpu_count()} cores", "wall_time_s": time.perf_counter() - tic}
     OUT.mkdir(exist_ok=True)
@@ -221,7 +234,10 @@ def main() -> int:
              "quarter turn takes its lowest member's images, fenics_hom.symmetry; "
              f"{orbit_summary['changed_by_more_than_1e-6']} samples changed by more than "
              f"1e-6, at most {100 * orbit_summary['largest_change']:.2f} %), against its "
-             "own values.", "",
+             "own values; 'lowest orbit where branched': the same for the orbits whose rays "
+             "reached more than one branch only ("
+             f"{branched_summary['changed_by_more_than_1e-6']} samples changed), the others "
+             "as solved.", "",
              "| network | samples | train (s) | validation max (own split) | shared: max | "
              "shared: mean | excluded: max | excluded: mean |",
              "|---|---|---|---|---|---|---|---|"]
