@@ -42,7 +42,7 @@ def supported(model) -> bool:
 
     if not isinstance(model, EnergyMLP) or model.convex:
         return False
-    layers = [i for i, m in enumerate(model.net) if isinstance(m, torch.nn.Linear)]
+    layers = [i for i, m in model.net.named_children() if isinstance(m, torch.nn.Linear)]
     known = {f"net.{i}.{p}" for i in layers for p in ("weight", "bias")} | {"quad"}
     return {name for name, _ in model.named_parameters()} <= known
 
