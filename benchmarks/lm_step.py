@@ -5,7 +5,8 @@
 The polish (fenics_hom/nn/lm.py) takes 300 Jacobians at the default (240 least-squares, then
 3 Lawson rounds of 20), so its step is the training's cost.  For the first network of the
 default training (built, not trained: the step's cost does not depend on the weights) on
-each shipped 750-sample sweep, this times, in one process, best of REPEATS each:
+each shipped 750-sample sweep and the scaled sheet's 8,320, this times, in one process,
+best of REPEATS each:
 
 - the Jacobian, both ways: reverse mode vmapped over the rows (torch.func, the general path
   and the baseline) and jacobian.py's rows (one Taylor-mode forward pass, one reverse pass,
@@ -27,7 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "benchmarks" / "results"
 REPEATS = 5
 DATASETS = {"structured": "data/structured_bending.h5", "sandwich": "data/sandwich_bending.h5",
-            "plate": "data/plate_bending.h5"}
+            "plate": "data/plate_bending.h5",
+            # the scaled sheet's committed network's sweep: more rows than parameters, so
+            # the polish's Gram matrix is J^T J
+            "scaled (8,320 samples)": "data/scaled_bending_axes.h5"}
 
 
 def best(f, repeats: int = REPEATS) -> tuple[float, object]:
