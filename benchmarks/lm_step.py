@@ -84,6 +84,11 @@ def one(path: str) -> dict:
     row["cholesky_solve_s"], _ = best(lambda: _damped_solve(G, shift, rhs, work))
     row["residual_s"], _ = best(lambda: residual(flat))
     blas_threads(1)
+    # what first touching memory costs: filling an array of J's size freshly allocated,
+    # against filling one already touched (the reason the polish keeps its arrays)
+    row["fill_fresh_s"], _ = best(lambda: np.empty(tuple(Jt.shape)).fill(1.0))
+    touched = np.ones(tuple(Jt.shape))
+    row["fill_touched_s"], _ = best(lambda: touched.fill(1.0))
     row["jacobian_speedup"] = row["jacobian_vmap_s"] / row["jacobian_rows_s"]
     before = row["jacobian_vmap_s"] + row["gram_s"] + row["cholesky_solve_s"] + row["residual_s"]
     after = before - row["jacobian_vmap_s"] + row["jacobian_rows_s"]
@@ -115,17 +120,21 @@ def main(argv=None) -> int:
           "step), then the step's other parts (Gram J J^T, Cholesky and solve, into kept "
           "arrays too, one residual); a step = Jacobian + Gram + Cholesky + residual (a "
           "rejected step adds a solve and a residual).  The host's speed varies by 10-20 % "
-          "from one run to the next: compare within a row.\n",
+          "from one run to the next: compare within a row.  Last two columns: filling an "
+          "array of J's size freshly allocated against one already touched (the page "
+          "faults the kept arrays avoid).\n",
           "| dataset | J rows x params | J vmap | J rows | speed-up | rows = vmap (max rel) "
-          "| Gram | Cholesky | residual | step before | step now | step speed-up |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| Gram | Cholesky | residual | step before | step now | step speed-up | fill fresh "
+          "| fill touched |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         md.append(f"| {name} | {r['jacobian_shape'][0]} x {r['jacobian_shape'][1]} | "
                   f"{r['jacobian_vmap_s']:.3f} | {r['jacobian_rows_s']:.3f} | "
                   f"{r['jacobian_speedup']:.1f}x | {r['rows_equal_vmap_rel']:.1e} | "
                   f"{r['gram_s']:.3f} | {r['cholesky_solve_s']:.3f} | {r['residual_s']:.3f} | "
                   f"{r['step_vmap_s']:.3f} | {r['step_rows_s']:.3f} | "
-                  f"{r['step_speedup']:.2f}x |")
+                  f"{r['step_speedup']:.2f}x | {r['fill_fresh_s']:.3f} | "
+                  f"{r['fill_touched_s']:.3f} |")
     (OUT / "lm_step.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
     return 0

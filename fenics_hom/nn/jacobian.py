@@ -110,7 +110,7 @@ def taylor_rows(model, z0: torch.Tensor, v: torch.Tensor, order: torch.Tensor,
     `out` if given."""
     columns = _columns(model)
     n_params = max(c1 for _, c1 in columns.values())
-    # every column is written below (no zero fill: first touching the pages costs as much)
+    # every column is written below (no zero fill: it would be one more pass over the array)
     J = torch.empty(len(z0), n_params, dtype=z0.dtype) if out is None else out
     _layer_rows(model, z0, v, order, coef, J, columns)
     if model.rest:

@@ -59,8 +59,8 @@ def _damped_solve(G: np.ndarray, shift: float, rhs: np.ndarray,
 
 class _Buffers:
     """The step's two large matrices (the Gram matrix and its damped copy to factor), kept
-    from one Jacobian to the next: on the machines measured, first touching freshly allocated
-    memory cost about a tenth of a second per 85 MB (the page faults), a fifth of a step."""
+    from one Jacobian to the next rather than allocated and first touched at every step
+    (benchmarks/lm_step.py times a fresh array against a touched one)."""
 
     def __init__(self):
         self.gram: np.ndarray | None = None

@@ -446,9 +446,10 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
     None).  Jacobian rows in residual's row order: the data rows by jacobian.py where it
     covers the model (fast_rows), else by torch.func (vmap of reverse mode over samples), as
     the regularization rows always; with jacobian.py's rows the returned array is the same
-    one at every call, overwritten by the next (first touching a fresh one costs about as
-    much as the rows).  weights: a mutable (n_samples, 1 + moment rows) tensor of per-row
-    factors of the data residuals (read at every call; None: all ones)."""
+    one at every call, overwritten by the next (writing the rows into a fresh one cost
+    several times writing into this one, measured in the polish).  weights: a mutable
+    (n_samples, 1 + moment rows) tensor of per-row factors of the data residuals (read at
+    every call; None: all ones)."""
     from torch.func import functional_call, jacrev, vmap
     from torch.nn.utils import parameters_to_vector
 
