@@ -74,7 +74,7 @@ def one(path: str) -> dict:
     row["jacobian_shape"] = list(Jt.shape)
     blas_threads(2)
     dual = Jt.shape[0] < Jt.shape[1]
-    # into arrays kept from step to step, as the polish does (lm._Buffers)
+    # into arrays kept from step to step, as the polish does (lm.levenberg_marquardt)
     n = min(Jt.shape)
     gram, work = np.zeros((n, n), order="F"), np.zeros((n, n), order="F")
     row["gram_s"], G = best(lambda: _gram(Jt, dual, gram))

@@ -27,51 +27,27 @@ import numpy as np
 import torch
 
 
-def _gram(J: torch.Tensor, dual: bool, out: np.ndarray | None = None) -> np.ndarray:
+def _gram(J: torch.Tensor, dual: bool, out: np.ndarray) -> np.ndarray:
     """The lower triangle of J J^T (dual) or J^T J, by dsyrk on J's memory (no copy: a
-    row-major J is a column-major J^T), written into `out` (Fortran-ordered) if given."""
+    row-major J is a column-major J^T), written into `out` (square, Fortran-ordered)."""
     from scipy.linalg.blas import dsyrk
 
     a = J.detach().contiguous().numpy().T        # Fortran-ordered (parameters, rows)
-    if out is None:
-        return dsyrk(1.0, a, trans=1 if dual else 0, lower=1)
     return dsyrk(1.0, a, beta=0.0, c=out, trans=1 if dual else 0, lower=1, overwrite_c=1)
 
 
-def _damped_solve(G: np.ndarray, shift: float, rhs: np.ndarray,
-                  work: np.ndarray | None = None):
-    """Solve (G + shift I) x = rhs from G's lower triangle; None if not numerically SPD.
-    work: an array of G's shape (Fortran-ordered) to factor in, or None."""
+def _damped_solve(G: np.ndarray, shift: float, rhs: np.ndarray, work: np.ndarray):
+    """Solve (G + shift I) x = rhs from G's lower triangle, factoring in `work` (G's shape,
+    Fortran-ordered); None if not numerically SPD."""
     from scipy.linalg.lapack import dpotrf, dpotrs
 
-    if work is None:
-        A = G.copy(order="F")
-    else:
-        A = work
-        A[...] = G
-    A.flat[::A.shape[0] + 1] += shift
-    c, info = dpotrf(A, lower=1, clean=0, overwrite_a=1)
+    work[...] = G
+    work.flat[::work.shape[0] + 1] += shift
+    c, info = dpotrf(work, lower=1, clean=0, overwrite_a=1)
     if info != 0:
         return None
     x, info = dpotrs(c, rhs, lower=1)
     return None if info != 0 else x
-
-
-class _Buffers:
-    """The step's two large matrices (the Gram matrix and its damped copy to factor), kept
-    from one Jacobian to the next rather than allocated and first touched at every step
-    (benchmarks/lm_step.py times a fresh array against a touched one)."""
-
-    def __init__(self):
-        self.gram: np.ndarray | None = None
-        self.work: np.ndarray | None = None
-
-    def get(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        if self.gram is None or self.gram.shape != (n, n):
-            self.gram = np.zeros((n, n), order="F")
-            self.work = np.zeros((n, n), order="F")
-        assert self.work is not None
-        return self.gram, self.work
 
 
 def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
@@ -90,12 +66,15 @@ def levenberg_marquardt(residual, jacobian, p0: torch.Tensor, iterations: int,
         raise FloatingPointError("training loss is not finite at the start of the LM polish")
     lam, nu = lam0, 2.0
     best = [f]
-    buffers = _Buffers()
+    # the Gram matrix and its damped copy to factor, kept from one Jacobian to the next
+    # rather than allocated and first touched at every step (benchmarks/lm_step.py)
+    gram = work = np.zeros((0, 0))
     it = 0
     for it in range(1, iterations + 1):
         J = jacobian(p).detach()
         dual = J.shape[0] < J.shape[1]
-        gram, work = buffers.get(min(J.shape))
+        if gram.shape[0] != min(J.shape):
+            gram, work = (np.zeros((min(J.shape),) * 2, order="F") for _ in range(2))
         G = _gram(J, dual, gram)
         rhs = (r if dual else J.T @ r).numpy()
         scale = float(G.diagonal().mean())

@@ -490,6 +490,7 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
         return torch.cat(blocks, dim=2).reshape(-1, sum(b.shape[2] for b in blocks))
 
     buffer: list[torch.Tensor] = []
+    n_data = len(idx) * (1 + objective_moment_rows(objective))
 
     def jacobian(flat):
         params = unflat(flat)
@@ -500,7 +501,6 @@ def lm_problem(model, objective, tr, s: TrainSettings, gen, threads: int = 1, we
                                                        in_dims=(None, 0, 0, 0))(params, *third))
             if fast:
                 # written into one array: each pass over it costs as much as its rows
-                n_data = len(idx) * (1 + objective_moment_rows(objective))
                 shape = (n_data + (0 if reg is None else len(reg)), flat.numel())
                 if not buffer or buffer[0].shape != shape:
                     buffer[:] = [torch.empty(shape, dtype=torch.float64)]
