@@ -30,6 +30,9 @@ from typing import Any, Protocol
 import numpy as np
 
 MAX_SHIFTED = 60      # shifted (indefinite-Hessian) iterations per Newton solve, at most
+# the minimizing Newton gives up after this many consecutive plain steps that raise the energy
+# without cutting the residual tenfold: it is creeping towards a saddle (see newton())
+MAX_CLIMBING = 8
 # MUMPS INFOG(1) codes of a work array too small for the factorization or the solve: the
 # analysis estimates the workspace from the pattern it saw, and an indefinite Hessian's delayed
 # pivots (a buckling sheet, symbolic factorization reused across Newton iterations) can need
@@ -249,8 +252,14 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     (the energy falls by less than 1e-4 over five of them) plain Newton takes over: a fitted
     network energy that is slightly non-convex at its equilibrium would otherwise keep the
     shift on (measured: the plate's default moment network stalled at a relative residual of
-    1e-3), while leaving a flat saddle releases energy quickly.  Otherwise (cells) a climbing
-    step is judged by the residual."""
+    1e-3), while leaving a flat saddle releases energy quickly.  A plain step on an indefinite
+    Hessian may climb (it is accepted when the residual falls); where MAX_CLIMBING such steps
+    in a row raise the energy without cutting the residual tenfold, Newton is creeping
+    towards a saddle, not converging to it, and fails with that message so the caller can cut
+    its load step (measured on the 6 cm structured patch: 53 climbing steps of 1/32 to 1/512,
+    the residual down by 13 %, until the iteration limit; the halved step then converged to
+    a minimum in 3 + 7 iterations).  Otherwise (cells) a climbing step is judged by the
+    residual."""
     t = {"assemble": 0.0, "hessian": 0.0, "solve": 0.0, "line_search": 0.0}
     # a distributed problem (x = this rank's share) supplies its global dot product
     dot = getattr(problem, "dot", None) or (lambda a, b: float(a @ b))
@@ -286,6 +295,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     refresh = not frozen or not linear.has_factor or minimize
     it = 0
     stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
+    climbing: list[float] = []   # residuals since the minimizing Newton's plain steps began to raise e
     while True:
         if hist[-1] <= rtol * scale:
             break
@@ -323,6 +333,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         if not accepted:
             problem.update(x)
             fail(f"line search found no acceptable step at iteration {it}")
+        rose = en > e
         x, e = xn, en
         tic = time.perf_counter()
         g = problem.gradient()
@@ -330,6 +341,14 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         hist.append(norm(g))
         if not np.isfinite(hist[-1]):
             fail(f"residual is not finite after iteration {it}")
+        if shifts is not None and rose and not shifted:
+            climbing = (climbing or [hist[-2]]) + [hist[-1]]
+            if len(climbing) > MAX_CLIMBING and climbing[-1] > 0.1 * climbing[0]:
+                fail(f"{MAX_CLIMBING} steps in a row raised the energy while the residual "
+                     f"fell only from {climbing[0]:.3e} to {climbing[-1]:.3e}: creeping "
+                     "towards a saddle, not a minimum")
+        else:
+            climbing = []
         stalled = stalled + 1 if (fresh and hist[-1] > 0.5 * hist[-2]) else 0
         if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
             refresh = True

@@ -98,6 +98,44 @@ def test_shifted_steps_are_expanded_along_a_slow_instability():
     assert res.iterations <= 25
 
 
+class ConcaveCusp(DoubleWell):
+    """E(x) = -|x|^(1 + p) / (1 + p), p = 0.1: a maximum at 0, concave everywhere.  Newton's
+    step there is -x / p, ten times too long: the line search accepts 1/8 of it (x -> -x/4,
+    the residual |x|^p down by 13 %, the energy up), so plain Newton creeps towards the
+    maximum, about 170 such steps from x = 1 to a relative residual of 1e-10."""
+
+    p = 0.1
+
+    def __init__(self):
+        super().__init__(n=1)
+
+    def energy(self):
+        return float(-np.sum(np.abs(self.x) ** (1 + self.p)) / (1 + self.p))
+
+    def gradient(self):
+        return -np.sign(self.x) * np.abs(self.x) ** self.p
+
+    def hessian(self):
+        self.A.zeroEntries()
+        self.A.setValue(0, 0, -self.p * abs(self.x[0]) ** (self.p - 1))
+        self.A.assemble()
+        return self.A
+
+
+def test_minimizing_newton_fails_fast_when_plain_steps_creep_towards_a_saddle(monkeypatch):
+    """Once the shifts are off (here after one shifted step), plain Newton on an indefinite
+    Hessian climbs.  Creeping towards the maximum, it used to spend the whole iteration
+    limit (60); now it fails after MAX_CLIMBING rising steps that did not cut the residual
+    tenfold, and says why, so a load-stepping caller cuts its step early."""
+    import fenics_hom.solve as solve
+
+    monkeypatch.setattr(solve, "MAX_SHIFTED", 1)
+    with pytest.raises(solve.ConvergenceError, match="creeping towards a saddle") as err:
+        solve.newton(ConcaveCusp(), np.array([1.0]), 1.0, rtol=1e-10, max_iterations=60,
+                     linear=solve.LinearSolver(prefix="test_cusp_"), minimize=True)
+    assert len(err.value.history) <= 2 + solve.MAX_CLIMBING + 1
+
+
 def _grid_matrix(m, diagonal, coupling):
     """A symmetric matrix with the pattern of the 5-point stencil on an m x m grid."""
     from petsc4py import PETSc
