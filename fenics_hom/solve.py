@@ -295,7 +295,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     refresh = not frozen or not linear.has_factor or minimize
     it = 0
     stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
-    climbing: list[float] = []   # residuals since the minimizing Newton's plain steps began to raise e
+    climbing: list[float] = []   # residuals since plain steps began to raise the energy
     while True:
         if hist[-1] <= rtol * scale:
             break
