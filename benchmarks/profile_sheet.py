@@ -8,7 +8,8 @@ stepping's own Python, output excluded: the experiment's XDMF writer is not atta
     docker/run [mpirun -n N] python3 benchmarks/profile_sheet.py [--scene S] [--model LABEL]
         [--case I] [--out DIR]
 
-Writes benchmarks/results/profile_sheet.{md,json} (profile_sheet_nN.* on N ranks); run it
+Writes benchmarks/results/profile_sheet.{md,json} (profile_sheet_nN.* on N ranks; another scene
+or case: profile_sheet_<scene>[_caseI][_nN].*); run it
 alone (the shares are what it measures, and another job on the machine changes them).
 """
 from __future__ import annotations
@@ -74,7 +75,10 @@ def main(argv=None):
         return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = "profile_sheet" + (f"_n{comm.size}" if comm.size > 1 else "")
+    default = p.get_default("scene")
+    # the default scene's files keep their names; another scene's or case's are named by them
+    stem = ("profile_sheet" + ("" if a.scene == default else f"_{Path(a.scene).stem}")
+            + (f"_case{a.case}" if a.case else "") + (f"_n{comm.size}" if comm.size > 1 else ""))
     (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
     lines = ["# Where the homogenized sheet's solve goes", "",
              f"Scene `{a.scene}`, case {a.case} (width {res['width'] * 1e3:.1f} mm), model "
@@ -84,7 +88,8 @@ def main(argv=None):
              "under cProfile, "
              f"{comm.size} rank(s) (rank 0's profile); machine {res['machine']}.  Written by "
              f"`docker/run {'mpirun -n %d ' % comm.size if comm.size > 1 else ''}python3 "
-             f"benchmarks/profile_sheet.py{' --case %d' % a.case if a.case else ''}`.", "",
+             f"benchmarks/profile_sheet.py{'' if a.scene == default else ' --scene ' + a.scene}"
+             f"{' --case %d' % a.case if a.case else ''}`.", "",
              "| part | s | share |", "|---|---|---|"]
     for k, v in parts.items():
         lines.append(f"| {k} | {v:.2f} | {v / total:.0%} |")
