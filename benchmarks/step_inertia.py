@@ -12,8 +12,8 @@ and plain Newton can converge to a saddle; this measures whether a case's states
 
 Writes benchmarks/results/step_inertia_<scene>_<model>_<case>[_nN].{json,md}: per converged
 load step dL, kappa1 and kappa2 (the experiment's fit, compression.fit_curvatures), Newton
-iterations and the negative pivots.  Run it alone when its times matter (they are printed,
-not compared).
+iterations and the negative pivots (the json adds each step's elapsed time, which nothing
+compares).
 """
 from __future__ import annotations
 
