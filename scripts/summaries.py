@@ -43,7 +43,7 @@ def compression(path: Path) -> list[str]:
     refs = [m for m in models if m.startswith("native")]
     current = currency(path.parent)
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | | | | | {current} |"
+        return [f"| {path.parent.name} | {m} | (no native model) | | | | | | | {current} |"
                 for m in models]
     out = []
     for ref in refs:
@@ -62,7 +62,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=(), current="-") -> 
     for m in models:
         if m == ref or (m.startswith("native") and models.index(m) < models.index(ref)):
             continue
-        e1 = e2 = g1 = g2 = 0.0
+        e1 = e2 = g1 = g2 = g2c = 0.0
         mirror, flipped = m in mirror_labels, False
         for r in rows:
             b = base.get((r["width"], round(r["dL"], 9)))
@@ -71,6 +71,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=(), current="-") -> 
             r1, r2, flip = curvature_errors(r, b, mirror)
             e1, e2, flipped = max(e1, r1), max(e2, r2), flipped or flip
             g2 = max(g2, r2 * abs(b["kappa2"]) / abs(b["kappa1"]))
+            g2c = max(g2c, r2 * abs(b["kappa2"]) / scale[r["width"]])
             g1 = max(g1, r1 * abs(b["kappa1"]) / scale[r["width"]])
         speed = []
         for t in timing.values():
@@ -84,7 +85,7 @@ def _against(path, rows, timing, models, ref, mirror_labels=(), current="-") -> 
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
         out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | {100 * g1:.2f} % | "
-                   f"{100 * e2:.2f} % | {100 * g2:.2f} % | {sp} | "
+                   f"{100 * e2:.2f} % | {100 * g2:.2f} % | {100 * g2c:.2f} % | {sp} | "
                    f"{', '.join(map(str, ranks))} | {current} |")
     return out
 
@@ -227,20 +228,21 @@ def main() -> int:
           "table.  Errors are relative to each native model of the scene (native-tets: the 3D "
           "solid; native: the closed-form sheet or the native-scale cell sample).", "",
           "## Compression (docs/compression-*/compression.json)", "",
-          "The kappa2 gap on the scale of the bending (max of abs(dk2) / abs(k1)) beside the "
-          "relative "
+          "The kappa2 gap on the scale of the bending (max of abs(dk2) / abs(k1), the step's "
+          "native k1, and over the case's largest native abs(k1)) beside the relative "
           "kappa2 error: where kappa2 is a small fraction of kappa1 (a strip whose transverse "
           "curvature the membrane suppresses), a large relative error can be a small gap.  "
           "Likewise the kappa1 gap over the case's largest native abs(k1) beside the relative "
           "kappa1 error: at a step where native has not buckled yet (kappa1 near zero) and the "
-          "model has, or the other way round, the relative error says little.  Cases "
+          "model has, or the other way round, the relative error says little (and the kappa2 "
+          "gap over that step's own kappa1 neither: a Fig. 7 patch's first steps).  Cases "
           "current: of the experiment's cached cases, those the current code and scene would "
           "reuse (experiments/cache.py); the rest were computed by earlier code and wait for a "
           "rerun (`fenics-hom simulate`).", "",
           "| experiment | model | max kappa1 error | max kappa1 gap over the case's largest "
-          "kappa1 | max kappa2 error | max kappa2 gap over kappa1 | speed-up (Table 2) | MPI "
-          "ranks | cases current |",
-          "|---|---|---|---|---|---|---|---|---|"]
+          "kappa1 | max kappa2 error | max kappa2 gap over kappa1 | max kappa2 gap over the "
+          "case's largest kappa1 | speed-up (Table 2) | MPI ranks | cases current |",
+          "|---|---|---|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     dist = [line for p in sorted(ROOT.glob("docs/compression-*/compression.json"))
