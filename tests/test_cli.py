@@ -279,3 +279,40 @@ def test_bending_plan_offset_keeps_rays_off_symmetry_lines():
     assert "angle_offset" not in bending_plan(8, 25.0, 2).settings
     with pytest.raises(ConfigError, match="angle-offset"):
         bending_plan(8, 25.0, 2, angle_offset=1.0)
+
+
+def test_energy_and_report_bad_input_exit_2(tmp_path):
+    """`energy` and `report` on what is not a model or not its kind of data: exit 2 with the
+    file named (before: tracebacks, exit 1); a membrane model takes --strain, not --curvature,
+    and its stress is the derivative of its energy (a central difference)."""
+    root = Path(__file__).resolve().parents[1]
+    bending = root / "models" / "structured-moment"
+    membrane = root / "models" / "structured-membrane"
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / "model.json").write_text((bending / "model.json").read_text())
+    (fake / "model.pt").write_text("not torch's")
+    for args, named in ((["energy", tmp_path, "--curvature", 1, 2, 3], tmp_path),
+                        (["energy", fake, "--curvature", 1, 2, 3], fake),
+                        (["energy", membrane, "--curvature", 1, 2, 3], "--strain"),
+                        (["energy", bending, "--strain", 0.01, 0, 0], "--curvature"),
+                        (["report", bending, tmp_path / "none.h5", "--out", tmp_path / "r"],
+                         "none.h5"),
+                        (["report", bending, root / "data" / "structured_stretch.h5", "--out",
+                          tmp_path / "r"], "not a bending sweep")):
+        r = run(args)
+        assert r.returncode == 2 and str(named) in r.stderr and "Traceback" not in r.stderr, (
+            args, r.stderr)
+    E, h = np.array([0.02, -0.01, 0.005]), 1e-5
+
+    def at(e):
+        r = run(["energy", membrane, "--strain", *e, "--json"])
+        assert r.returncode == 0, r.stderr
+        return json.loads(r.stdout)
+
+    out = at(E)
+    assert set(out) >= {"energy_density", "stress", "hessian", "strain"}
+    assert out["kind"] == "membrane"
+    d = np.array([0.6, -0.3, 0.74])         # one direction: the derivative along it
+    fd = (at(E + h * d)["energy_density"] - at(E - h * d)["energy_density"]) / (2 * h)
+    assert np.dot(out["stress"], d) == pytest.approx(fd, rel=1e-5)

@@ -1,19 +1,29 @@
-"""fenics-hom energy MODEL_DIR --curvature K11 K22 TWO_K12 [--json]: Phi, dPhi/dkappa, Hessian."""
+"""fenics-hom energy MODEL_DIR (--curvature K11 K22 TWO_K12 | --strain E11 E22 TWO_E12) [--json]:
+the energy density, its gradient (moments of a bending model, stresses of a membrane model)
+and Hessian at one Voigt point."""
 from __future__ import annotations
 
 import sys
 
 import numpy as np
 
-from ._util import print_json
+from ._util import load_model_checked, print_json
+
+# per model kind: its input flag and quantity, the gradient's JSON key, the printout's
+# symbols (energy density, gradient) and units (input, gradient, Hessian)
+KINDS = {"bending": ("--curvature", "curvature", "moment", ("Phi", "m"), ("1/m", "N", "N m")),
+         "membrane": ("--strain", "strain", "stress", ("Psi", "n"), ("", "N/m", "N/m"))}
 
 
 def add_args(p):
     p.add_argument("model", help="model directory written by fenics-hom train")
-    p.add_argument("--curvature", nargs=3, type=float, required=True,
-                   metavar=("K11", "K22", "TWO_K12"), help="Voigt curvature, 1/m")
+    at = p.add_mutually_exclusive_group(required=True)
+    at.add_argument("--curvature", nargs=3, type=float, metavar=("K11", "K22", "TWO_K12"),
+                    help="Voigt curvature, 1/m (a bending model)")
+    at.add_argument("--strain", nargs=3, type=float, metavar=("E11", "E22", "TWO_E12"),
+                    help="Voigt Green-Lagrange strain (a membrane model)")
     p.add_argument("--json", action="store_true")
-    p.add_argument("--strict", action="store_true", help="refuse curvatures outside the range "
+    p.add_argument("--strict", action="store_true", help="refuse a point outside the range "
                    "the model was trained on (default: warn)")
 
 
@@ -26,25 +36,31 @@ def principal_magnitude(kappa) -> float:
 def run(args) -> int:
     from ..config import ConfigError
     from ..nn.model import evaluate
-    from ..nn.train import load_model
 
-    model, meta = load_model(args.model)
+    model, meta = load_model_checked(args.model)
+    kind = meta.get("kind", "bending")
+    flag, quantity, gradient, (name, symbol), (unit, gunit, hunit) = KINDS[kind]
+    point = args.curvature if args.curvature is not None else args.strain
+    given = "--curvature" if args.curvature is not None else "--strain"
+    if given != flag:
+        raise ConfigError(f"{args.model}: a {kind} model takes {flag}, not {given}")
+    # the largest principal value of the training samples' curvatures (or strains)
     kmax = meta["training_range"]["max_principal_curvature"]
-    kp = principal_magnitude(args.curvature)
+    kp = principal_magnitude(point)
     inside = kp <= kmax * (1 + 1e-12)
     if not inside:
-        msg = (f"{args.model}: --curvature has principal curvature {kp:g} 1/m outside the "
-               f"trained range |k| <= {kmax:g} 1/m")
+        msg = (f"{args.model}: {flag} has principal {quantity} {kp:g} {unit} outside the "
+               f"trained range <= {kmax:g} {unit}").replace("  ", " ")
         if args.strict:
             raise ConfigError(msg)
         print(f"fenics-hom energy: warning: {msg}; extrapolating", file=sys.stderr)
-    phi, m, H = evaluate(model, np.array(args.curvature))
-    out = {"energy_density": float(phi[0]), "moment": m[0].tolist(), "hessian": H[0].tolist(),
-           "curvature": list(args.curvature), "in_training_range": bool(inside),
-           "variant": meta["variant"]}
+    phi, g, H = evaluate(model, np.array(point))
+    out = {"energy_density": float(phi[0]), gradient: g[0].tolist(), "hessian": H[0].tolist(),
+           quantity: list(point), "in_training_range": bool(inside),
+           "variant": meta["variant"], "kind": kind}
     if args.json:
         print_json(out)
     else:
-        print(f"Phi = {out['energy_density']:.8e} J/m^2\nm = {out['moment']} N\n"
-              f"Hessian = {out['hessian']} N m")
+        print(f"{name} = {out['energy_density']:.8e} J/m^2\n{symbol} = {out[gradient]} "
+              f"{gunit}\nHessian = {out['hessian']} {hunit}")
     return 0

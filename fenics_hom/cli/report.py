@@ -9,16 +9,20 @@ def add_args(p):
 
 
 def run(args) -> int:
+    import sys
     from pathlib import Path
 
-    from ..nn.data import load_bending
     from ..nn.model import one_thread
     from ..nn.report import write_report
-    from ..nn.train import load_model
+    from ._util import load_bending_checked, load_model_checked
 
     one_thread()
-    model, meta = load_model(args.model)
-    data = load_bending(args.data, meta["data"]["moment_key"])
+    model, meta = load_model_checked(args.model)
+    data = load_bending_checked(args.data, meta["data"]["moment_key"])
+    if data.sha256 != meta["data"]["sha256"]:
+        print(f"fenics-hom report: note: {args.data} is not the sweep {args.model} was trained "
+              f"on ({meta['data'].get('path')}): its errors are over all of its samples",
+              file=sys.stderr)
     out = Path(args.out or Path(args.model) / "report")
     rep = write_report(out, model, meta, data)
     v = rep["validation"]
