@@ -61,6 +61,21 @@ def test_probe_bad_input_exit_code_and_message(tmp_path):
     assert "bad.toml" in r.stderr and "poisson_ratio" in r.stderr
 
 
+def test_sweep_refuses_zero_rays_or_steps(cell, tmp_path):
+    """--angles 0 or --steps 0 is refused naming the flag (it used to fall back to the
+    default: a full 750-sample sweep for --angles 0), and nothing is written."""
+    for flag in ("--angles", "--steps"):
+        for mode in ("bending", "stretch"):
+            out = tmp_path / f"{mode}{flag}.h5"
+            r = run(["sweep", cell, "--out", out, "--mode", mode, flag, "0"])
+            assert r.returncode == 2 and f"{flag} = 0" in r.stderr and ">= 1" in r.stderr, (
+                r.stderr)
+            assert not out.exists()
+    r = run(["sweep", cell, "--out", tmp_path / "s.h5", "--mode", "stretch", "--strain-step",
+             "0"])
+    assert r.returncode == 2 and "--strain-step" in r.stderr
+
+
 def test_probe_writes_xdmf(cell, tmp_path):
     r = run(["probe", cell, "--curvature", "20", "--xdmf", tmp_path / "viz"])
     assert r.returncode == 0, r.stderr

@@ -40,12 +40,20 @@ def run(args) -> int:
     if args.mode != "bending" and args.extra_angles:
         raise ConfigError("sweep: --extra-angles is for bending sweeps (a stretch sweep's rays "
                           "are set by --angles)")
-    if args.mode == "bending":
-        plan = bending_plan(args.angles or 25, args.max_curvature, args.steps or 15,
-                            args.angle_offset, tuple(args.extra_angles))
+    # the mode's defaults where a flag is not given (an explicit 0 is refused, not defaulted)
+    bending = args.mode == "bending"
+    angles = (25 if bending else 20) if args.angles is None else args.angles
+    n = (15 if bending else 16) if args.steps is None else args.steps
+    for flag, value in (("--angles", angles), ("--steps", n)):
+        if value < 1:
+            raise ConfigError(f"{args.cell}: sweep {flag} = {value}: must be >= 1")
+    if bending:
+        plan = bending_plan(angles, args.max_curvature, n, args.angle_offset,
+                            tuple(args.extra_angles))
     else:
-        n = args.steps or 16
-        angles = args.angles or 20
+        if not args.strain_step > 0:
+            raise ConfigError(f"{args.cell}: sweep --strain-step = {args.strain_step}: must be "
+                              "> 0")
         plan = stretch_plan(angles, args.strain_step, n, max(1, n // 2), max(1, angles // 2),
                             free_edge=args.free_edge)
     with stdout_to_stderr(args.json):
