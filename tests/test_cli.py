@@ -273,6 +273,22 @@ def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
     r = run(["simulate", root / "scenes" / "compression_structured.toml", "--out",
              tmp_path / "o", "--model", "moment"])
     assert r.returncode == 2 and "LABEL=DIR" in r.stderr, r.stderr
+    # a [models] entry that is not a bending model's directory: refused before any case runs
+    # (it was a traceback after the cases before it, the native sample among them, had run)
+    scene = (root / "scenes" / "compression_structured.toml").read_text()
+    for entry, says in (("models/nonexistent", "no model.json"),
+                        ("coupled:models/nonexistent", "no model.json"),
+                        (str(root / "models" / "structured-membrane"), "membrane model")):
+        bad = tmp_path / "bad_models.toml"
+        bad.write_text(scene.replace('moment = "models/structured-moment"',
+                                     f'moment = "{entry}"'))
+        r = run(["simulate", bad, "--out", tmp_path / "o"], cwd=root)
+        assert r.returncode == 2 and "[models] moment" in r.stderr and says in r.stderr, (
+            r.stderr)
+        assert not (tmp_path / "o" / "cases").exists()
+    r = run(["simulate", root / "scenes" / "compression_structured.toml", "--out",
+             tmp_path / "o", "--model", "extra=models/nonexistent"], cwd=root)
+    assert r.returncode == 2 and "--model extra" in r.stderr, r.stderr
 
 
 def test_bending_plan_offset_keeps_rays_off_symmetry_lines():
