@@ -347,3 +347,19 @@ def test_energy_and_report_bad_input_exit_2(tmp_path):
     d = np.array([0.6, -0.3, 0.74])         # one direction: the derivative along it
     fd = (at(E + h * d)["energy_density"] - at(E - h * d)["energy_density"]) / (2 * h)
     assert np.dot(out["stress"], d) == pytest.approx(fd, rel=1e-5)
+
+
+def test_train_never_writes_a_nan_model(tmp_path):
+    """A training that diverges (Adam at a learning rate of 1e30) ends with exit 3 and no
+    model directory, not exit 0 beside a NaN network; the N-HYLC baseline (ray slopes of
+    bending sweeps) on a stretch sweep, which came out NaN, is refused (exit 2)."""
+    root = Path(__file__).resolve().parents[1]
+    data = tmp_path / "syn.h5"
+    assert run(["synthetic", "--out", data, "--angles", "6", "--steps", "4"]).returncode == 0
+    r = run(["train", data, "--out", tmp_path / "m", "--epochs", "3", "--polish-iterations",
+             "0", "--lr", "1e30"])
+    assert r.returncode == 3 and "non-finite" in r.stderr, r.stderr
+    assert not (tmp_path / "m").exists()
+    r = run(["train", root / "data" / "structured_stretch.h5", "--out", tmp_path / "n",
+             "--variant", "nhylc", "--epochs", "1", "--polish-iterations", "0"])
+    assert r.returncode == 2 and "nhylc" in r.stderr and not (tmp_path / "n").exists()

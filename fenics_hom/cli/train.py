@@ -2,6 +2,7 @@
 neural energy density.  Every flag left out keeps the preset's value (fenics_hom/nn/train.py)."""
 from __future__ import annotations
 
+import math
 import os
 
 # flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
@@ -126,10 +127,22 @@ def run(args) -> int:
         data, kind = load_any(args.data, args.moment_key)
     except (OSError, ValueError, KeyError) as exc:
         raise ConfigError(f"{args.data}: {exc}") from None
+    if kind == "membrane" and s.variant == "nhylc":
+        # N-HYLC (Feng et al. 2024, the paper's Sec. 3) fits finite-difference slopes along
+        # uniaxial bending rays; a stretch sweep's rays are not those (its fit came out NaN)
+        raise ConfigError(f"{args.data}: --variant nhylc is a baseline for bending sweeps; a "
+                          "stretch sweep trains with moment, energy-only or no-third-order")
     s = settings(args, kind)
     model, hist, summary = train(data, s, threads=args.threads)
-    save(args.out, model, s, data, hist, summary, kind)
     v = summary["validation"]
+    if not all(math.isfinite(v[k]) for k in ("energy_max", "moment_max")):
+        from ..solve import ConvergenceError
+
+        # exit 3, nothing written: a network that is NaN somewhere is no model
+        raise ConvergenceError(f"{args.data}: training gave non-finite validation errors "
+                               f"(energy {v['energy_max']}, moment {v['moment_max']}); no "
+                               f"model written to {args.out}", [])
+    save(args.out, model, s, data, hist, summary, kind)
     print(f"validation: max rel. energy error {v['energy_max']:.3e}, moment {v['moment_max']:.3e}"
           f"; trained in {summary['train_time_s']:.0f} s -> {args.out}")
     return 0
