@@ -309,9 +309,14 @@ def run_sweep(config: CellConfig, out: str, plan: Plan, *, comm=None, fix_macro:
     failures: list[dict] = []
     error = None
     if rank == 0 and Path(out).exists():
-        cols, old, failures = read_dataset(out)
-        if (not _extends(old.get("sweep"), settings)
-                or old.get("config") != _jsonable(config.as_dict())):
+        try:
+            cols, old, failures = read_dataset(out)
+        except (OSError, KeyError, ValueError) as exc:     # not a sweep file: keep it intact
+            cols, old, failures = {}, None, []
+            error = (f"{out}: exists and is not a sweep dataset ({exc}); remove it or choose "
+                     "another --out")
+        if old is not None and (not _extends(old.get("sweep"), settings)
+                                or old.get("config") != _jsonable(config.as_dict())):
             error = (f"{out}: exists but was made with a different cell or sweep settings; "
                      "remove it or choose another --out (a sweep can be extended only by "
                      "--extra-angles appended to its own)")

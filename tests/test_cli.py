@@ -76,6 +76,16 @@ def test_sweep_refuses_zero_rays_or_steps(cell, tmp_path):
     assert r.returncode == 2 and "--strain-step" in r.stderr
 
 
+def test_sweep_keeps_an_existing_file_that_is_not_a_sweep(cell, tmp_path):
+    """--out naming a file that is not a sweep (not HDF5 at all): exit 2 naming it, and the
+    file is left as it was (it was a traceback, exit 1)."""
+    junk = tmp_path / "notes.h5"
+    junk.write_text("not a sweep")
+    r = run(["sweep", cell, "--out", junk, "--angles", "2", "--steps", "1"])
+    assert r.returncode == 2 and "not a sweep dataset" in r.stderr and str(junk) in r.stderr
+    assert junk.read_text() == "not a sweep"
+
+
 def test_probe_writes_xdmf(cell, tmp_path):
     r = run(["probe", cell, "--curvature", "20", "--xdmf", tmp_path / "viz"])
     assert r.returncode == 0, r.stderr
