@@ -373,3 +373,37 @@ def test_train_never_writes_a_nan_model(tmp_path):
     r = run(["train", root / "data" / "structured_stretch.h5", "--out", tmp_path / "n",
              "--variant", "nhylc", "--epochs", "1", "--polish-iterations", "0"])
     assert r.returncode == 2 and "nhylc" in r.stderr and not (tmp_path / "n").exists()
+
+
+def test_a_killed_training_never_pairs_new_weights_with_an_old_model_json(tmp_path):
+    """The model directory's files are written apart and moved in, model.json last: a write
+    that stops halfway leaves the previous model whole; one that completes replaces its files
+    and keeps the directory's others (a training log, a report)."""
+    from fenics_hom.cli.train import _save_whole
+
+    out = tmp_path / "m"
+    out.mkdir()
+    for name, text in (("model.json", "old json"), ("model.pt", "old weights"),
+                       ("train.log", "log")):
+        (out / name).write_text(text)
+
+    def interrupted(d):
+        d.mkdir()
+        (d / "model.pt").write_text("new weights")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _save_whole(out, interrupted)
+    assert [p.name for p in tmp_path.iterdir()] == ["m"]
+    assert (out / "model.pt").read_text() == "old weights"
+    assert (out / "model.json").read_text() == "old json"
+
+    def complete(d):
+        d.mkdir()
+        (d / "model.pt").write_text("new weights")
+        (d / "model.json").write_text("new json")
+
+    _save_whole(out, complete)
+    assert [(out / n).read_text() for n in ("model.pt", "model.json", "train.log")] == [
+        "new weights", "new json", "log"]
+    assert [p.name for p in tmp_path.iterdir()] == ["m"]     # no scratch directory left

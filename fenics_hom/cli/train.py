@@ -142,7 +142,32 @@ def run(args) -> int:
         raise ConvergenceError(f"{args.data}: training gave non-finite validation errors "
                                f"(energy {v['energy_max']}, moment {v['moment_max']}); no "
                                f"model written to {args.out}", [])
-    save(args.out, model, s, data, hist, summary, kind)
+    _save_whole(args.out, lambda d: save(d, model, s, data, hist, summary, kind))
     print(f"validation: max rel. energy error {v['energy_max']:.3e}, moment {v['moment_max']:.3e}"
           f"; trained in {summary['train_time_s']:.0f} s -> {args.out}")
     return 0
+
+
+def _save_whole(out, write) -> None:
+    """write(dir) into a fresh directory beside `out`, then its files moved into `out` one by
+    one (each os.replace atomic), model.json last and the old one removed first: a killed
+    training leaves the previous model, the new one, or a directory without model.json (which
+    load_model refuses by name), never new weights under an old model.json.  Other files in
+    `out` (a log, a report) stay."""
+    import shutil
+    from pathlib import Path
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.writing-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        write(tmp)
+    except BaseException:       # a failed or interrupted write: the old model stays as it was
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    (out / "model.json").unlink(missing_ok=True)
+    names = sorted(f.name for f in tmp.iterdir() if f.name != "model.json") + ["model.json"]
+    for name in names:
+        os.replace(tmp / name, out / name)
+    tmp.rmdir()
