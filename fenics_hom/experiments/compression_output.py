@@ -3,19 +3,30 @@
 from __future__ import annotations
 
 import csv
+import io
 import json
 
 
+def csv_text(rows, fields) -> str:
+    """rows (dicts) as CSV text with these columns (other keys left out)."""
+    buf = io.StringIO(newline="")
+    wr = csv.DictWriter(buf, fieldnames=fields, extrasaction="ignore")
+    wr.writeheader()
+    wr.writerows(rows)
+    return buf.getvalue()
+
+
 def write(rows, timing, models, out, widths):
-    with open(out / "compression.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=["model", "width", "dL", "kappa1", "kappa2",
-                                            "gaussian", "fit_rms", "newton_iterations"],
-                            extrasaction="ignore")
-        wr.writeheader()
-        wr.writerows(rows)
+    """Every file written whole (a temporary file renamed over it): a run killed while
+    writing leaves the previous compression.json, never half of one."""
+    from ..io import atomic_write_text
+
+    atomic_write_text(out / "compression.csv", csv_text(
+        rows, ["model", "width", "dL", "kappa1", "kappa2", "gaussian", "fit_rms",
+               "newton_iterations"]))
     mirror = sorted(label for label, m in models.items() if mirror_symmetric(m))
     distances = surface_distances(rows, timing, models, out)
-    (out / "compression.json").write_text(json.dumps(
+    atomic_write_text(out / "compression.json", json.dumps(
         {"rows": rows, "timing": timing, "mirror_symmetric": mirror,
          "surface_distance": {k: r["steps"] for k, r in distances.items()}}, indent=1))
     plot(rows, models, out / "compression.png")
@@ -25,8 +36,8 @@ def write(rows, timing, models, out, widths):
         from .surface_distance import plot as plot_distances
 
         plot_distances(distances, out / "surface_distance.png")
-    (out / "compression.md").write_text(tables(rows, timing, models)
-                                        + distance_table(distances, timing))
+    atomic_write_text(out / "compression.md", tables(rows, timing, models)
+                      + distance_table(distances, timing))
 
 
 def reference_label(models):

@@ -22,7 +22,6 @@ DIR/paraboloid.png (B against A, one panel per diameter).
 """
 from __future__ import annotations
 
-import csv
 import json
 import sys
 import time
@@ -86,7 +85,9 @@ def load(path):
 def run(scene_path, out, log=None):
     from mpi4py import MPI
 
+    from ..io import atomic_write_text
     from ..macro.paraboloid_disk import ParaboloidDisk
+    from .compression_output import csv_text
 
     log = log or (lambda s: print(s, file=sys.stderr, flush=True))
     sc = load(scene_path)
@@ -113,13 +114,11 @@ def run(scene_path, out, log=None):
                 log(f"{label:>12s} D = {D * 100:g} cm  A = {A:7.3f}  B = {B:9.4f}  "
                     f"C = {C:9.2e}  ({res.iterations} Newton)")
             rows[-1]["wall_time_s"] = time.perf_counter() - tic
-    with open(out / "paraboloid.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=["model", "diameter", "A", "B", "C",
-                                            "newton_iterations"], extrasaction="ignore")
-        wr.writeheader()
-        wr.writerows(rows)
-    (out / "paraboloid.json").write_text(json.dumps({"scene": sc["name"], "rows": rows},
-                                                    indent=1))
+    # written whole, as compression's files
+    atomic_write_text(out / "paraboloid.csv", csv_text(
+        rows, ["model", "diameter", "A", "B", "C", "newton_iterations"]))
+    atomic_write_text(out / "paraboloid.json", json.dumps({"scene": sc["name"], "rows": rows},
+                                                          indent=1))
     plot(rows, sc, out / "paraboloid.png")
     return rows
 
