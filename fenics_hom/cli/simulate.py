@@ -26,6 +26,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..config import ConfigError
+    from ..io import atomic_write_text
     from ..macro.scene import load, read_toml
     from ..solve import ConvergenceError
 
@@ -69,7 +70,7 @@ def run(args) -> int:
             return 3
         summary = {"scene": scene.name, "effects": sheet.terms, "dofs": sheet.n_unknowns(),
                    "setup_time_s": sheet.setup_time, "steps": records, "converged": True}
-        (out / "steps.json").write_text(json.dumps(summary, indent=1))
+        atomic_write_text(out / "steps.json", json.dumps(summary, indent=1))
     if args.json:
         print_json(summary)
     return 0

@@ -280,6 +280,8 @@ def plot_indefinite(path, model, max_curvature: float, n: int = 61):
 
 
 def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
+    from ..io import atomic_write_text
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     same = meta["data"]["sha256"] == data.sha256
@@ -304,7 +306,7 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
     plot_nonconvex(out / "nonconvex.png", data, pairs)
     rep["data_convexity"]["first_order"] = {k: v for k, v in pairs.items()
                                             if k != "worst_per_sample"}
-    (out / "report.json").write_text(json.dumps(rep, indent=1))
+    atomic_write_text(out / "report.json", json.dumps(rep, indent=1))
     v, a, st = rep["validation"], rep["all_samples"], rep["stability"]
     md = [f"# Model report ({rep['preset']} preset, {meta['variant']} variant)", "",
           f"Data: `{data.path}` ({len(data)} samples, moments: `{data.moment_key}`), "
@@ -340,7 +342,7 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            "training range):", "", "![indefinite](indefinite.png)", "",
            "Where the data themselves admit no convex energy (first-order test over all "
            "sample pairs):", "", "![nonconvex](nonconvex.png)", ""]
-    (out / "report.md").write_text("\n".join(md))
+    atomic_write_text(out / "report.md", "\n".join(md))
     return rep
 
 
