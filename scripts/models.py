@@ -39,6 +39,20 @@ MODELS = {
     "scaled-moment-checked": ("data/scaled_bending_checked.h5", ["--batch-size", "128"],
                               "models/scaled-moment-checked/report"),
     "scaled-membrane": ("data/scaled_stretch.h5", [], None),
+    # the authors' training protocol (--preset paper) on each material's own sweep, beside the
+    # default's row: whether a gap to the paper's Table 1 is the data's or the trainer's
+    # (batch 128 on the scaled sheet, as the paper trains that material)
+    "structured-moment-paper": ("data/structured_bending.h5", ["--preset", "paper"],
+                                "models/structured-moment-paper/report"),
+    "sandwich-moment-paper": ("data/sandwich_bending.h5", ["--preset", "paper"],
+                              "models/sandwich-moment-paper/report"),
+    "bimaterial-moment-paper": ("data/bimaterial_bending.h5", ["--preset", "paper"],
+                                "models/bimaterial-moment-paper/report"),
+    "rods-moment-paper": ("data/rods_bending.h5", ["--preset", "paper"],
+                          "models/rods-moment-paper/report"),
+    "scaled-moment-paper": ("data/scaled_bending_axes.h5",
+                            ["--preset", "paper", "--batch-size", "128"],
+                            "models/scaled-moment-paper/report"),
     "plate-moment": ("data/plate_bending.h5", [], "models/plate-moment/report"),
     "plate-moment-paper": ("data/plate_bending.h5", ["--preset", "paper"],
                            "models/plate-moment-paper/report"),
@@ -81,7 +95,7 @@ def expected_settings(data, flags, kind) -> dict:
 
 
 def one(name, force, jobs=1, threads=1):
-    from fenics_hom.io import machine
+    from fenics_hom.io import atomic_write_text, machine
 
     data, flags, report = MODELS[name]
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -95,7 +109,7 @@ def one(name, force, jobs=1, threads=1):
         meta["command"] = flags
         meta["concurrent_trainings"] = jobs     # the train time's conditions
         meta["machine"] = machine()
-        (out / "model.json").write_text(json.dumps(meta, indent=1))
+        atomic_write_text(out / "model.json", json.dumps(meta, indent=1))
     if report:
         run(exe + ["report", out, data, "--out", report], out / "report.log")
     return name
