@@ -49,8 +49,9 @@ def run(args) -> int:
     kp = principal_magnitude(point)
     inside = kp <= kmax * (1 + 1e-12)
     if not inside:
-        msg = (f"{args.model}: {flag} has principal {quantity} {kp:g} {unit} outside the "
-               f"trained range <= {kmax:g} {unit}").replace("  ", " ")
+        u = f" {unit}" if unit else ""      # strains have none
+        msg = (f"{args.model}: {flag} has principal {quantity} {kp:g}{u} outside the trained "
+               f"range <= {kmax:g}{u}")
         if args.strict:
             raise ConfigError(msg)
         print(f"fenics-hom energy: warning: {msg}; extrapolating", file=sys.stderr)

@@ -158,7 +158,7 @@ def _save_whole(out, write) -> None:
     from pathlib import Path
 
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.parent / f".{out.name}.writing-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
@@ -166,6 +166,7 @@ def _save_whole(out, write) -> None:
     except BaseException:       # a failed or interrupted write: the old model stays as it was
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    out.mkdir(exist_ok=True)
     (out / "model.json").unlink(missing_ok=True)
     names = sorted(f.name for f in tmp.iterdir() if f.name != "model.json") + ["model.json"]
     for name in names:
