@@ -98,3 +98,9 @@ def test_asymmetric_cell_refused(tmp_path):
         assert res.returncode == 2, res.stderr
         assert str(path) in res.stderr or "--operations" in res.stderr
         assert not (tmp_path / "o.h5").exists()
+    junk = tmp_path / "junk.h5"            # not HDF5 at all: exit 2 naming it, no traceback
+    junk.write_text("not a sweep")
+    res = subprocess.run([sys.executable, "-m", "fenics_hom", "symmetrize", str(junk), "--out",
+                          str(tmp_path / "o.h5")], capture_output=True, text=True)
+    assert res.returncode == 2 and str(junk) in res.stderr and "Traceback" not in res.stderr
+    assert not (tmp_path / "o.h5").exists()
