@@ -59,6 +59,16 @@ def test_probe_bad_input_exit_code_and_message(tmp_path):
     r = run(["probe", bad, "--curvature", "1", "--json"])
     assert r.returncode == 2
     assert "bad.toml" in r.stderr and "poisson_ratio" in r.stderr
+    # a number that is not finite: refused by name before anything runs (was a traceback,
+    # or for energy a NaN printed with exit 0)
+    root = Path(__file__).resolve().parents[1]
+    for args in (["probe", root / "cells" / "structured.toml", "--curvature", "nan"],
+                 ["probe", root / "cells" / "structured.toml", "--curvature", "1", "--angle",
+                  "inf"],
+                 ["energy", root / "models" / "structured-moment", "--curvature", "nan", "0",
+                  "0"]):
+        r = run(args)
+        assert r.returncode == 2 and "invalid finite value" in r.stderr, r.stderr
 
 
 def test_sweep_refuses_zero_rays_or_steps(cell, tmp_path):

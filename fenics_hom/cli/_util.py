@@ -26,6 +26,14 @@ def stdout_to_stderr(enabled: bool = True):
         os.close(saved)
 
 
+def finite(text: str) -> float:
+    """argparse type: a finite number (nan and inf refused, exit 2: "invalid finite value")."""
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
+
+
 def print_json(obj) -> None:
     def clean(x):
         if isinstance(x, float) and not math.isfinite(x):

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 
-from ._util import load_model_checked, print_json
+from ._util import finite, load_model_checked, print_json
 
 # per model kind: its input flag and quantity, the gradient's JSON key, the printout's
 # symbols (energy density, gradient) and units (input, gradient, Hessian)
@@ -18,9 +18,9 @@ KINDS = {"bending": ("--curvature", "curvature", "moment", ("Phi", "m"), ("1/m",
 def add_args(p):
     p.add_argument("model", help="model directory written by fenics-hom train")
     at = p.add_mutually_exclusive_group(required=True)
-    at.add_argument("--curvature", nargs=3, type=float, metavar=("K11", "K22", "TWO_K12"),
+    at.add_argument("--curvature", nargs=3, type=finite, metavar=("K11", "K22", "TWO_K12"),
                     help="Voigt curvature, 1/m (a bending model)")
-    at.add_argument("--strain", nargs=3, type=float, metavar=("E11", "E22", "TWO_E12"),
+    at.add_argument("--strain", nargs=3, type=finite, metavar=("E11", "E22", "TWO_E12"),
                     help="Voigt Green-Lagrange strain (a membrane model)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--strict", action="store_true", help="refuse a point outside the range "

@@ -4,14 +4,14 @@ from __future__ import annotations
 import sys
 import time
 
-from ._util import print_json, stdout_to_stderr
+from ._util import finite, print_json, stdout_to_stderr
 
 
 def add_args(p):
     p.add_argument("cell", help="cell description (TOML)")
-    p.add_argument("--curvature", type=float, required=True, help="curvature k in 1/m (k > 0 "
+    p.add_argument("--curvature", type=finite, required=True, help="curvature k in 1/m (k > 0 "
                    "bends the sheet towards -z)")
-    p.add_argument("--angle", type=float, default=0.0, help="bending direction theta in rad "
+    p.add_argument("--angle", type=finite, default=0.0, help="bending direction theta in rad "
                    "from the x axis (default 0)")
     p.add_argument("--fix-macro", action="store_true", help="keep the macro F = I instead of "
                    "relaxing it")

@@ -1,7 +1,7 @@
 """fenics-hom sweep CELL.toml --out DATA.h5: a bending (or stretch) sweep, resumable, MPI-aware."""
 from __future__ import annotations
 
-from ._util import print_json, stdout_to_stderr
+from ._util import finite, print_json, stdout_to_stderr
 
 
 def add_args(p):
@@ -9,16 +9,16 @@ def add_args(p):
     p.add_argument("--out", required=True, help="HDF5 dataset to write (resumed if present)")
     p.add_argument("--mode", choices=("bending", "stretch"), default="bending")
     p.add_argument("--angles", type=int, help="directions in [0, pi) (bending 25, stretch 20)")
-    p.add_argument("--max-curvature", type=float, default=150.0, help="bending: |k| max, 1/m")
-    p.add_argument("--angle-offset", type=float, default=0.0,
+    p.add_argument("--max-curvature", type=finite, default=150.0, help="bending: |k| max, 1/m")
+    p.add_argument("--angle-offset", type=finite, default=0.0,
                    help="bending: rays at (i + offset) pi / angles, 0 <= offset < 1 (0.5 keeps "
                    "them off the lattice's symmetry lines)")
-    p.add_argument("--extra-angles", type=float, nargs="+", default=[], metavar="DEG",
+    p.add_argument("--extra-angles", type=finite, nargs="+", default=[], metavar="DEG",
                    help="bending: more rays at these directions (degrees in [0, 180)), after "
                    "the regular ones; added to a finished sweep's --out they extend it")
     p.add_argument("--steps", type=int, help="bending: steps per sign (15); stretch: tension "
                    "steps (16; compressions are half)")
-    p.add_argument("--strain-step", type=float, default=0.01, help="stretch: step of s")
+    p.add_argument("--strain-step", type=finite, default=0.01, help="stretch: step of s")
     p.add_argument("--free-edge", action="store_true",
                    help="stretch: also uniaxial-stress rays (the lateral stretch relaxed to "
                    "zero lateral force, as at a sheet's free edges), in the uniaxial steps")

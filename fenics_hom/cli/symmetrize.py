@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ._util import finite
+
 
 def add_args(p):
     p.add_argument("data", help="a bending sweep (HDF5) of a cell with in-plane symmetries")
@@ -11,7 +13,7 @@ def add_args(p):
     p.add_argument("--operations", nargs="+", default=["mirror", "quarter"],
                    help="generators of the cell's symmetry group: mirror (y -> -y), quarter "
                         "(a quarter turn); default both (a square motif)")
-    p.add_argument("--branch-tolerance", type=float, default=None,
+    p.add_argument("--branch-tolerance", type=finite, default=None,
                    help="relative energy above an orbit's lowest up to which images count as "
                         "one branch (default: the largest gap between images before contact)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

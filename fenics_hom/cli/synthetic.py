@@ -3,17 +3,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._util import finite
+
 
 def add_args(p):
     p.add_argument("--out", required=True)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--isotropic", nargs=3, type=float, metavar=("E", "NU", "H"),
+    g.add_argument("--isotropic", nargs=3, type=finite, metavar=("E", "NU", "H"),
                    default=(1e6, 0.4, 4e-3), help="D of an isotropic plate (default 1e6 0.4 4e-3)")
-    g.add_argument("--D", nargs=6, type=float, metavar=("D11", "D12", "D22", "D13", "D23", "D33"),
+    g.add_argument("--D", nargs=6, type=finite, metavar=("D11", "D12", "D22", "D13", "D23", "D33"),
                    help="a general symmetric D in Voigt form (N m)")
-    p.add_argument("--gamma", type=float, default=0.0, help="nonlinearity (0: linear)")
+    p.add_argument("--gamma", type=finite, default=0.0, help="nonlinearity (0: linear)")
     p.add_argument("--angles", type=int, default=25)
-    p.add_argument("--max-curvature", type=float, default=150.0)
+    p.add_argument("--max-curvature", type=finite, default=150.0)
     p.add_argument("--steps", type=int, default=15)
 
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import math
 import os
 
+from ._util import finite
+
 # flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
 _OVERRIDES = {
     "epochs": (int, "Adam epochs at --lr"),
     "epochs-fine": (int, "Adam epochs at --lr-fine"),
-    "lr": (float, "Adam learning rate"),
-    "lr-fine": (float, "Adam learning rate of the fine stage"),
+    "lr": (finite, "Adam learning rate"),
+    "lr-fine": (finite, "Adam learning rate of the fine stage"),
     "batch-size": (int, "Adam mini-batch size"),
     "polish-iterations": (int, "full-batch polish after Adam: Jacobians (lm) or loss "
                           "evaluations (lbfgs); 0: none"),
@@ -18,16 +20,16 @@ _OVERRIDES = {
     "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
                        "minimax (max-error) fit (default 3); 0: none"),
     "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
-    "minimax-holdout": (float, "lm: share of the training samples held out of the Lawson "
+    "minimax-holdout": (finite, "lm: share of the training samples held out of the Lawson "
                         "reweighting, on which the round kept is chosen (0 <= f < 1, default "
                         "0.1; 0: by the training max)"),
     "width": (int, "neurons per hidden layer"),
     "depth": (int, "hidden layers"),
-    "weight-moment": (float, "weight of the moment loss"),
-    "weight-third": (float, "weight of the third-order (as-quadratic-as-possible) loss"),
-    "weight-convex": (float, "weight of the convexity loss (negative Hessian eigenvalues)"),
+    "weight-moment": (finite, "weight of the moment loss"),
+    "weight-third": (finite, "weight of the third-order (as-quadratic-as-possible) loss"),
+    "weight-convex": (finite, "weight of the convexity loss (negative Hessian eigenvalues)"),
     "third-points": (int, "random regularization points per Adam step"),
-    "validation": (float, "validation fraction (0 < f < 1)"),
+    "validation": (finite, "validation fraction (0 < f < 1)"),
     "seed": (int, "random seed (split, initialization, regularization points)"),
     "log-every": (int, "log and record every N epochs / iterations"),
 }
