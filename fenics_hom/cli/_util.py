@@ -48,35 +48,40 @@ def print_json(obj) -> None:
     sys.stdout.flush()
 
 
+@contextlib.contextmanager
+def input_errors(path, *more: type[BaseException], what: str = ""):
+    """Inside: reading the input `path`.  A missing or malformed file (OSError, ValueError,
+    KeyError, and the `more` a reader raises) becomes a ConfigError (exit 2) naming the file
+    once, with `what` it is not."""
+    from ..config import ConfigError
+
+    caught: tuple[type[BaseException], ...] = (OSError, ValueError, KeyError, *more)
+    try:
+        yield
+    except caught as exc:
+        msg = str(exc)
+        if what:
+            msg = f"{what} ({msg})"
+        raise ConfigError(msg if str(path) in msg else f"{path}: {msg}") from None
+
+
 def load_model_checked(model_dir):
     """A trained model directory, or ConfigError (exit 2) naming it and what is wrong: not a
     model directory, an unreadable model.json or weights that do not fit its architecture."""
     import pickle
 
-    from ..config import ConfigError
     from ..nn.train import load_model
 
-    try:
+    # RuntimeError: torch's load_state_dict on weights of another architecture;
+    # UnpicklingError: a model.pt that is not torch's
+    with input_errors(model_dir, RuntimeError, pickle.UnpicklingError):
         return load_model(model_dir)
-    except (OSError, ValueError, KeyError, RuntimeError, pickle.UnpicklingError) as exc:
-        # RuntimeError: torch's load_state_dict on weights of another architecture;
-        # UnpicklingError: a model.pt that is not torch's
-        raise ConfigError(_naming(model_dir, exc)) from None
 
 
 def load_bending_checked(path, moment_key: str = "auto"):
     """A bending sweep, or ConfigError (exit 2) naming the file: missing, not HDF5, another
     kind of sweep, or without the moments asked for."""
-    from ..config import ConfigError
     from ..nn.data import load_bending
 
-    try:
+    with input_errors(path):
         return load_bending(path, moment_key)
-    except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(_naming(path, exc)) from None
-
-
-def _naming(path, exc) -> str:
-    """The error's message with the file it concerns in front, once."""
-    msg = str(exc)
-    return msg if str(path) in msg else f"{path}: {msg}"

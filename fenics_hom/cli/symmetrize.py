@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ._util import finite
+from ._util import finite, input_errors
 
 
 def add_args(p):
@@ -37,10 +37,8 @@ def run(args) -> int:
     tol = args.branch_tolerance
     if tol is not None and not 0.0 <= tol < 1.0:
         raise ConfigError(f"--branch-tolerance = {tol}: must be in [0, 1)")
-    try:
+    with input_errors(src, what="not a sweep dataset"):    # not HDF5, or another layout
         cols, attrs, failures = read_dataset(src)
-    except (OSError, KeyError, ValueError) as exc:      # not HDF5, or not a sweep's layout
-        raise ConfigError(f"{src}: not a sweep dataset ({exc})") from None
     if attrs.get("mode", "bending") != "bending":
         raise ConfigError(f"{src}: a {attrs.get('mode')} dataset, not a bending sweep")
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import os
 
-from ._util import finite
+from ._util import finite, input_errors
 
 # flag -> (type, help); the TrainSettings field is the flag's name with '_' for '-'
 _OVERRIDES = {
@@ -125,10 +125,8 @@ def run(args) -> int:
     if s.convex == "icnn" and s.parity == "even":
         raise ConfigError(f"{args.data}: --convex icnn with --parity even: an input-convex "
                           "network takes the curvature itself, not its even monomials")
-    try:
+    with input_errors(args.data):
         data, kind = load_any(args.data, args.moment_key)
-    except (OSError, ValueError, KeyError) as exc:
-        raise ConfigError(f"{args.data}: {exc}") from None
     if kind == "membrane" and s.variant == "nhylc":
         # N-HYLC (Feng et al. 2024, the paper's Sec. 3) fits finite-difference slopes along
         # uniaxial bending rays; a stretch sweep's rays are not those (its fit came out NaN)
