@@ -62,7 +62,7 @@ def input_errors(path, *more: type[BaseException], what: str = ""):
         msg = str(exc)
         if what:
             msg = f"{what} ({msg})"
-        raise ConfigError(msg if str(path) in msg else f"{path}: {msg}") from None
+        raise ConfigError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
 
 
 def load_model_checked(model_dir):
