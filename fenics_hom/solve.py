@@ -295,7 +295,7 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
     refresh = not frozen or not linear.has_factor or minimize
     it = 0
     stalled = 0      # consecutive fresh-Hessian iterations that did not halve the residual
-    climbing: list[float] = []   # residuals since plain steps began to raise the energy
+    climbing = 0     # consecutive plain steps that raised the energy
     while True:
         if hist[-1] <= rtol * scale:
             break
@@ -317,7 +317,10 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         dx = linear.solve(A, -g)
         shifted = False
         if shifts is not None and A is not None:
-            dx, shifted = shifts.step(linear, A, -g, dx, e, log)
+            try:
+                dx, shifted = shifts.step(linear, A, -g, dx, e, log)
+            except ConvergenceError as exc:     # no shift made it definite: say where
+                fail(str(exc))
         t["solve"] += time.perf_counter() - tic
         refresh = not frozen or (shifts is not None and shifts.on)
         if not np.isfinite(dot(dx, dx)):
@@ -341,14 +344,12 @@ def newton(problem, x0: np.ndarray, ref: float, *, rtol: float = 1e-9, max_itera
         hist.append(norm(g))
         if not np.isfinite(hist[-1]):
             fail(f"residual is not finite after iteration {it}")
-        if shifts is not None and rose and not shifted:
-            climbing = (climbing or [hist[-2]]) + [hist[-1]]
-            if len(climbing) > MAX_CLIMBING and climbing[-1] > 0.1 * climbing[0]:
-                fail(f"{MAX_CLIMBING} steps in a row raised the energy while the residual "
-                     f"fell only from {climbing[0]:.3e} to {climbing[-1]:.3e}: creeping "
-                     "towards a saddle, not a minimum")
-        else:
-            climbing = []
+        climbing = climbing + 1 if (shifts is not None and rose and not shifted) else 0
+        # the residual before the first of them: hist[-1 - climbing]
+        if climbing >= MAX_CLIMBING and hist[-1] > 0.1 * hist[-1 - climbing]:
+            fail(f"{MAX_CLIMBING} steps in a row raised the energy while the residual fell "
+                 f"only from {hist[-1 - climbing]:.3e} to {hist[-1]:.3e}: creeping towards a "
+                 "saddle, not a minimum")
         stalled = stalled + 1 if (fresh and hist[-1] > 0.5 * hist[-2]) else 0
         if frozen and hist[-1] > 0.2 * hist[-2]:   # slow contraction: refactor next time
             refresh = True

@@ -119,6 +119,12 @@ def test_failed_load_step_is_cut_and_retried():
     assert any("cut to" in line for line in log)
     assert len(rec) > 1 and rec[-1]["load_factor"] == 1.0
     assert np.isfinite(s.u.x.array).all()
+    # every cut is a failed attempt on the record of the step that then converged, with its
+    # iterations (at most the limit each, and at least one: none fails before iterating here)
+    cuts = sum("cut to" in line for line in log)
+    assert sum(r["failed_attempts"] for r in rec) == cuts
+    for r in rec:
+        assert r["failed_attempts"] <= r["failed_newton_iterations"] <= 5 * r["failed_attempts"]
 
 
 def test_paraboloid_disk_closed_form_trend():

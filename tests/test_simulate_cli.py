@@ -85,7 +85,10 @@ def test_compression_models_from_the_command_line_and_reuse(tmp_path):
     d = json.loads((out / "compression.json").read_text())
     assert {r["model"] for r in d["rows"]} == {"native", "moment"}
     for t in d["timing"].values():
-        assert {"unknowns", "nodes", "wall_time_s", "steps", "ranks"} <= set(t)
+        assert {"unknowns", "nodes", "wall_time_s", "steps", "ranks", "failed_attempts",
+                "failed_newton_iterations"} <= set(t)
+        steps = [r for r in d["rows"] if r["model"] == t["model"] and r["width"] == t["width"]]
+        assert t["failed_newton_iterations"] == sum(r["failed_newton_iterations"] for r in steps)
     assert (out / "native.xdmf").exists() and (out / "moment.xdmf").exists()
     # the network's rows say how far the sheet's curvature goes against the network's data:
     # the largest principal curvature bounds the fitted midpoint curvature of the sin-shaped

@@ -270,7 +270,8 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                 dL = rec["load_factor"] * sc.compression
                 fit = fit_curvatures(problem.mid_surface(), sc.size, dL)
                 row = {"model": label, "width": width, "length": sc.size[0], "dL": dL, **fit,
-                       "newton_iterations": rec["newton_iterations"]}
+                       "newton_iterations": rec["newton_iterations"],
+                       "failed_newton_iterations": rec["failed_newton_iterations"]}
                 contact = getattr(problem, "contact_report", None)
                 if contact is not None:        # samples with contact: min_distance, pairs
                     row.update(contact())
@@ -298,6 +299,10 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
                            "nodes": int(problem.V.dofmap.index_map.size_global),
                            "steps": len(records), "ranks": comm.size,
                            "newton_iterations": sum(r["newton_iterations"] for r in records),
+                           # the attempts that failed and were cut (not in newton_iterations)
+                           "failed_attempts": sum(r["failed_attempts"] for r in records),
+                           "failed_newton_iterations": sum(r["failed_newton_iterations"]
+                                                           for r in records),
                            "factorizations": problem.lu.factorizations}
             del problem
             if root:

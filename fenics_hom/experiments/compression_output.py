@@ -169,15 +169,19 @@ def tables(rows, timing, models) -> str:
     out += ["Timings (Table 2).  wall: the whole case, setup (the modules imported on first "
             "use, mesh, forms, networks; the forms' JIT compilation when the cache is cold) "
             "included; solve: wall minus setup, what "
-            "the speed-up compares\n", "| case | ranks | nodes | unknowns | load steps | "
+            "the speed-up compares; Newton iterations: the converged attempts', and in brackets "
+            "those of the attempts that failed and were cut (their number)\n",
+            "| case | ranks | nodes | unknowns | load steps | "
             "Newton iterations | factorizations | wall (s) | solve (s) | speed-up vs native |",
             "|---" * 10 + "|"]
     for key, t in timing.items():
         nat = next((v for k, v in timing.items() if v["width"] == t["width"]
                     and str(models.get(v["model"], "")).startswith("native")), None)
         sp = f"{solve_time(nat) / solve_time(t):.1f}x" if nat else "-"
+        failed = (f" (+{t['failed_newton_iterations']} in {t['failed_attempts']})"
+                  if t.get("failed_attempts") else "")
         out.append(f"| {key} | {t['ranks']} | {t['nodes']} | {t['unknowns']} | {t['steps']} | "
-                   f"{t['newton_iterations']} | {t['factorizations']} | "
+                   f"{t['newton_iterations']}{failed} | {t['factorizations']} | "
                    f"{t['wall_time_s']:.1f} | {solve_time(t):.1f} | {sp} |")
     return "\n".join(out) + "\n"
 

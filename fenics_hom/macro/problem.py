@@ -211,6 +211,7 @@ def step_loads(problem, x0=None, log=None, on_step=None):
     pred = problem.predictor()
     model = getattr(problem, "model", None)
     last = None           # (load factor, state) of the step before the last converged one
+    failed: list[int] = []   # Newton iterations of each failed attempt since the last success
     while lam < 1.0 - 1e-12:
         # never step past the scene's next load step, so every one of them is reported
         grid = (np.floor(lam / dlam0 + 1e-9) + 1.0) * dlam0
@@ -227,6 +228,8 @@ def step_loads(problem, x0=None, log=None, on_step=None):
                          linear=problem.lu, verbose=problem.verbose, label=f"load {trial:.4g}",
                          minimize=True)
         except ConvergenceError as exc:
+            # its residual history: the initial residual and one per iteration
+            failed.append(max(0, len(getattr(exc, "history", [])) - 1))
             dlam *= 0.5
             log(f"step to load factor {trial:.4g} failed ({exc}); cut to {dlam:.4g}")
             if dlam < sc.min_step:
@@ -238,9 +241,13 @@ def step_loads(problem, x0=None, log=None, on_step=None):
         x, lam = res.x, trial
         dlam = min(2.0 * dlam, dlam0)      # a cut step grows back once steps succeed again
         problem.update(x)
+        # the failed attempts' iterations are work the step cost too (the case's wall time
+        # has them; the step's wall_time_s is its converged attempt's)
         rec = {"load_factor": lam, "newton_iterations": res.iterations,
+               "failed_attempts": len(failed), "failed_newton_iterations": sum(failed),
                "residual_history": res.history, "wall_time_s": time.perf_counter() - tic,
                "energy": problem.energy()}
+        failed = []
         records.append(rec)
         if on_step is not None:
             on_step(rec)
