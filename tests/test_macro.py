@@ -59,6 +59,12 @@ def test_scene_errors_name_file_and_field():
         strip(0.01, material={"poisson_ratio": 0.5})
     with pytest.raises(ConfigError, match=r"\[geometry\] quadrature_degree = 0"):
         strip(0.01, geometry={"size": [0.1, 0.02], "quadrature_degree": 0})
+    # counts are integers >= 1, shown as given (a 2.5 was truncated, a 0 printed as 0.0)
+    for table, key, value in (("load", "steps", 0), ("load", "steps", 2.5),
+                              ("solver", "max_iterations", 0)):
+        with pytest.raises(ConfigError, match=rf"\[{table}\] {key} = {value!r}: must be an "
+                           r"integer >= 1"):
+            strip(0.01, **{table: {key: value}})
 
 
 def test_newton_converges_quadratically_with_network_energy():

@@ -45,7 +45,6 @@ def run(args) -> int:
             extra = {"models": dict(m.split("=", 1) for m in args.model),
                      "membrane_model": args.membrane_model, "verbose": args.verbose,
                      "only": args.only}
-            _check_model_dirs(args.scene, extra["models"])
         elif args.model or args.membrane_model or args.only:
             raise ConfigError(f"{args.scene}: --model/--membrane-model/--only are for "
                               f"compression scenes (this scene's experiment: {kind})")
@@ -74,34 +73,3 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
     return 0
-
-
-def _check_model_dirs(scene_path, overrides: dict) -> None:
-    """Before any case runs (a native sample can take hours): every [models] entry that names
-    a network directory (plain, or after "coupled:" / "relaxed:") holds a bending model."""
-    import json
-    from pathlib import Path
-
-    from ..config import ConfigError
-    from ..experiments.compression import CELL_MODELS, split_model
-    from ..macro.scene import read_toml
-
-    entries = {label: (f"[models] {label}", model)
-               for label, model in (read_toml(scene_path).get("models") or {}).items()}
-    entries.update({label: (f"--model {label}", model) for label, model in overrides.items()})
-    for where, model in entries.values():
-        prefix, target = split_model(model)
-        if prefix in CELL_MODELS or (prefix is None and target in ("closed-form", "native-tets")):
-            continue
-        f = Path(target) / "model.json"
-        if not f.exists():
-            raise ConfigError(f"{scene_path}: {where} = {model!r}: no model.json in {target} (a "
-                              "directory written by `fenics-hom train`)")
-        try:
-            kind = json.loads(f.read_text()).get("kind", "bending")
-        except ValueError as exc:
-            raise ConfigError(f"{scene_path}: {where}: {f}: {exc}") from None
-        if kind != "bending":
-            raise ConfigError(f"{scene_path}: {where} = {model!r} is a {kind} model; [models] "
-                              "takes bending models (a membrane model goes in [material] "
-                              "membrane_model)")

@@ -102,18 +102,28 @@ def load(path):
     if sizes is not None and widths is not None:
         raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
                           "width too)")
-    for label, model in models.items():
-        prefix, target = split_model(model)
-        if prefix in CELL_MODELS:
-            cell = Path(target)
-            if not cell.exists():
-                raise ConfigError(f"{path}: [models] {label} = {model!r}: no such cell file")
+    check_models(models, f"{path}: [models]")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
     closed = any(m in ("closed-form", "native-tets") for m in models.values())
     scene = parse(d, str(path), bending_network=not closed)
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
     return scene, models, native, _cases(scene, widths, sizes)
+
+
+def check_models(models: dict, where: str) -> None:
+    """Before any case runs (a native sample can take hours): each entry names a cell file
+    (native:CELL.toml), a closed form, or a directory holding a bending network (plain, or
+    after coupled: / relaxed:); `where` starts the messages."""
+    from ..macro.scene import check_model_dir
+
+    for label, model in models.items():
+        prefix, target = split_model(model)
+        if prefix in CELL_MODELS:
+            if not Path(target).exists():
+                raise ConfigError(f"{where} {label} = {model!r}: no such cell file")
+        elif not (prefix is None and target in ("closed-form", "native-tets")):
+            check_model_dir(f"{where} {label}", target, "bending")
 
 
 def _lengths(path, d: dict, table: str, what: str):
@@ -218,6 +228,7 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
     root = comm.rank == 0
     log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
     scene, scene_models, native, cases = load(scene_path)
+    check_models(models or {}, f"{scene_path}: --model")
     models = {**scene_models, **(models or {})}
     unknown = sorted(set(only or ()) - set(models))
     if unknown:
@@ -226,9 +237,9 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
         raise ConfigError(f"{scene_path}: --only {' '.join(unknown)}: not a [models] label "
                           f"(labels: {', '.join(models)})")
     if membrane_model:
-        from ..macro.scene import _check_model
+        from ..macro.scene import check_model_dir
 
-        _check_model(str(scene_path), "membrane_model", membrane_model, "membrane")
+        check_model_dir(f"{scene_path}: --membrane-model", membrane_model, "membrane")
         cases = [(k, replace(sc, material=replace(sc.material, membrane_model=membrane_model)))
                  for k, sc in cases]
     out = Path(out)

@@ -155,7 +155,7 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
             raise ConfigError(f"{source}: [material] {key} given but '{eff}' is not in "
                               "[scene] effects")
         if model is not None:
-            _check_model(source, key, model, eff)
+            check_model_dir(f"{source}: [material] {key}", model, eff)
     if mat.membrane_coupling and not (mat.membrane_model and (mat.bending_model
                                                               or bending_network)):
         raise ConfigError(f"{source}: [material] membrane_coupling needs both a "
@@ -190,13 +190,13 @@ def parse(d: dict, source: str = "<memory>", *, bending_network: bool = False) -
             isinstance(x, (int, float)) and not isinstance(x, bool) for x in g)):
         raise ConfigError(f"{source}: [load] gravity = {g!r}: must be [gx, gy, gz] (m/s^2)")
     grav = (float(g[0]), float(g[1]), float(g[2]))
-    steps = int(_num(source, "load", ld, "steps", 1, lo=0.0))
+    steps = TableChecks(source).integer("load", ld, "steps", 1, lo=1)
     sv = d.get("solver", {})
     _keys(source, "solver", sv, {"rtol", "max_iterations", "min_step"})
     return Scene(str(s.get("name", Path(source).stem)), tuple(effects),
                  (float(size[0]), float(size[1])), h, mat, tuple(pinned), grav, steps,
                  _num(source, "solver", sv, "rtol", 1e-9, lo=0.0, hi=1.0),
-                 int(_num(source, "solver", sv, "max_iterations", 25, lo=0.0)),
+                 TableChecks(source).integer("solver", sv, "max_iterations", 25, lo=1),
                  _num(source, "solver", sv, "min_step", 0.01, lo=0.0, hi=1.0 + 1e-12),
                  source, compression=comp, imperfection=imp, perturbation=pert,
                  pinned_span=span, pinned_depth=depth, quadrature_degree=qd)
@@ -210,19 +210,23 @@ def _coupling(source, m) -> bool | str:
                       "(linear, eps - C kappa) or \"relaxed\" (eps - g(kappa))")
 
 
-def _check_model(source, key, model, kind):
-    """A model directory that exists and holds a `kind` energy (bending or membrane)."""
+def check_model_dir(where: str, model, kind: str) -> None:
+    """`model` names a directory written by `fenics-hom train` holding a `kind` energy
+    (bending or membrane); `where` (the file and the key) starts every message."""
     import json
 
     f = Path(model) / "model.json"
     if not f.exists():
-        raise ConfigError(f"{source}: [material] {key} = {model!r}: no model.json there (a "
-                          "directory written by `fenics-hom train`)")
-    got = json.loads(f.read_text()).get("kind", "bending")
+        raise ConfigError(f"{where} = {model!r}: no model.json there (a directory written by "
+                          "`fenics-hom train`)")
+    try:
+        got = json.loads(f.read_text()).get("kind", "bending")
+    except ValueError as exc:
+        raise ConfigError(f"{where}: {f}: {exc}") from None
     if got != kind:
-        raise ConfigError(f"{source}: [material] {key} = {model!r} is a {got} model; the "
-                          f"'{kind}' effect needs a {kind} model (trained on a "
-                          f"{'stretch' if kind == 'membrane' else 'bending'} sweep)")
+        sweep = "stretch" if kind == "membrane" else "bending"
+        raise ConfigError(f"{where} = {model!r} is a {got} model; it takes a {kind} model "
+                          f"(trained on a {sweep} sweep)")
 
 
 def read_toml(path) -> dict:
