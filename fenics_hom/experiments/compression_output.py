@@ -23,7 +23,7 @@ def write(rows, timing, models, out, widths):
 
     atomic_write_text(out / "compression.csv", csv_text(
         rows, ["model", "width", "dL", "kappa1", "kappa2", "gaussian", "fit_rms",
-               "newton_iterations"]))
+               "newton_iterations", "failed_newton_iterations"]))
     mirror = sorted(label for label, m in models.items() if mirror_symmetric(m))
     distances = surface_distances(rows, timing, models, out)
     atomic_write_text(out / "compression.json", json.dumps(
