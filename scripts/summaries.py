@@ -43,7 +43,7 @@ def compression(path: Path) -> list[str]:
     refs = [m for m in models if m.startswith("native")]
     current = currency(path.parent)
     if not refs:
-        return [f"| {path.parent.name} | {m} | (no native model) | | | | | | | {current} |"
+        return [f"| {path.parent.name} | {m} | (no native model) | | | | | | | | {current} |"
                 for m in models]
     out = []
     for ref in refs:
@@ -83,11 +83,22 @@ def _against(path, rows, timing, models, ref, mirror_labels=(), current="-") -> 
         lo, hi = (f"{min(speed):.1f}", f"{max(speed):.1f}") if speed else ("", "")
         sp = f"{lo}-{hi}x" if lo != hi else f"{lo}x" if speed else "-"
         ranks = sorted({t.get("ranks", 1) for t in timing.values() if t["model"] in (m, ref)})
+        cut = f"{_failed(timing, m)} / {_failed(timing, ref)}"
         name = f"{m} (vs {ref}{', mirrored where it buckled the other way' if flipped else ''})"
         out.append(f"| {path.parent.name} | {name} | {100 * e1:.2f} % | {100 * g1:.2f} % | "
-                   f"{100 * e2:.2f} % | {100 * g2:.2f} % | {100 * g2c:.2f} % | {sp} | "
+                   f"{100 * e2:.2f} % | {100 * g2:.2f} % | {100 * g2c:.2f} % | {sp} | {cut} | "
                    f"{', '.join(map(str, ranks))} | {current} |")
     return out
+
+
+def _failed(timing: dict, model: str) -> str:
+    """A model's load-step attempts that failed and were cut, over its cases, with their
+    Newton iterations in brackets ("-" where a case was run before they were counted)."""
+    ts = [t for t in timing.values() if t["model"] == model]
+    if any("failed_attempts" not in t for t in ts):
+        return "-"
+    n = sum(t["failed_attempts"] for t in ts)
+    return f"{n} ({sum(t['failed_newton_iterations'] for t in ts)})" if n else "0"
 
 
 def surface_distance(path: Path) -> list[str]:
@@ -238,11 +249,14 @@ def main() -> int:
           "gap over that step's own kappa1 neither: a Fig. 7 patch's first steps).  Cases "
           "current: of the experiment's cached cases, those the current code and scene would "
           "reuse (experiments/cache.py); the rest were computed by earlier code and wait for a "
-          "rerun (`fenics-hom simulate`).", "",
+          "rerun (`fenics-hom simulate`).  Failed attempts: the load-step attempts that "
+          "failed and were cut (their Newton iterations in brackets), the model's / the "
+          "native's, over the cases; the wall times include them.", "",
           "| experiment | model | max kappa1 error | max kappa1 gap over the case's largest "
           "kappa1 | max kappa2 error | max kappa2 gap over kappa1 | max kappa2 gap over the "
-          "case's largest kappa1 | speed-up (Table 2) | MPI ranks | cases current |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          "case's largest kappa1 | speed-up (Table 2) | failed attempts, model / native | "
+          "MPI ranks | cases current |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for p in sorted(ROOT.glob("docs/compression-*/compression.json")):
         md += compression(p)
     dist = [line for p in sorted(ROOT.glob("docs/compression-*/compression.json"))
