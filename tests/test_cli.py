@@ -309,6 +309,13 @@ def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
     r = run(["simulate", root / "scenes" / "compression_structured.toml", "--out",
              tmp_path / "o", "--model", "extra=models/nonexistent"], cwd=root)
     assert r.returncode == 2 and "--model extra" in r.stderr, r.stderr
+    # a [models] entry that --model replaces is not checked (the command line supplies it):
+    # the run gets past the checks to the next refusal, a bad --only label
+    bad.write_text(scene.replace('moment = "models/structured-moment"',
+                                 'moment = "models/nonexistent"'))
+    r = run(["simulate", bad, "--out", tmp_path / "o", "--model",
+             "moment=models/structured-moment", "--only", "nolabel"], cwd=root)
+    assert r.returncode == 2 and "--only nolabel" in r.stderr, r.stderr
 
 
 def test_bending_plan_offset_keeps_rays_off_symmetry_lines():

@@ -102,7 +102,9 @@ def load(path):
     if sizes is not None and widths is not None:
         raise ConfigError(f"{path}: [widths] and [sizes] exclude each other (sizes sets the "
                           "width too)")
-    check_models(models, f"{path}: [models]")
+    # the cell files; the network directories in run(), where --model may replace them
+    check_models({k: v for k, v in models.items() if split_model(v)[0] in CELL_MODELS},
+                 f"{path}: [models]")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
     closed = any(m in ("closed-form", "native-tets") for m in models.values())
     scene = parse(d, str(path), bending_network=not closed)
@@ -228,8 +230,12 @@ def run(scene_path, out, log=None, models=None, membrane_model=None, verbose=Fal
     root = comm.rank == 0
     log = log or (lambda s: print(s, file=sys.stderr, flush=True) if root else None)
     scene, scene_models, native, cases = load(scene_path)
-    check_models(models or {}, f"{scene_path}: --model")
-    models = {**scene_models, **(models or {})}
+    # an entry that --model replaces need not exist (the command line may supply it)
+    overrides = models or {}
+    check_models({k: v for k, v in scene_models.items() if k not in overrides},
+                 f"{scene_path}: [models]")
+    check_models(overrides, f"{scene_path}: --model")
+    models = {**scene_models, **overrides}
     unknown = sorted(set(only or ()) - set(models))
     if unknown:
         from ..config import ConfigError
