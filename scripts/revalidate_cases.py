@@ -12,8 +12,9 @@ already match.  It changes nothing else: the rows and timings stay what the run 
 
     docker/run python3 scripts/revalidate_cases.py [--dry-run] [DIR ...]
 
-(default: every docs/compression-*/ with a scene of that name under scenes/, "-n2" sharing
-its scene).  Prints one line per case: current, revalidated (and the commit), or stale.
+(default: every docs/compression-*/ with a scene of that name under scenes/, a rank-count
+suffix "-nN" sharing its scene).  Prints one line per case: current, revalidated (and the
+commit), or stale.
 """
 from __future__ import annotations
 
@@ -31,14 +32,19 @@ def main(argv=None) -> int:
     ap.add_argument("--dry-run", action="store_true", help="report only, write nothing")
     args = ap.parse_args(argv)
 
-    from fenics_hom.experiments.cache import current_stamp, revalidate, scenes_by_name
+    from fenics_hom.experiments.cache import (
+        current_stamp,
+        revalidate,
+        scene_name,
+        scenes_by_name,
+    )
     from fenics_hom.io import atomic_write_text
 
     scenes = scenes_by_name(ROOT / "scenes")
     dirs = args.dirs or sorted(p for p in (ROOT / "docs").glob("compression-*") if p.is_dir())
     counts = {"current": 0, "revalidated": 0, "stale": 0}
     for d in dirs:
-        name = d.name.removesuffix("-n2")
+        name = scene_name(d)
         if name not in scenes:
             print(f"{d}: no scene named {name!r} under scenes/, skipped", file=sys.stderr)
             continue

@@ -25,10 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def currency(out_dir: Path) -> str:
     """How many of an experiment's cached cases the current code and scene would reuse: the
     others' rows were computed by other code (rerun them with `fenics-hom simulate`)."""
-    from fenics_hom.experiments.cache import scenes_by_name, stale_cases
+    from fenics_hom.experiments.cache import scene_name, scenes_by_name, stale_cases
 
     scenes = scenes_by_name(ROOT / "scenes")
-    scene = scenes.get(out_dir.name.removesuffix("-n2"))
+    scene = scenes.get(scene_name(out_dir))
     cases = sorted((out_dir / "cases").glob("*.json"))
     if scene is None or not cases:
         return "-"

@@ -245,6 +245,20 @@ def test_native_samples_run_no_sheet_code():
         assert name not in seen, f"a native sample imports {name}"
 
 
+def test_output_directories_name_their_scene_on_any_rank_count():
+    """docs/<scene>-nN holds the scene's run on N ranks (summaries.py and revalidate_cases.py
+    find its cached cases' scene by it); a scene whose own name ends in digits keeps them."""
+    from fenics_hom.experiments.cache import scene_name
+
+    assert scene_name(Path("docs/compression-structured-patches")) == \
+        "compression-structured-patches"
+    assert scene_name("docs/compression-structured-patches-n1") == \
+        "compression-structured-patches"
+    assert scene_name("compression-rods-n2") == scene_name("compression-rods-n16") == \
+        "compression-rods"
+    assert scene_name("compression-plate2") == "compression-plate2"
+
+
 def test_compression_cache_revalidation_from_git_history(tmp_path, monkeypatch):
     """A case stamped under older code is valid again (scripts/revalidate_cases.py) only when
     git history shows the sources it depends on unchanged since: a network-only edit leaves a

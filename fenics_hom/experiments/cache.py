@@ -196,7 +196,7 @@ def _model_hash(model):
 
 def scenes_by_name(scenes_dir) -> dict[str, Path]:
     """{[scene] name: scene file} of the scene files in a directory (an output directory
-    docs/<name>[-n2] was written from the scene of that name)."""
+    docs/<name>[-nN] was written from the scene of that name: scene_name)."""
     from ..macro.scene import read_toml
 
     out = {}
@@ -205,6 +205,14 @@ def scenes_by_name(scenes_dir) -> dict[str, Path]:
         if name:
             out[name] = s
     return out
+
+
+def scene_name(out_dir) -> str:
+    """The scene an output directory docs/<name>[-nN] holds a run of: its name without the
+    rank-count suffix of a run on N ranks (compression-structured-n2: compression-structured)."""
+    import re
+
+    return re.sub(r"-n\d+$", "", Path(out_dir).name)
 
 
 def current_stamp(case: dict, scene_path) -> dict:

@@ -58,6 +58,8 @@ NATIVE_KEYS = {"mesh_size", "layers", "solver", "frozen"}
 # and "relaxed"
 CELL_MODELS = ("native", "laminate", "laminate-decoupled")
 MODEL_PREFIXES = CELL_MODELS + ("coupled", "relaxed")
+# [models] entries that name neither a file nor a directory: no network to check or load
+BUILT_IN_MODELS = ("closed-form", "native-tets")
 
 
 def split_model(model: str) -> tuple[str | None, str]:
@@ -106,7 +108,7 @@ def load(path):
     check_models({k: v for k, v in models.items() if split_model(v)[0] in CELL_MODELS},
                  f"{path}: [models]")
     d["scene"] = {k: v for k, v in d.get("scene", {}).items() if k != "experiment"}
-    closed = any(m in ("closed-form", "native-tets") for m in models.values())
+    closed = any(m in BUILT_IN_MODELS for m in models.values())
     scene = parse(d, str(path), bending_network=not closed)
     if scene.compression <= 0:
         raise ConfigError(f"{path}: [load] compression must be > 0 (m)")
@@ -124,7 +126,7 @@ def check_models(models: dict, where: str) -> None:
         if prefix in CELL_MODELS:
             if not Path(target).exists():
                 raise ConfigError(f"{where} {label} = {model!r}: no such cell file")
-        elif not (prefix is None and target in ("closed-form", "native-tets")):
+        elif not (prefix is None and target in BUILT_IN_MODELS):
             check_model_dir(f"{where} {label}", target, "bending")
 
 
