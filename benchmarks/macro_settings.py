@@ -35,7 +35,8 @@ def main(argv=None):
 
     from curvature_runs import run_curvatures
 
-    from fenics_hom.experiments.compression import load
+    from fenics_hom.config import ConfigError
+    from fenics_hom.experiments.compression import check_models, load
     from fenics_hom.experiments.compression_output import curvature_errors, mirror_symmetric
     from fenics_hom.io import machine
 
@@ -56,11 +57,19 @@ def main(argv=None):
     ndir = Path(a.native or f"docs/{scene.name}")
     nrows, ntiming = _native_rows(ndir / "compression.json", a.reference)
     settings = [(float(h), int(q)) for h, q in (s.split(":") for s in a.settings)]
+    unknown = sorted(set(a.models or ()) - set(models))
+    if unknown:
+        p.error(f"--models {' '.join(unknown)}: not a [models] label of {a.scene}")
+    run_models = {label: model for label, model in models.items()
+                  if not (model.startswith("native") or label == a.reference
+                          or (a.models is not None and label not in a.models))}
+    # load() checks only cell files (the command line may replace a network entry)
+    try:
+        check_models(run_models, f"{a.scene}: [models]")
+    except ConfigError as e:
+        p.error(str(e))
     rows = []
-    for label, model in models.items():
-        if model.startswith("native") or label == a.reference or (
-                a.models is not None and label not in a.models):
-            continue
+    for label, model in run_models.items():
         for suffix, case in cases:
             ref = {round(r["dL"], 9): r for r in nrows if abs(r["width"] - case.size[1]) < 1e-9
                    and abs(r.get("length", case.size[0]) - case.size[0]) < 1e-9}

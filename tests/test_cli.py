@@ -318,6 +318,28 @@ def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
     assert r.returncode == 2 and "--only nolabel" in r.stderr, r.stderr
 
 
+
+def test_benchmarks_on_a_scene_refuse_a_missing_network_before_solving(tmp_path):
+    """The benchmarks that read a compression scene check the network directories they will
+    use, as `simulate` does (load() leaves them to its callers, since --model may replace one):
+    exit 2 naming the scene's entry, before any sheet or native sample is built."""
+    root = Path(__file__).resolve().parents[1]
+    scene = (root / "scenes" / "compression_structured.toml").read_text()
+    bad = tmp_path / "bad_models.toml"
+    bad.write_text(scene.replace('moment = "models/structured-moment"',
+                                 'moment = "models/nonexistent"'))
+    out = ["--out", tmp_path / "out"]
+    for script, args in (("profile_sheet", out), ("ratio_noise", out),
+                         ("macro_settings", [*out, "--models", "moment"]),
+                         ("native_resolution", [*out, "--label", "native", "--sheet", "moment"]),
+                         ("kappa2_bands", ["--dir", tmp_path / "out", "--sheets", "moment"])):
+        r = subprocess.run([sys.executable, root / "benchmarks" / f"{script}.py", "--scene", bad,
+                            *args], capture_output=True, text=True, cwd=root)
+        assert r.returncode == 2, (script, r.stderr)
+        assert "[models] moment" in r.stderr and "no model.json" in r.stderr, (script, r.stderr)
+        assert not (tmp_path / "out").exists(), script
+
+
 def test_bending_plan_offset_keeps_rays_off_symmetry_lines():
     """--angle-offset 0.5: no ray on theta = 0, pi/4, pi/2, 3 pi/4 (a square lattice's mirror
     lines); offset 0 keeps the settings (and so the resume check) of earlier files."""
