@@ -318,7 +318,6 @@ def test_synthetic_and_simulate_misuse_exit_2(tmp_path):
     assert r.returncode == 2 and "--only nolabel" in r.stderr, r.stderr
 
 
-
 def test_benchmarks_on_a_scene_refuse_a_missing_network_before_solving(tmp_path):
     """The benchmarks that read a compression scene check the network directories they will
     use, as `simulate` does (load() leaves them to its callers, since --model may replace one):
@@ -329,7 +328,7 @@ def test_benchmarks_on_a_scene_refuse_a_missing_network_before_solving(tmp_path)
     bad.write_text(scene.replace('moment = "models/structured-moment"',
                                  'moment = "models/nonexistent"'))
     out = ["--out", tmp_path / "out"]
-    for script, args in (("profile_sheet", out), ("ratio_noise", out),
+    for script, args in (("profile_sheet", out), ("ratio_noise", out), ("table2_overhead", out),
                          ("macro_settings", [*out, "--models", "moment"]),
                          ("native_resolution", [*out, "--label", "native", "--sheet", "moment"]),
                          ("kappa2_bands", ["--dir", tmp_path / "out", "--sheets", "moment"])):
