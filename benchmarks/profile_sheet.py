@@ -8,8 +8,8 @@ stepping's own Python, output excluded: the experiment's XDMF writer is not atta
     docker/run [mpirun -n N] python3 benchmarks/profile_sheet.py [--scene S] [--model LABEL]
         [--case I] [--out DIR]
 
-Writes benchmarks/results/profile_sheet.{md,json} (profile_sheet_nN.* on N ranks; another scene
-or case: profile_sheet_<scene>[_caseI][_nN].*); run it
+Writes benchmarks/results/profile_sheet.{md,json} (profile_sheet_nN.* on N ranks; another scene,
+model or case: profile_sheet_<scene>[_<model>][_caseI][_nN].*); run it
 alone (the shares are what it measures, and another job on the machine changes them).
 """
 from __future__ import annotations
@@ -84,8 +84,10 @@ def main(argv=None):
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     default = p.get_default("scene")
-    # the default scene's files keep their names; another scene's or case's are named by them
+    # the default scene's files keep their names; another scene's, model's or case's are named
+    # by them
     stem = ("profile_sheet" + ("" if a.scene == default else f"_{Path(a.scene).stem}")
+            + ("" if a.model == p.get_default("model") else f"_{a.model}")
             + (f"_case{a.case}" if a.case else "") + (f"_n{comm.size}" if comm.size > 1 else ""))
     (out / f"{stem}.json").write_text(json.dumps(res, indent=1))
     lines = ["# Where the homogenized sheet's solve goes", "",
@@ -97,6 +99,7 @@ def main(argv=None):
              f"{comm.size} rank(s) (rank 0's profile); machine {res['machine']}.  Written by "
              f"`docker/run {'mpirun -n %d ' % comm.size if comm.size > 1 else ''}python3 "
              f"benchmarks/profile_sheet.py{'' if a.scene == default else ' --scene ' + a.scene}"
+             f"{'' if a.model == p.get_default('model') else ' --model ' + a.model}"
              f"{' --case %d' % a.case if a.case else ''}`.", "",
              "| part | s | share |", "|---|---|---|"]
     for k, v in parts.items():

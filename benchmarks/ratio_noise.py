@@ -2,12 +2,14 @@
 """How much a Table 2 ratio moves between repeats on this machine: one compression case's
 native sample and homogenized sheet solved alternately, several times, in one process (the
 same code, the same ranks), each solve timed as the compression experiment times it (the
-load steps, without the setup).
+load steps, without the setup), less the experiment's per-step measuring and XDMF output (a
+few per cent of a case's solve: benchmarks/table2_overhead.py).
 
     docker/run [mpirun -n 2] python3 benchmarks/ratio_noise.py [--scene S] [--case I]
         [--models native moment] [--repeat 3]
 
-Writes benchmarks/results/ratio_noise[_nN].{md,json} (N: the number of ranks when > 1)."""
+Writes benchmarks/results/ratio_noise[_<scene>][_caseI][_nN].{md,json} (another scene or case
+than the default: named by them; N: the number of ranks when > 1)."""
 from __future__ import annotations
 
 import argparse
@@ -61,7 +63,9 @@ def main(argv=None):
     if comm.rank:
         return
     info = machine()
-    tag = f"_n{comm.size}" if comm.size > 1 else ""
+    # the default scene's and case's files keep their names; another's are named by them
+    tag = (("" if a.scene == p.get_default("scene") else f"_{Path(a.scene).stem}")
+           + (f"_case{a.case}" if a.case else "") + (f"_n{comm.size}" if comm.size > 1 else ""))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"ratio_noise{tag}.json").write_text(json.dumps(
@@ -73,7 +77,8 @@ def main(argv=None):
              f"'{ref}' and '{mod}' solved alternately, each solve's load steps timed (slowest "
              "rank).  Written by `docker/run "
              f"{'mpirun -n %d ' % comm.size if comm.size > 1 else ''}python3 "
-             "benchmarks/ratio_noise.py`.\n",
+             f"benchmarks/ratio_noise.py --scene {a.scene} --case {a.case} --models "
+             f"{' '.join(a.models)} --repeat {a.repeat}`.\n",
              f"| repeat | {ref} (s) | Newton | {mod} (s) | Newton | ratio |",
              "|---|---|---|---|---|---|"]
     for r in runs:
