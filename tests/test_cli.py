@@ -331,7 +331,10 @@ def test_benchmarks_on_a_scene_refuse_a_missing_network_before_solving(tmp_path)
     for script, args in (("profile_sheet", out), ("ratio_noise", out), ("table2_overhead", out),
                          ("macro_settings", [*out, "--models", "moment"]),
                          ("native_resolution", [*out, "--label", "native", "--sheet", "moment"]),
-                         ("kappa2_bands", ["--dir", tmp_path / "out", "--sheets", "moment"])):
+                         ("kappa2_bands", ["--dir", tmp_path / "out", "--sheets", "moment"]),
+                         ("jit_flags", out), ("kappa2_causes", out), ("macro_resolution", out),
+                         ("sheet_assembly", out), ("step_inertia", [*out, "--model", "moment"]),
+                         ("patch_corner", []), ("patch_support", [])):
         r = subprocess.run([sys.executable, root / "benchmarks" / f"{script}.py", "--scene", bad,
                             *args], capture_output=True, text=True, cwd=root)
         assert r.returncode == 2, (script, r.stderr)
