@@ -32,16 +32,10 @@ def main(argv=None):
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
     scene, models, native, _ = load(a.scene)
-    # load() checks only cell files: the scene's sheet models this benchmark runs, before any
-    # solve
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models
+    from scene_models import refuse_missing_models
 
-    try:
-        check_models({m: v for m, v in models.items() if not v.startswith("native")},
-                     f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models,
+                          [m for m, v in models.items() if not v.startswith("native")])
     rows = []
     for label, model in models.items():
         if model.startswith("native"):

@@ -120,17 +120,9 @@ def main(argv=None):
                    help="m: the 'far' column's distance from every footprint corner")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
-    # load() checks only cell files: the network entries this benchmark uses, before any solve
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models
+    from scene_models import refuse_missing_models
 
-    unknown = sorted(set([a.model]) - set(models))
-    if unknown:
-        p.error(f"{' '.join(unknown)}: not a [models] label of {a.scene}")
-    try:
-        check_models({m: models[m] for m in [a.model]}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [a.model], "--model")
     suffix, case = cases[0]
     if case.pinned_span is None or case.pinned_depth is None:
         raise SystemExit(f"{a.scene}: [boundary] holds no footprint (pinned_span and "

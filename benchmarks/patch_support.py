@@ -63,17 +63,9 @@ def main(argv=None):
     p.add_argument("--model", default="moment")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
-    # load() checks only cell files: the network entries this benchmark uses, before any solve
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models
+    from scene_models import refuse_missing_models
 
-    unknown = sorted(set([a.model]) - set(models))
-    if unknown:
-        p.error(f"{' '.join(unknown)}: not a [models] label of {a.scene}")
-    try:
-        check_models({m: models[m] for m in [a.model]}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [a.model], "--model")
     suffix, case = cases[0]
     native_label = next(k for k, v in models.items() if str(v).startswith("native"))
     ref = {}

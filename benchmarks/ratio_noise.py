@@ -21,8 +21,9 @@ from pathlib import Path
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import build, check_models, load
+    from scene_models import refuse_missing_models
+
+    from fenics_hom.experiments.compression import build, load
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,14 +36,7 @@ def main(argv=None):
     a = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     scene, models, native, cases = load(a.scene)
-    unknown = sorted(set(a.models) - set(models))
-    if unknown:
-        p.error(f"--models {' '.join(unknown)}: not a [models] label of {a.scene}")
-    # load() checks only cell files (the command line may replace a network entry)
-    try:
-        check_models({m: models[m] for m in a.models}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, a.models, "--models")
     suffix, case = cases[a.case]
     runs = []
     for i in range(a.repeat):

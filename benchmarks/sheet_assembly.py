@@ -37,17 +37,9 @@ def main(argv=None):
     p.add_argument("--out", default="benchmarks/results")
     a = p.parse_args(argv)
     scene, models, native, cases = load(a.scene)
-    # load() checks only cell files: the network entries this benchmark uses, before any solve
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models
+    from scene_models import refuse_missing_models
 
-    unknown = sorted(set([a.model]) - set(models))
-    if unknown:
-        p.error(f"{' '.join(unknown)}: not a [models] label of {a.scene}")
-    try:
-        check_models({m: models[m] for m in [a.model]}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [a.model], "--model")
     case = cases[0][1]
     rows = []
     for h in a.sizes:

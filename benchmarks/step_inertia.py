@@ -44,17 +44,9 @@ def main(argv=None):
     if not 0.0 < a.until <= 1.0:
         p.error(f"--until {a.until}: a load factor in (0, 1]")
     scene, models, native, cases = load(a.scene)
-    # load() checks only cell files: the network entries this benchmark uses, before any solve
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models
+    from scene_models import refuse_missing_models
 
-    unknown = sorted(set([a.model]) - set(models))
-    if unknown:
-        p.error(f"{' '.join(unknown)}: not a [models] label of {a.scene}")
-    try:
-        check_models({m: models[m] for m in [a.model]}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [a.model], "--model")
     if a.model not in models:
         p.error(f"--model {a.model}: the scene's [models] are {sorted(models)}")
     if not 0 <= a.case < len(cases):
