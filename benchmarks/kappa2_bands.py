@@ -174,9 +174,10 @@ def profile_row(r) -> str:
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.config import ConfigError
+    from scene_models import refuse_missing_models
+
     from fenics_hom.config import load as load_cell
-    from fenics_hom.experiments.compression import CELL_MODELS, check_models, load, split_model
+    from fenics_hom.experiments.compression import CELL_MODELS, load, split_model
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="scenes/compression_bimaterial.toml")
@@ -219,10 +220,7 @@ def main(argv=None):
                if split_model(v)[0] in CELL_MODELS or v == "native-tets"]
     sheets = [m for m in models if m not in natives and (a.sheets is None or m in a.sheets)]
     # load() checks only cell files (the command line may replace a network entry)
-    try:
-        check_models({m: models[m] for m in sheets}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, sheets)
     runs = []
     for suffix, case in cases:
         if a.cases is not None and suffix not in a.cases:

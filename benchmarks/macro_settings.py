@@ -34,9 +34,9 @@ def main(argv=None):
     from mpi4py import MPI
 
     from curvature_runs import run_curvatures
+    from scene_models import refuse_missing_models
 
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models, load
+    from fenics_hom.experiments.compression import load
     from fenics_hom.experiments.compression_output import curvature_errors, mirror_symmetric
     from fenics_hom.io import machine
 
@@ -64,10 +64,7 @@ def main(argv=None):
                   if not (model.startswith("native") or label == a.reference
                           or (a.models is not None and label not in a.models))}
     # load() checks only cell files (the command line may replace a network entry)
-    try:
-        check_models(run_models, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, list(run_models))
     rows = []
     for label, model in run_models.items():
         for suffix, case in cases:

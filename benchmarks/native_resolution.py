@@ -29,9 +29,9 @@ def main(argv=None):
     from mpi4py import MPI
 
     from curvature_runs import run_curvatures
+    from scene_models import refuse_missing_models
 
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import check_models, load
+    from fenics_hom.experiments.compression import load
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scene", default="scenes/compression_plate.toml")
@@ -52,11 +52,7 @@ def main(argv=None):
     if not str(models[a.label]).startswith("native"):
         raise SystemExit(f"{a.scene}: [models] {a.label!r} is not a native sample")
     # load() checks only cell files (the command line may replace a network entry)
-    try:
-        check_models({m: models[m] for m in (a.label, a.sheet) if m is not None},
-                     f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [m for m in (a.label, a.sheet) if m is not None])
     # "h:n" (mesh size, element layers) or "h" (the cell's own layers: laminates and shells
     # set theirs in the cell file)
     settings = [(float(s.split(":")[0]), int(s.split(":")[1]) if ":" in s else None)

@@ -33,8 +33,9 @@ def calls(stats: pstats.Stats, name: str) -> int:
 def main(argv=None):
     from mpi4py import MPI
 
-    from fenics_hom.config import ConfigError
-    from fenics_hom.experiments.compression import build, check_models, load
+    from scene_models import refuse_missing_models
+
+    from fenics_hom.experiments.compression import build, load
     from fenics_hom.io import machine
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -50,10 +51,7 @@ def main(argv=None):
     if a.model not in models:
         p.error(f"--model {a.model}: not a [models] label of {a.scene} ({', '.join(models)})")
     # load() checks only cell files (the command line may replace a network entry)
-    try:
-        check_models({a.model: models[a.model]}, f"{a.scene}: [models]")
-    except ConfigError as e:
-        p.error(str(e))
+    refuse_missing_models(p, a.scene, models, [a.model])
     comm = MPI.COMM_WORLD
     prob = build(cases[a.case][1], models[a.model], native, comm)
     prof = cProfile.Profile()
