@@ -32,8 +32,18 @@ continuation alone leaves the four rays next to an axis on different branches.  
 branch, and keeps the others as solved (the image average moves every sample by the mesh's
 asymmetry).
 
+Two more train on the "lowest orbit" set with inputs invariant under the square's
+symmetries (nn/invariants.py: `fenics-hom train --symmetry square`), so the fit cannot leave
+the symmetry the set now has: "lowest orbit, invariants" with plain squares, and "lowest
+orbit, invariants with corners" with the squares rounded at KINK (`--kink`): the lowest
+branch's energy is a minimum of mirror-image branches, which has a corner on each mirror line,
+and rounded absolute values can follow it where smooth squares cannot.
+
     docker/run python3 benchmarks/scaled_branches.py     # once, for the third network
-    docker/run python3 benchmarks/scaled_kink.py
+    docker/run python3 benchmarks/scaled_kink.py [--only NAME ...]
+
+--only trains and reports the named networks and keeps the other rows of the last run's
+JSON as they were (each row says which run, commit and date it is from).
 
 writes benchmarks/results/scaled_kink.{json,md}; the trainings run at once, one thread each
 (models in out/scaled_kink/, not committed; a trained one is kept).
@@ -61,6 +71,16 @@ EXCLUDE_DEG = 3.0           # degrees from the nearest lattice axis
 K_CONTACT = -17.0           # 1/m: contact onset along the axes (scaled_axis.md)
 ORBIT = 4                   # rays per orbit of the kept directions (none lies on a mirror)
 FLAGS = ("--batch-size", "128", "--threads", "1")
+# network input units (|k| / 25 1/m): the near-axis rays' twist component at 0.9 deg is
+# 0.03 |k| / 25, 0.025 at -20 1/m, so the corner is rounded well inside the nearest samples
+KINK = 0.005
+# network -> (the set it is trained on, its flags beyond FLAGS)
+NETWORKS = {"all": ("all", ()), "no axis contact": ("no axis contact", ()),
+            "lowest branch": ("lowest branch", ()), "lowest orbit": ("lowest orbit", ()),
+            "lowest orbit where branched": ("lowest orbit where branched", ()),
+            "lowest orbit, invariants": ("lowest orbit", ("--symmetry", "square")),
+            "lowest orbit, invariants with corners": (
+                "lowest orbit", ("--symmetry", "square", "--kink", str(KINK)))}
 
 
 def masks(f) -> tuple[np.ndarray, np.ndarray]:
@@ -153,6 +173,10 @@ def _branch_rows() -> list:
                      "benchmarks/scaled_branches.py")
 
 
+def _slug(name: str) -> str:
+    return name.replace(",", "").replace(" ", "-")
+
+
 def errors(model_dir: Path, cols: dict, sel: np.ndarray) -> dict:
     from fenics_hom.nn.model import evaluate
     from fenics_hom.nn.train import load_model
@@ -167,11 +191,33 @@ def errors(model_dir: Path, cols: dict, sel: np.ndarray) -> dict:
             "samples": int(sel.sum())}
 
 
-def main() -> int:
+def _commit() -> str:
+    """HEAD's short hash, with '+changes' when tracked files differ from it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=ROOT, capture_output=True, text=True, check=True).stdout
+        return head + ("+changes" if dirty.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "-"
+
+
+def main(argv=None) -> int:
+    import argparse
+
     import h5py
 
     from fenics_hom.io import read_dataset
 
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="+", choices=list(NETWORKS), metavar="NAME",
+                    help=f"train and report these networks only: {', '.join(NETWORKS)}")
+    args = ap.parse_args(argv)
+    names = args.only or list(NETWORKS)
+    previous = {}
+    if args.only and (OUT / "scaled_kink.json").exists():
+        previous = json.loads((OUT / "scaled_kink.json").read_text())["rows"]
     tic = time.perf_counter()
     WORK.mkdir(parents=True, exist_ok=True)
     with h5py.File(DATA, "r") as f:
@@ -185,30 +231,39 @@ def main() -> int:
             "lowest branch": (fifth, lowest), "lowest orbit": (fifth, orbit),
             "lowest orbit where branched": (fifth, branched)}
     procs, info = {}, {}
-    for name, (keep, values) in sets.items():
-        slug = name.replace(" ", "-")
-        data, model = WORK / f"{slug}.h5", WORK / f"model-{slug}"
+    for name in names:
+        keep, values = sets[NETWORKS[name][0]]
+        data = WORK / f"{NETWORKS[name][0].replace(' ', '-')}.h5"
+        slug = _slug(name)
+        model = WORK / f"model-{slug}"
         info[name] = {"samples": subset(data, values, attrs, keep) if not data.exists()
-                      else int(keep.sum())}
+                      else int(keep.sum()), "flags": list(NETWORKS[name][1])}
         if not (model / "model.json").exists():
             procs[name] = subprocess.Popen(
                 [sys.executable, "-m", "fenics_hom", "train", str(data), "--out", str(model),
-                 *FLAGS], stdout=open(WORK / f"train-{slug}.log", "w"),
+                 *FLAGS, *NETWORKS[name][1]], stdout=open(WORK / f"train-{slug}.log", "w"),
                 stderr=subprocess.STDOUT)
     for name, p in procs.items():
         if p.wait() != 0:
             print(f"training {name} failed: see {WORK}", file=sys.stderr)
             return 3
     shared, excluded = fifth & ~near, fifth & near
+    run = {"commit": _commit(), "date": time.strftime("%Y-%m-%d"),
+           "trainings_at_once": len(procs)}
     rows = {}
-    for name, (_, values) in sets.items():
-        model = WORK / f"model-{name.replace(' ', '-')}"
+    for name in NETWORKS:
+        if name not in names:
+            if name in previous:
+                rows[name] = previous[name]
+            continue
+        values = sets[NETWORKS[name][0]][1]
+        model = WORK / f"model-{_slug(name)}"
         meta = json.loads((model / "model.json").read_text())
         rows[name] = {**info[name], "train_time_s": meta["train_time_s"],
                       "validation": meta["errors"]["validation"],
                       "shared": errors(model, values, shared),
-                      "excluded": errors(model, values, excluded)}
-    result = {"rows": rows, "exclude_deg": EXCLUDE_DEG, "k_contact": K_CONTACT,
+                      "excluded": errors(model, values, excluded), "run": run}
+    result = {"rows": rows, "exclude_deg": EXCLUDE_DEG, "k_contact": K_CONTACT, "kink": KINK,
               "lowest_branch_replaced": replaced, "lowest_orbit": orbit_summary,
               "lowest_orbit_where_branched": branched_summary,
               "machine": f"{platform.processor() or platform.machine()}, "
@@ -216,12 +271,18 @@ def main() -> int:
     OUT.mkdir(exist_ok=True)
     (OUT / "scaled_kink.json").write_text(json.dumps(result, indent=1))
 
+    def when(r):
+        w = r.get("run")
+        return f"{w['commit']}, {w['date']}, {w['trainings_at_once']} at once" if w else \
+            "session 31-32 (before this column)"
+
     def pair(d, kind="max"):
         return f"{100 * d['energy_' + kind]:.2f} % / {100 * d['moment_' + kind]:.2f} %"
 
     lines = ["# The scaled sheet's fit without its samples next to the axes in full contact", "",
              f"Written by `docker/run python3 benchmarks/scaled_kink.py` ({result['machine']}, "
-             f"{result['wall_time_s']:.0f} s, the trainings at once on one thread each).  "
+             f"the last run {result['wall_time_s']:.0f} s, its trainings at once on one "
+             "thread each).  "
              "The directions i mod 10 in {0, 9} of `data/scaled_bending_offset.h5` (0.9 deg "
              "from each axis), the default training at batch 128; 'no axis contact' leaves "
              f"out its samples within {EXCLUDE_DEG:g} deg of a lattice axis at k <= "
@@ -237,15 +298,19 @@ def main() -> int:
              "own values; 'lowest orbit where branched': the same for the orbits whose rays "
              "reached more than one branch only ("
              f"{branched_summary['changed_by_more_than_1e-6']} samples changed), the others "
-             "as solved.", "",
+             "as solved.  'invariants': trained on the 'lowest orbit' set with inputs "
+             "invariant under the square's mirror and quarter turn (`--symmetry square`, "
+             "nn/invariants.py); 'with corners': their squares rounded to sqrt(l^2 + d^2) - d, "
+             f"d = {KINK:g} in network input units (`--kink`).  Run: the commit, date and "
+             "number of trainings at once of the row's run (`--only` reruns some rows).", "",
              "| network | samples | train (s) | validation max (own split) | shared: max | "
-             "shared: mean | excluded: max | excluded: mean |",
-             "|---|---|---|---|---|---|---|---|"]
+             "shared: mean | excluded: max | excluded: mean | run |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, r in rows.items():
         lines.append(f"| {name} | {r['samples']} | {r['train_time_s']:.0f} | "
                      f"{pair(r['validation'])} | {pair(r['shared'])} | "
                      f"{pair(r['shared'], 'mean')} | {pair(r['excluded'])} | "
-                     f"{pair(r['excluded'], 'mean')} |")
+                     f"{pair(r['excluded'], 'mean')} | {when(r)} |")
     (OUT / "scaled_kink.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -31,8 +31,15 @@ MODELS = {
     "rods-membrane": ("data/rods_stretch.h5", [], None),
     # the paper's 8,000 samples at batch 128 (scripts/scaled.py: half a step off the axes),
     # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend
-    "scaled-moment": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
+    # each orbit under the square cell's mirror and quarter turn on its lowest branch
+    # (fenics-hom symmetrize of the checked sweep below), so the default takes the square's
+    # invariant inputs (docs/results.md, "Scaled sheets", session 39)
+    "scaled-moment": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
+    # the same plan swept before the probe's contact checks (30 interpenetrated samples on
+    # the diagonals), raw: the network the scaled scene ran before session 39
+    "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
+                           "models/scaled-moment-axes/report"),
     # the same plan swept again with the probe's contact checks (the 30 interpenetrated
     # samples of the file above corrected); trained alike, not yet the scene's network: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
@@ -76,9 +83,28 @@ def up_to_date(name, data, flags) -> bool:
     if not meta_path.exists():
         return False
     meta = json.loads(meta_path.read_text())
-    return (not _stale(meta, data)
-            and meta.get("command") == flags
-            and meta.get("settings") == expected_settings(data, flags, meta.get("kind")))
+    from fenics_hom.nn.train import ARCHITECTURE_DEFAULTS
+
+    if _stale(meta, data) or meta.get("command") != flags:
+        return False
+    stored, today = meta.get("settings") or {}, expected_settings(data, flags, meta.get("kind"))
+    added = set(today) - set(stored)
+    if any(stored.get(k) != today.get(k) for k in set(stored) | set(today) - added):
+        return False
+    # a setting added since the model was trained keeps it current only where, on this data,
+    # it builds the network the model is (invariant inputs: only a symmetrized sweep selects
+    # them), so a new option does not retrain every model
+    return not added or (architecture_today(data, flags, meta.get("kind"))
+                         == {**ARCHITECTURE_DEFAULTS, **meta.get("architecture", {})})
+
+
+def architecture_today(data, flags, kind) -> dict:
+    """The architecture `fenics-hom train DATA FLAGS` would build today (untrained)."""
+    from fenics_hom.nn.data import load_any
+    from fenics_hom.nn.train import TrainSettings, architecture, build_model
+
+    d, _ = load_any(ROOT / data)
+    return architecture(build_model(d, TrainSettings(**expected_settings(data, flags, kind))))
 
 
 def expected_settings(data, flags, kind) -> dict:

@@ -37,10 +37,15 @@ BOARD = (1.0e10, 0.35, 3.0e-3)
 
 EVEN = {"output": "linear", "rest": True, "quadratic": True, "even": True}
 CONVEX = {"output": "linear", "rest": True, "quadratic": True, "convex": True}
+# a square motif's invariants, plain and with rounded corners (kink well inside the inputs'
+# range, so both sides of the rounding are exercised); a mirror's with corners
+SQUARE = {"output": "linear", "rest": True, "quadratic": True, "symmetry": "square"}
+SQUARE_KINK = dict(SQUARE, kink=0.05)
+MIRROR_KINK = {"output": "softplus", "rest": True, "symmetry": "mirror", "kink": 0.05}
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN, CONVEX])
+                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, MIRROR_KINK])
 def test_taylor_mode_matches_autograd(arch):
     torch.manual_seed(3)
     m = EnergyMLP(input_scale=150.0, energy_scale=2.0, **arch)
@@ -87,6 +92,71 @@ def test_even_network_and_the_data_test_that_selects_it(tmp_path):
                                moment=d.moment[one_side]))
 
 
+@pytest.mark.parametrize("group, operations", [("square", ("mirror", "quarter")),
+                                               ("mirror", ("mirror",))])
+@pytest.mark.parametrize("kink", [0.0, 0.05])
+def test_invariant_inputs_give_the_cells_symmetry_at_any_weights(group, operations, kink):
+    """A network on a lattice's invariants has psi(Q k Q^T) = psi(k) and moments that
+    transform like k (m(Q k Q^T) = Q m Q^T) for every Q of the group, at random weights, and
+    not for a map outside it (the plain network has neither: the test can fail); its moment on
+    a mirror line has no component across it (bending along a lattice axis of a square motif
+    carries no twisting moment)."""
+    from fenics_hom.symmetry import group as sym_group
+    from fenics_hom.symmetry import voigt_image
+
+    torch.manual_seed(5)
+    m = EnergyMLP(input_scale=50.0, energy_scale=2.0, output="linear", rest=True,
+                  quadratic=True, symmetry=group, kink=kink)
+    plain = EnergyMLP(input_scale=50.0, energy_scale=2.0, output="linear", rest=True)
+    with torch.no_grad():
+        for p in m.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    k = np.random.default_rng(1).normal(size=(11, 3)) * 30
+    phi, mom, _ = evaluate(m, k, hessian=False)
+    for Q in sym_group(operations)[1:]:
+        phi_q, mom_q, _ = evaluate(m, voigt_image(Q, k), hessian=False)
+        assert np.allclose(phi_q, phi, rtol=1e-12, atol=0)
+        assert np.allclose(mom_q, voigt_image(Q, mom), rtol=1e-10, atol=1e-12 * abs(mom).max())
+        p0, _, _ = evaluate(plain, k, hessian=False)
+        pq, _, _ = evaluate(plain, voigt_image(Q, k), hessian=False)
+        assert not np.allclose(pq, p0, rtol=1e-6)
+    # a rotation by 30 degrees maps no square or mirror onto itself
+    c, s_ = math.cos(math.pi / 6), math.sin(math.pi / 6)
+    R = np.array([[c, -s_], [s_, c]])
+    assert not np.allclose(evaluate(m, voigt_image(R, k), hessian=False)[0], phi, rtol=1e-6)
+    on_axis = k.copy()
+    on_axis[:, 2] = 0.0
+    assert np.abs(evaluate(m, on_axis, hessian=False)[1][:, 2]).max() < 1e-12 * abs(mom).max()
+
+
+def test_symmetrized_sweep_selects_invariant_inputs(tmp_path):
+    """--symmetry auto takes the operations a symmetrized sweep records (fenics-hom
+    symmetrize writes them), and plain inputs for a raw sweep, an even one, or "none"."""
+    import h5py
+
+    from fenics_hom.nn.train import build_model
+
+    make_dataset(tmp_path / "plate.h5", isotropic_D(*BOARD), max_curvature=100.0)
+    raw = load_bending(tmp_path / "plate.h5")
+    assert raw.symmetry == ()
+    with h5py.File(tmp_path / "plate.h5", "a") as f:
+        f.attrs["symmetrized"] = json.dumps({"operations": ["mirror", "quarter"]})
+    d = load_bending(tmp_path / "plate.h5")
+    assert d.symmetry == ("mirror", "quarter")
+    odd = preset("default", parity="none")
+    assert build_model(d, odd).symmetry == "square"
+    assert build_model(raw, odd).symmetry is None
+    assert build_model(d, preset("default")).symmetry is None        # even: the monomials
+    assert build_model(d, preset("default", parity="none", symmetry="none")).symmetry is None
+    assert build_model(raw, preset("default", parity="none", symmetry="mirror")).symmetry \
+        == "mirror"
+    assert preset("paper").symmetry == "none"
+    with pytest.raises(ValueError, match="invariants"):
+        EnergyMLP(even=True, symmetry="square")
+    with pytest.raises(ValueError, match="symmetry"):
+        TrainSettings(symmetry="hexagon")
+
+
 def test_input_convex_network_has_a_psd_hessian_at_any_weights():
     """Convex by construction (not by training): with every raw parameter drawn at random,
     large, the Hessian's smallest eigenvalue is >= 0 (to round-off) at curvatures spread
@@ -131,7 +201,7 @@ def test_rest_model_has_no_energy_or_moment_at_rest():
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN, CONVEX])
+                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, MIRROR_KINK])
 def test_batched_hessian_matches_autograd(arch):
     torch.manual_seed(1)
     m = EnergyMLP(input_scale=100.0, energy_scale=1.0, **arch)
@@ -145,7 +215,9 @@ def test_batched_hessian_matches_autograd(arch):
 
 @pytest.mark.parametrize("variant, extra", [("moment", {}), ("nhylc", {}),
                                             ("moment", {"weight_convex": 1e-2}),
-                                            ("moment", {"convex": "icnn"})])
+                                            ("moment", {"convex": "icnn"}),
+                                            ("moment", {"parity": "none", "symmetry": "square",
+                                                        "kink": 0.05})])
 def test_lm_jacobian_matches_finite_differences(tmp_path, variant, extra):
     """The LM polish's per-sample Jacobian (vmap of reverse mode, rows reassembled from the
     parameters' blocks) against central differences of its own residual vector, all rows
@@ -176,7 +248,9 @@ def test_lm_jacobian_matches_finite_differences(tmp_path, variant, extra):
 @pytest.mark.parametrize("variant, arch", [
     ("moment", {"parity": "even"}), ("moment", {"parity": "none", "output": "softplus"}),
     ("no-third-order", {"parity": "none"}), ("nhylc", {"parity": "none", "rest": False}),
-    ("energy-only", {"parity": "even", "quadratic": False})])
+    ("energy-only", {"parity": "even", "quadratic": False}),
+    ("moment", {"parity": "none", "symmetry": "square", "kink": 0.05}),
+    ("nhylc", {"parity": "none", "symmetry": "mirror"})])
 def test_lm_rows_by_one_reverse_pass_match_vmapped_reverse_mode(tmp_path, variant, arch):
     """jacobian.py's data rows (one Taylor-mode forward pass, one reverse pass, outer products)
     against torch.func's reverse mode vmapped over the rows, with Lawson-like row factors and
@@ -697,9 +771,11 @@ def test_pair_convexity_sees_non_convexity_across_rays(tmp_path):
     assert (tmp_path / "nonconvex.png").stat().st_size > 1000
 
 
-@pytest.mark.parametrize("even", [False, True])
+@pytest.mark.parametrize("inputs", [{}, {"even": True}, {"symmetry": "square"},
+                                    {"symmetry": "square", "kink": 0.05},
+                                    {"symmetry": "mirror", "kink": 0.05}])
 @pytest.mark.parametrize("output", ["linear", "softplus"])
-def test_forward_sweep_derivatives_equal_autograd(even, output):
+def test_forward_sweep_derivatives_equal_autograd(inputs, output):
     """model.forward_derivatives (the macro scale's Hessians without autograd) against
     autograd's energy, gradient and Hessian, with the rest normalization and the quadratic
     term on and off: the same to round-off (a wrong chain-rule term is O(1))."""
@@ -709,7 +785,7 @@ def test_forward_sweep_derivatives_equal_autograd(even, output):
     k = torch.randn(300, 3, dtype=torch.float64) * 80
     for rest in (False, True):
         for quadratic in (False, True):
-            m = EnergyMLP(16, 3, 120.0, 3.0, output, rest, quadratic, even)
+            m = EnergyMLP(16, 3, 120.0, 3.0, output, rest, quadratic, **inputs)
             if quadratic:
                 with torch.no_grad():
                     m.quad.copy_(torch.randn(6, dtype=torch.float64))

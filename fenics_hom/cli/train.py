@@ -55,6 +55,14 @@ def add_args(p):
     p.add_argument("--parity", choices=("auto", "even", "none"),
                    help="an energy even in the curvature by construction: auto (default: when "
                    "the data are, a cell symmetric about its mid-plane), even, none")
+    p.add_argument("--symmetry", choices=("auto", "square", "mirror", "none"),
+                   help="inputs invariant under the cell's in-plane symmetries: auto (default: "
+                   "those a symmetrized sweep records, fenics-hom symmetrize), square (mirror "
+                   "and quarter turn), mirror, none")
+    p.add_argument("--kink", type=finite,
+                   help="with invariant inputs: round their squares to sqrt(l^2 + kink^2) - "
+                   "kink (network input units; default 0: plain squares), so the energy may "
+                   "turn a corner on a mirror line")
     p.add_argument("--convex", choices=("icnn", "none"),
                    help="icnn: an input-convex network, a positive semi-definite Hessian "
                    "everywhere by construction (not with --parity even); none: the plain MLP")
@@ -99,7 +107,8 @@ def settings(args, kind: str):
     overrides = {flag.replace("-", "_"): getattr(args, flag.replace("-", "_"))
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
-               polish=args.polish, parity=args.parity, convex=args.convex, **overrides)
+               polish=args.polish, parity=args.parity, convex=args.convex,
+               symmetry=args.symmetry, kink=args.kink, **overrides)
     if kind == "membrane" and args.weight_third is None:
         # stretch data: a stiffer third-order term on all four derivatives (measured on the
         # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +20,9 @@ class BendingData:
     moment_key: str
     sha256: str
     path: str
+    # the in-plane symmetry operations the sweep was made consistent with (fenics-hom
+    # symmetrize: its samples are then exactly invariant under them), () if none
+    symmetry: tuple = ()
 
     def __len__(self):
         return len(self.energy)
@@ -98,12 +102,14 @@ def load_bending(path, moment_key: str = "auto", min_energy: float = 1e-12) -> B
             raise ValueError(f"{path}: no /samples/{moment_key}")
         kap, m, psi = g["curvature"][()], g[moment_key][()], g["energy_density"][()]
         k, ang, ray = g["curvature_magnitude"][()], g["angle"][()], g["ray"][()]
+        sym = f.attrs.get("symmetrized")
+    symmetry = tuple(json.loads(sym).get("operations", ())) if sym is not None else ()
     if len(psi) == 0:
         raise ValueError(f"{path}: no samples")
     slopes = ray_slopes(k, psi, ray)
     keep = psi > min_energy * psi.max()
     return BendingData(kap[keep], m[keep], psi[keep], ang[keep], k[keep], ray[keep],
-                       slopes[keep], moment_key, file_hash(path), str(path))
+                       slopes[keep], moment_key, file_hash(path), str(path), symmetry)
 
 
 def relaxed_strain_map(path, share: float = 0.25) -> np.ndarray:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import torch
 from torch.nn import functional as F
 
-from .taylor import _activate, _monomials
+from .taylor import _activate, input_coefficients
 
 # the quadratic parameters (A11, A12, A13, A22, A23, A33): index pairs and the factor of
 # z_i z_j in 1/2 z.A z (A symmetric: an off-diagonal entry appears twice)
@@ -61,7 +61,7 @@ def _layer_rows(model, z0, v, order, coef, J: torch.Tensor, columns: dict) -> No
     """Write into J's network columns: row i is coef_i times d/dp of the order_i Taylor
     coefficient of g at z0_i along v_i (no rest or quadratic terms)."""
     with torch.enable_grad():
-        x = (_monomials(z0, v, 1) if model.even else [z0, v])
+        x = input_coefficients(model, z0, v, 1)
         layers = [(i, m) for i, m in enumerate(model.net) if isinstance(m, torch.nn.Linear)]
         inputs, outputs = [], []
         h = [xi.detach() for xi in x]
@@ -126,7 +126,10 @@ def taylor_rows(model, z0: torch.Tensor, v: torch.Tensor, order: torch.Tensor,
         J.addmm_(torch.cat([first[:, None], lin], dim=1) * -coef[:, None], rest)
     if model.quadratic:
         c0, c1 = columns["quad"]
-        J[:, c0:c1] = _quadratic_rows(z0, v, order, coef)
+        rows_q = _quadratic_rows(z0, v, order, coef)
+        if model.invariants is not None:    # A from P a (model.quad_matrix): d/da = rows P
+            rows_q = rows_q @ model.invariants.quadratic_projection().to(rows_q.dtype)
+        J[:, c0:c1] = rows_q
     return J
 
 

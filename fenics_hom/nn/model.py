@@ -15,6 +15,11 @@ monomials (G. W. Schwarz, "Smooth functions invariant under the action of a comp
 group", Topology 14, 1975), the way material symmetry enters a hyperelastic network through
 invariants (Linden et al. 2023, Sec. 2).
 
+With `symmetry` (a cell whose motif has in-plane symmetries: a square's mirror and quarter
+turn, or a mirror) the inputs are invariants of that group instead (nn/invariants.py), so Phi
+has the cell's symmetry by construction; `kink` > 0 lets those inputs follow a corner of the
+energy on the mirror lines.
+
 With `convex` the network is input-convex (Amos, Xu & Kolter, "Input convex neural networks",
 ICML 2017): every hidden layer adds non-negative combinations of the previous layer's
 softplus outputs to an affine map of z, so g is convex in z by construction (softplus is
@@ -92,13 +97,22 @@ class ConvexNet(nn.Module):
 class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
                  energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,
-                 quadratic: bool = False, even: bool = False, convex: bool = False):
+                 quadratic: bool = False, even: bool = False, convex: bool = False,
+                 symmetry: str | None = None, kink: float = 0.0):
+        from .invariants import InvariantInputs
+
         super().__init__()
         if output not in ("softplus", "linear"):
             raise ValueError(f"output {output!r}: 'softplus' or 'linear'")
-        if even and convex:
-            # convex in the monomials z z^T is not convex in z
-            raise ValueError("an input-convex network takes z, not its even monomials")
+        if convex and (even or symmetry):
+            # convex in the monomials z z^T (or in invariants) is not convex in z
+            raise ValueError("an input-convex network takes z, not its even monomials or "
+                             "invariants")
+        if even and symmetry:
+            raise ValueError("an even network's inputs with a lattice's invariants: the "
+                             "invariants of the combined group are not built")
+        self.symmetry, self.kink = symmetry, float(kink) if symmetry else 0.0
+        self.invariants = InvariantInputs(symmetry, kink) if symmetry else None
         layers, n_in = [], 6 if even else 3
         self.net: nn.Module
         if convex:
@@ -122,6 +136,8 @@ class EnergyMLP(nn.Module):
 
     def quad_matrix(self) -> torch.Tensor:
         a = self.quad
+        if self.invariants is not None:     # its group average: invariant like the inputs
+            a = self.invariants.quadratic_projection().to(a.dtype) @ a
         if self.convex:
             zero = a[0] * 0.0
             Lt = torch.stack([torch.stack([a[0], a[1], a[2]]), torch.stack([zero, a[3], a[4]]),
@@ -146,8 +162,14 @@ class EnergyMLP(nn.Module):
         with torch.no_grad():
             self.quad.copy_(torch.as_tensor(a, dtype=torch.float64))
 
+    def inputs(self, z: torch.Tensor) -> torch.Tensor:
+        """The net's input: z, its even monomials or the lattice's invariants."""
+        if self.even:
+            return quadratic_monomials(z)
+        return z if self.invariants is None else self.invariants(z)
+
     def g(self, z: torch.Tensor) -> torch.Tensor:
-        y = self.net(quadratic_monomials(z) if self.even else z).squeeze(-1)
+        y = self.net(self.inputs(z)).squeeze(-1)
         return nn.functional.softplus(y) if self.output == "softplus" else y
 
     def rest_terms(self):
@@ -212,14 +234,20 @@ def _silu_derivatives(h: torch.Tensor):
 
 
 def _first_layer_input(model: EnergyMLP, z: torch.Tensor):
-    """The net's input x(z) (n, k) and dx/dz as (n, 3, k) (None: the identity)."""
+    """The net's input x(z) (n, k), dx/dz as (n, 3, k) (None: the identity) and a function
+    of the adjoint dg/dx (n, k) giving its term sum_p dg/dx_p d2x_p/dz2 (n, 3, 3) of the
+    Hessian (None: x linear in z)."""
+    if model.invariants is not None:
+        x, dx, d2 = model.invariants.derivatives(z)
+        return x, dx, lambda adj: model.invariants.curvature(adj * d2)
     if not model.even:
-        return z, None
+        return z, None, None
     i, j = PAIRS
     eye = torch.eye(3, dtype=z.dtype)
     # x_p = z_i z_j:  dx_p / dz_a = delta_ia z_j + delta_ja z_i
     dx = eye[:, i][None] * z[:, j][:, None, :] + eye[:, j][None] * z[:, i][:, None, :]
-    return z[:, i] * z[:, j], dx
+    n = len(z)
+    return z[:, i] * z[:, j], dx, lambda adj: (adj @ _monomial_curvature(z.dtype)).reshape(n, 3, 3)
 
 
 def _monomial_curvature(dtype) -> torch.Tensor:
@@ -237,12 +265,13 @@ def forward_derivatives(model: EnergyMLP, kappa: torch.Tensor, hessian: bool = T
     Hessian, its Jacobian J_l = dh_l/dz); a backward sweep carries the adjoints
     d_l = dg/da_l, which give the gradient, and
         d2g/dz2 = sum_l J_l^T diag(d_l silu''(h_l)) J_l  (+ the output's softplus'' term and
-                  the even inputs' own second derivatives times their adjoint),
+                  the inputs' own second derivatives times their adjoint: even monomials,
+                  invariants),
     the chain rule for a composition of layers: no second derivatives pass through the weight
     matrices.  The same values as autograd's to round-off (tested), at less cost."""
     z = kappa / model.input_scale
     n = len(z)
-    x, dx0 = _first_layer_input(model, z)
+    x, dx0, input_curvature = _first_layer_input(model, z)
     mods: list = list(model.net.children())
     hidden, out = mods[:-1:2], mods[-1]
     saved = []
@@ -270,8 +299,8 @@ def forward_derivatives(model: EnergyMLP, kappa: torch.Tensor, hessian: bool = T
             H += torch.bmm(J * (adj * d2)[:, None, :], J.transpose(1, 2))
         adj = (adj * d1) @ W                            # dg/da of the layer below (or x)
     gJ = adj if dx0 is None else torch.bmm(dx0, adj[:, :, None])[..., 0]
-    if H is not None and dx0 is not None:
-        H += (adj @ _monomial_curvature(z.dtype)).reshape(n, 3, 3)
+    if H is not None and input_curvature is not None:
+        H += input_curvature(adj)
     if model.rest:
         g0, c0 = model.rest_terms()
         y, gJ = y - g0 - z @ c0, gJ - c0

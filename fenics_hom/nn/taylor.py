@@ -66,11 +66,20 @@ def _monomials(z0, v, order):
     return out[:order + 1]
 
 
+def input_coefficients(model, z0: torch.Tensor, v: torch.Tensor, order: int):
+    """The derivatives in t of the net's input x(z0 + t v) to `order`: z itself, its even
+    monomials or the lattice's invariants (model.EnergyMLP.inputs)."""
+    if getattr(model, "even", False):
+        return _monomials(z0, v, order)
+    if getattr(model, "invariants", None) is not None:
+        return model.invariants.taylor(z0, v, order)
+    return [z0, v] + [torch.zeros_like(v)] * (order - 1)
+
+
 def directional(model, z0: torch.Tensor, v: torch.Tensor, order: int = 3):
     """[g, D g[v], D^2 g[v, v], D^3 g[v, v, v]] (each (n,)) of the network's g(z) =
     out(net(z)) in its scaled input z = kappa / input_scale (no rest-state terms)."""
-    z = (_monomials(z0, v, order) if getattr(model, "even", False)
-         else [z0, v] + [torch.zeros_like(v)] * (order - 1))
+    z = input_coefficients(model, z0, v, order)
     if getattr(model, "convex", False):
         z = _convex_net(model.net, z)
     else:

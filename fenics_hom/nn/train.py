@@ -94,6 +94,15 @@ class TrainSettings:
     # "auto": an even network (model.py) when the data are even (data.is_even: a cell
     # symmetric about its mid-plane), "even" / "none": always / never
     parity: str = "auto"
+    # inputs invariant under the cell's in-plane symmetries (nn/invariants.py): "auto" the
+    # operations a symmetrized sweep records (data.symmetry; fenics-hom symmetrize), "square"
+    # (mirror and quarter turn), "mirror", or "none"; kink > 0: their squares rounded to
+    # sqrt(l^2 + kink^2) - kink (in network input units), able to follow a corner on a mirror line
+    symmetry: str = "auto"
+    # a rounding of 0.5 % of the curvature range: on the scaled sheet's lowest-branch data
+    # (benchmarks/results/scaled_kink.md) 0.19 % / 0.47 % validation maxima against 0.23 % /
+    # 0.81 % with plain squares; it acts only where invariant inputs are used
+    kink: float = 0.005
     # "icnn": an input-convex network (model.py), PSD Hessian everywhere by construction;
     # "none": the plain MLP
     convex: str = "none"
@@ -114,6 +123,11 @@ class TrainSettings:
             raise ValueError(f"output {self.output!r}: 'softplus' or 'linear'")
         if self.parity not in ("auto", "even", "none"):
             raise ValueError(f"parity {self.parity!r}: 'auto', 'even' or 'none'")
+        if self.symmetry not in ("auto", "square", "mirror", "none"):
+            raise ValueError(f"symmetry {self.symmetry!r}: 'auto', 'square', 'mirror' or "
+                             "'none'")
+        if not self.kink >= 0:
+            raise ValueError(f"kink = {self.kink}: must be >= 0")
         if self.convex not in ("icnn", "none"):
             raise ValueError(f"convex {self.convex!r}: 'icnn' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
@@ -127,7 +141,7 @@ PRESETS = {
                            third_units="reference",
                            third_terms="all",
                            output="softplus", rest=False, quadratic=False, energy_scale="0.01",
-                           input_scale="1", parity="none"),
+                           input_scale="1", parity="none", symmetry="none"),
 }
 
 
@@ -253,11 +267,32 @@ def build_model(data: BendingData, s: TrainSettings) -> EnergyMLP:
     # an input-convex network takes z itself (convex in z z^T is not convex in z)
     even = s.parity == "even" or (s.parity == "auto" and s.convex != "icnn" and is_even(data))
     model = EnergyMLP(s.width, s.depth, input_scale=ks, energy_scale=es, output=s.output,
-                      rest=s.rest, quadratic=s.quadratic, even=even, convex=s.convex == "icnn")
+                      rest=s.rest, quadratic=s.quadratic, even=even, convex=s.convex == "icnn",
+                      symmetry=symmetry_of(data, s, even), kink=s.kink)
     if s.quadratic:
         model.set_quadratic(initial_stiffness(
             data, ks, es, use_moments=s.variant in ("moment", "no-third-order")))
     return model
+
+
+def symmetry_of(data: BendingData, s: TrainSettings, even: bool) -> str | None:
+    """The invariants' group (nn/invariants.py GROUPS) a network on these data takes: the
+    setting's, or with "auto" the operations the sweep was symmetrized under (data.symmetry:
+    only such data are exactly invariant; a raw sweep's images differ by the mesh and by the
+    contact branches its rays took).  None for an even network (the monomials already hold
+    z -> -z; the combined group's invariants are not built) and for an input-convex one."""
+    from .invariants import group_name
+
+    if s.symmetry == "none" or s.convex == "icnn":
+        return None
+    if s.symmetry != "auto":
+        return s.symmetry
+    if even or not data.symmetry:
+        return None
+    try:
+        return group_name(data.symmetry)
+    except ValueError:
+        return None         # a group without built invariants: plain inputs, as before
 
 
 def initial_stiffness(data: BendingData, input_scale: float, energy_scale: float,
@@ -645,6 +680,20 @@ def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, 
     return states[k][1], its
 
 
+# the architecture entries added after models were first saved, at the values that reproduce
+# what those models are (a model.json without them was trained without invariant inputs)
+ARCHITECTURE_DEFAULTS = {"symmetry": None, "kink": 0.0}
+
+
+def architecture(model: EnergyMLP) -> dict:
+    """model.json's "architecture": what load_model rebuilds the network from."""
+    return {"width": model.width, "depth": model.depth,
+            "activation": "softplus" if model.convex else "SiLU", "output": model.output,
+            "rest": model.rest, "quadratic": model.quadratic, "even": model.even,
+            "symmetry": model.symmetry, "kink": model.kink, "convex": model.convex,
+            "dtype": "float64"}
+
+
 def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData, history,
          summary, kind: str = "bending") -> None:
     import csv
@@ -655,12 +704,7 @@ def save(model_dir, model: EnergyMLP, settings: TrainSettings, data: BendingData
     inputs = ("curvature (k11, k22, 2 k12), 1/m" if kind == "bending"
               else "Green strain (E11, E22, 2 E12)")
     meta = {"kind": kind, "inputs": inputs, "output": "energy density, J/m^2",
-            "architecture": {"width": model.width, "depth": model.depth, "activation":
-                             "softplus" if model.convex else "SiLU",
-                             "output": model.output, "rest": model.rest,
-                             "quadratic": model.quadratic, "even": model.even,
-                             "convex": model.convex,
-                             "dtype": "float64"},
+            "architecture": architecture(model),
             "input_scale": float(model.input_scale), "energy_scale": float(model.energy_scale),
             "preset": settings.preset, "variant": settings.variant, "settings": asdict(settings),
             "data": {"path": data.path, "sha256": data.sha256, "moment_key": data.moment_key,
@@ -718,7 +762,8 @@ def load_model(model_dir):
     model = EnergyMLP(arch["width"], arch["depth"], meta["input_scale"], meta["energy_scale"],
                       output=arch.get("output", "softplus"), rest=arch.get("rest", False),
                       quadratic=arch.get("quadratic", False), even=arch.get("even", False),
-                      convex=arch.get("convex", False))
+                      convex=arch.get("convex", False), symmetry=arch.get("symmetry"),
+                      kink=arch.get("kink", 0.0))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
     model.requires_grad_(False)
