@@ -1,4 +1,5 @@
-"""One material, end to end: sweep -> ParaView files of a few bent cells -> neural energy ->
+"""One material, end to end: sweep [-> the sweep made consistent with the cell's in-plane
+symmetries] -> ParaView files of a few bent cells -> neural energy ->
 validation report [-> stretch sweep -> membrane energy] [-> macro experiments (scenes) run with
 the networks trained here].  Each stage is a fenics-hom command run as a subprocess (the sweep under
 mpirun), so every stage is resumable and can be rerun by hand from the printed command lines."""
@@ -25,13 +26,16 @@ def add_args(p, cell: str, out: str):
 
 
 def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=False,
-        scenes=(), stretch_args=(), sweep_args=(), train_args=()) -> int:
+        scenes=(), stretch_args=(), sweep_args=(), train_args=(), symmetry=()) -> int:
     """xdmf_loads: (fraction of the maximum curvature, angle) of the cells written for ParaView;
     membrane: also a stretch sweep and a membrane network; scenes: compression scenes run with
     this run's networks (paths, or (path, label) pairs: the [models] label whose model is
     replaced, "moment" by default; membrane_model replaced too with membrane=True);
     stretch_args, sweep_args, train_args: extra flags of the stretch sweep (e.g. a smaller
-    --strain-step), of the bending sweep (--angles, --steps) and of the bending training."""
+    --strain-step), of the bending sweep (--angles, --steps) and of the bending training;
+    symmetry: the cell's in-plane symmetry operations (fenics_hom.symmetry), under which the
+    sweep is symmetrized before training (each orbit on its lowest branch: `fenics-hom
+    symmetrize`), so the network takes inputs invariant under them (nn/invariants.py)."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     exe = [sys.executable, "-m", "fenics_hom"]
@@ -39,7 +43,8 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
     sweep = ["sweep", args.cell, "--out", data, "--max-curvature", args.max_curvature]
     # training runs alone between the sweeps: its LM polish may use the cores (up to 4)
     threads = ["--threads", str(min(os.cpu_count() or 1, 4))]
-    train = ["train", data, "--out", out / "model", *threads, *train_args]
+    fitted = out / "bending_symmetric.h5" if symmetry else data      # what the network sees
+    train = ["train", fitted, "--out", out / "model", *threads, *train_args]
     quick_train = ["--epochs", "50", "--polish-iterations", "20"]
     if args.quick:
         sweep += ["--angles", "4"]
@@ -48,13 +53,16 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
         sweep += list(sweep_args)
     mpi = ["mpirun", "-n", str(args.ranks)] if args.ranks > 1 else []
     sh(*mpi, *exe, *sweep)
+    if symmetry:
+        sh(*exe, "symmetrize", data, "--out", fitted, "--operations", *symmetry)
     for frac, theta in xdmf_loads:
         k = frac * args.max_curvature
         sh(*exe, "probe", args.cell, "--curvature", k, "--angle", theta,
            "--xdmf", out / "paraview" / f"k{k:+.0f}_theta{theta:.2f}")
     sh(*exe, *train)
-    sh(*exe, "report", out / "model", data, "--out", out / "report")
-    done = [f"dataset {data}", f"ParaView files {out / 'paraview'}", f"model {out / 'model'}",
+    sh(*exe, "report", out / "model", fitted, "--out", out / "report")
+    done = [f"dataset {data}"] + ([f"symmetrized dataset {fitted}"] if symmetry else []) + [
+            f"ParaView files {out / 'paraview'}", f"model {out / 'model'}",
             f"report {out / 'report' / 'report.md'}"]
     if membrane:
         stretch = out / "stretch.h5"
@@ -75,7 +83,7 @@ def run(args, xdmf_loads=((1.0, 0.0), (-1.0, 0.0), (1.0, 0.785398)), membrane=Fa
 
 def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
          scenes=(), stretch_args=(), sweep_args=(), train_args=(),
-         max_curvature: float = 150.0, xdmf_loads=None) -> int:
+         max_curvature: float = 150.0, xdmf_loads=None, symmetry=()) -> int:
     """The whole command line of a material's script (scripts/<material>.py)."""
     import argparse
 
@@ -88,4 +96,5 @@ def main(cell: str, out: str, description: str, argv=None, *, membrane=False,
     args = p.parse_args(argv)
     extra = {} if xdmf_loads is None else {"xdmf_loads": xdmf_loads}
     return run(args, membrane=membrane, scenes=args.scene if args.scene is not None else scenes,
-               stretch_args=stretch_args, sweep_args=sweep_args, train_args=train_args, **extra)
+               stretch_args=stretch_args, sweep_args=sweep_args, train_args=train_args,
+               symmetry=symmetry, **extra)

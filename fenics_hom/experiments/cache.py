@@ -13,14 +13,14 @@ CODE = ("fenics_hom.forms", "fenics_hom.meshes", "fenics_hom.macro.problem",
         "fenics_hom.macro.energy", "fenics_hom.macro.sheet", "fenics_hom.solve",
         "fenics_hom.meshing", "fenics_hom.config", "fenics_hom.contact", "fenics_hom.nn.model",
         "fenics_hom.nn.taylor", "fenics_hom.nn.train", "fenics_hom.nn.coupling",
-        "fenics_hom.experiments.compression")
+        "fenics_hom.nn.invariants", "fenics_hom.experiments.compression")
 
 
 # the modules only a network's sheet runs (loading and evaluating the networks, the relaxed
 # strain map): a native sample's or a closed form's numbers do not depend on them, so a
 # change to the trainer leaves those cases (hours of native runs) valid
 NETWORK_CODE = ("fenics_hom.nn.model", "fenics_hom.nn.taylor", "fenics_hom.nn.train",
-                "fenics_hom.nn.coupling")
+                "fenics_hom.nn.coupling", "fenics_hom.nn.invariants")
 
 # the homogenized sheet's own modules: a native sample (macro/native.py on macro/problem.py)
 # never runs them, so a change to the sheet leaves the native cases valid
