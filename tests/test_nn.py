@@ -489,6 +489,14 @@ def test_train_energy_report_commands(tmp_path):
     bad = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "x"), "--validation",
                                 "1.5"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--validation" in bad.stderr
+    # invariant inputs that cannot be built: refused before training, nothing written
+    for flags, says in ((["--kink", "-1"], "--kink = -1.0: must be >= 0"),
+                        (["--symmetry", "square"], "give --parity none"),
+                        (["--symmetry", "mirror", "--convex", "icnn"], "not invariants")):
+        bad = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "x"), *flags],
+                             capture_output=True, text=True)
+        assert bad.returncode == 2 and says in bad.stderr, bad.stderr
+    assert not (tmp_path / "x").exists()
     e = subprocess.run(exe + ["energy", str(tmp_path / "m"), "--curvature", "50", "-20", "10",
                               "--json"], capture_output=True, text=True)
     out = json.loads(e.stdout)

@@ -61,8 +61,8 @@ def add_args(p):
                    "and quarter turn), mirror, none")
     p.add_argument("--kink", type=finite,
                    help="with invariant inputs: round their squares to sqrt(l^2 + kink^2) - "
-                   "kink (network input units; default 0: plain squares), so the energy may "
-                   "turn a corner on a mirror line")
+                   "kink (network input units, >= 0; default 0.005; 0: plain squares), so the "
+                   "energy may turn a corner on a mirror line")
     p.add_argument("--convex", choices=("icnn", "none"),
                    help="icnn: an input-convex network, a positive semi-definite Hessian "
                    "everywhere by construction (not with --parity even); none: the plain MLP")
@@ -120,7 +120,7 @@ def settings(args, kind: str):
 def run(args) -> int:
 
     from ..config import ConfigError
-    from ..nn.data import load_any
+    from ..nn.data import is_even, load_any
     from ..nn.model import one_thread
     from ..nn.train import save, train
 
@@ -129,13 +129,24 @@ def run(args) -> int:
         args.threads = len(os.sched_getaffinity(0))
     if args.threads < 1:
         raise ConfigError(f"{args.data}: --threads = {args.threads}: must be >= 1")
+    if args.kink is not None and not args.kink >= 0:
+        raise ConfigError(f"{args.data}: --kink = {args.kink}: must be >= 0")
     s = settings(args, "bending")
     _check(s, args.data)
     if s.convex == "icnn" and s.parity == "even":
         raise ConfigError(f"{args.data}: --convex icnn with --parity even: an input-convex "
                           "network takes the curvature itself, not its even monomials")
+    explicit = s.symmetry in ("square", "mirror")
+    if s.convex == "icnn" and explicit:
+        raise ConfigError(f"{args.data}: --convex icnn with --symmetry {s.symmetry}: an "
+                          "input-convex network takes the curvature itself, not invariants")
     with input_errors(args.data):
         data, kind = load_any(args.data, args.moment_key)
+    if explicit and (s.parity == "even" or (s.parity == "auto" and kind == "bending"
+                                             and is_even(data))):
+        raise ConfigError(f"{args.data}: --symmetry {s.symmetry} with an even network (the "
+                          "data are even in the curvature, or --parity even): the invariants "
+                          "of the combined group are not built; give --parity none")
     if kind == "membrane" and s.variant == "nhylc":
         # N-HYLC (Feng et al. 2024, the paper's Sec. 3) fits finite-difference slopes along
         # uniaxial bending rays; a stretch sweep's rays are not those (its fit came out NaN)
