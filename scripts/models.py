@@ -31,15 +31,15 @@ MODELS = {
     "rods-membrane": ("data/rods_stretch.h5", [], None),
     # the paper's 8,000 samples at batch 128 (scripts/scaled.py: half a step off the axes),
     # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend
-    # each orbit under the square cell's mirror and quarter turn on its lowest branch
-    # (fenics-hom symmetrize of the checked sweep below), so the default takes the square's
-    # invariant inputs (docs/results.md, "Scaled sheets", session 39)
-    "scaled-moment": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
+    "scaled-moment": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
-    # the same plan swept before the probe's contact checks (30 interpenetrated samples on
-    # the diagonals), raw: the network the scaled scene ran before session 39
-    "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
-                           "models/scaled-moment-axes/report"),
+    # the checked sweep below with each orbit under the square cell's mirror and quarter turn
+    # on its lowest branch (fenics-hom symmetrize), so the default takes the square's
+    # invariant inputs, here with rounded corners: the tightest Table 1 row, but not the
+    # scene's network: its 4 cm strip fails on two ranks (docs/results.md, session 39)
+    "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
+                                ["--batch-size", "128", "--kink", "0.005"],
+                                "models/scaled-moment-symmetric/report"),
     # the same plan swept again with the probe's contact checks (the 30 interpenetrated
     # samples of the file above corrected); trained alike, not yet the scene's network: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)

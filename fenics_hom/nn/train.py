@@ -99,10 +99,11 @@ class TrainSettings:
     # (mirror and quarter turn), "mirror", or "none"; kink > 0: their squares rounded to
     # sqrt(l^2 + kink^2) - kink (in network input units), able to follow a corner on a mirror line
     symmetry: str = "auto"
-    # a rounding of 0.5 % of the curvature range: on the scaled sheet's lowest-branch data
-    # (benchmarks/results/scaled_kink.md) 0.19 % / 0.47 % validation maxima against 0.23 % /
-    # 0.81 % with plain squares; it acts only where invariant inputs are used
-    kink: float = 0.005
+    # plain squares by default: 0.005 (0.5 % of the curvature range) fitted the scaled sheet's
+    # lowest-branch data tighter (benchmarks/results/scaled_kink.md: 0.19 % / 0.47 % against
+    # 0.23 % / 0.81 % validation maxima), but its sheet's Newton stalled where the strips bend
+    # along the lattice axis, on the corner (docs/results.md, "Scaled sheets", session 39)
+    kink: float = 0.0
     # "icnn": an input-convex network (model.py), PSD Hessian everywhere by construction;
     # "none": the plain MLP
     convex: str = "none"
