@@ -40,6 +40,9 @@ MODELS = {
     "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
                                 ["--batch-size", "128", "--kink", "0.005"],
                                 "models/scaled-moment-symmetric/report"),
+    # the same with the default's plain squares (smooth where the strips bend, k12 = 0)
+    "scaled-moment-symmetric-plain": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
+                                      "models/scaled-moment-symmetric-plain/report"),
     # the same plan swept again with the probe's contact checks (the 30 interpenetrated
     # samples of the file above corrected); trained alike, not yet the scene's network: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
