@@ -40,6 +40,16 @@ MODELS = {
     "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
                                 ["--batch-size", "128", "--kink", "0.005"],
                                 "models/scaled-moment-symmetric/report"),
+    # its corners rounded wider (d = 0.02 and 0.05: 2 k12 = 0.5 and 1.25 1/m; the rays
+    # nearest an axis, 0.9 degrees off, have 2 k12 = 0.53 1/m at contact onset, -17 1/m):
+    # whether a softer corner keeps the fit and lets the sheet's Newton through where the
+    # strips bend (docs/results.md, session 40)
+    "scaled-moment-symmetric-k02": ("data/scaled_bending_symmetric.h5",
+                                    ["--batch-size", "128", "--kink", "0.02"],
+                                    "models/scaled-moment-symmetric-k02/report"),
+    "scaled-moment-symmetric-k05": ("data/scaled_bending_symmetric.h5",
+                                    ["--batch-size", "128", "--kink", "0.05"],
+                                    "models/scaled-moment-symmetric-k05/report"),
     # the same with the default's plain squares (smooth where the strips bend, k12 = 0)
     "scaled-moment-symmetric-plain": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
                                       "models/scaled-moment-symmetric-plain/report"),
