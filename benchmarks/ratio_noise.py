@@ -8,8 +8,9 @@ few per cent of a case's solve: benchmarks/table2_overhead.py).
     docker/run [mpirun -n 2] python3 benchmarks/ratio_noise.py [--scene S] [--case I]
         [--models native moment] [--repeat 3]
 
-Writes benchmarks/results/ratio_noise[_<scene>][_caseI][_nN].{md,json} (another scene or case
-than the default: named by them; N: the number of ranks when > 1)."""
+Writes benchmarks/results/ratio_noise[_<scene>][_caseI][_<REFERENCE>_vs_<MODEL>][_nN].{md,json}
+(another scene, case or models than the default: named by them; N: the number of ranks when
+> 1)."""
 from __future__ import annotations
 
 import argparse
@@ -57,9 +58,12 @@ def main(argv=None):
     if comm.rank:
         return
     info = machine()
-    # the default scene's and case's files keep their names; another's are named by them
+    # the default scene's, case's and models' files keep their names; another's are named by
+    # them
     tag = (("" if a.scene == p.get_default("scene") else f"_{Path(a.scene).stem}")
-           + (f"_case{a.case}" if a.case else "") + (f"_n{comm.size}" if comm.size > 1 else ""))
+           + (f"_case{a.case}" if a.case else "")
+           + ("" if a.models == p.get_default("models") else "_" + "_vs_".join(a.models))
+           + (f"_n{comm.size}" if comm.size > 1 else ""))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"ratio_noise{tag}.json").write_text(json.dumps(

@@ -78,7 +78,7 @@ KINK = 0.005
 NETWORKS = {"all": ("all", ()), "no axis contact": ("no axis contact", ()),
             "lowest branch": ("lowest branch", ()), "lowest orbit": ("lowest orbit", ()),
             "lowest orbit where branched": ("lowest orbit where branched", ()),
-            "lowest orbit, invariants": ("lowest orbit", ("--symmetry", "square")),
+            "lowest orbit, invariants": ("lowest orbit", ("--symmetry", "square", "--kink", "0")),
             "lowest orbit, invariants with corners": (
                 "lowest orbit", ("--symmetry", "square", "--kink", str(KINK)))}
 

@@ -30,31 +30,31 @@ MODELS = {
     "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
     "rods-membrane": ("data/rods_stretch.h5", [], None),
     # the paper's 8,000 samples at batch 128 (scripts/scaled.py: half a step off the axes),
-    # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend
-    "scaled-moment": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
+    # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend, swept
+    # with the probe's contact checks (data/scaled_bending_checked.h5) and each orbit under the
+    # square cell's mirror and quarter turn put on its lowest branch (fenics-hom symmetrize),
+    # so the default takes the square's invariant inputs with corners rounded at 0.02: the
+    # scene's network (docs/results.md, "Scaled sheets", session 40)
+    "scaled-moment": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
                       "docs/scaled-report"),
-    # the checked sweep below with each orbit under the square cell's mirror and quarter turn
-    # on its lowest branch (fenics-hom symmetrize), so the default takes the square's
-    # invariant inputs, here with rounded corners: the tightest Table 1 row, but not the
-    # scene's network: its 4 cm strip fails on two ranks (docs/results.md, session 39)
+    # the same plan before the checks, not symmetrized, on the raw curvature inputs: the
+    # scene's network until session 40
+    "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
+                           "models/scaled-moment-axes/report"),
+    # the symmetrized sweep with sharper (d = 0.005) and wider (0.05) corners and with plain
+    # squares (0): the sharper fits tighter, but its 4 cm strip fails on two ranks (session
+    # 39); the wider fits looser and solves slower; the plain fits far looser (session 39-40)
     "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
                                 ["--batch-size", "128", "--kink", "0.005"],
                                 "models/scaled-moment-symmetric/report"),
-    # its corners rounded wider (d = 0.02 and 0.05: 2 k12 = 0.5 and 1.25 1/m; the rays
-    # nearest an axis, 0.9 degrees off, have 2 k12 = 0.53 1/m at contact onset, -17 1/m):
-    # whether a softer corner keeps the fit and lets the sheet's Newton through where the
-    # strips bend (docs/results.md, session 40)
-    "scaled-moment-symmetric-k02": ("data/scaled_bending_symmetric.h5",
-                                    ["--batch-size", "128", "--kink", "0.02"],
-                                    "models/scaled-moment-symmetric-k02/report"),
     "scaled-moment-symmetric-k05": ("data/scaled_bending_symmetric.h5",
                                     ["--batch-size", "128", "--kink", "0.05"],
                                     "models/scaled-moment-symmetric-k05/report"),
-    # the same with the default's plain squares (smooth where the strips bend, k12 = 0)
-    "scaled-moment-symmetric-plain": ("data/scaled_bending_symmetric.h5", ["--batch-size", "128"],
+    "scaled-moment-symmetric-plain": ("data/scaled_bending_symmetric.h5",
+                                      ["--batch-size", "128", "--kink", "0"],
                                       "models/scaled-moment-symmetric-plain/report"),
-    # the same plan swept again with the probe's contact checks (the 30 interpenetrated
-    # samples of the file above corrected); trained alike, not yet the scene's network: its
+    # scaled-moment-axes's plan swept again with the probe's contact checks (the 30
+    # interpenetrated samples of its file corrected), trained alike on raw inputs: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
     "scaled-moment-checked": ("data/scaled_bending_checked.h5", ["--batch-size", "128"],
                               "models/scaled-moment-checked/report"),

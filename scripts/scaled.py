@@ -4,7 +4,9 @@ between neighbouring scales), end to end: bending sweep (the paper's protocol: 8
 100 directions x 40 steps per sign to +-25 1/m, the directions half a step off the lattice's
 mirror lines, plus one ray along each mirror line, where compressed strips bend; states
 checked for stability) -> ParaView files (before contact, in full
-contact, and the opening side) -> neural bending energy (batch 128, as the paper) ->
+contact, and the opening side) -> the sweep made consistent with the square cell's mirror and
+quarter turn (fenics-hom symmetrize: each orbit on its lowest branch) -> neural bending energy
+on inputs invariant under them (batch 128, as the paper) ->
 validation report -> stretch sweep (|s| <= 6.4 %: the gaps stay open in-plane) -> neural
 membrane energy -> the compression of strips 2 and 4 cells wide (scenes/compression_scaled.toml,
 native scaled strips with contact vs homogenized).
@@ -24,5 +26,6 @@ if __name__ == "__main__":
                                        "--angle-offset", "0.5",
                                        "--extra-angles", "0", "45", "90", "135"),
                            train_args=("--batch-size", "128"),
+                           symmetry=("mirror", "quarter"),
                            xdmf_loads=((0.5, 0.0), (-0.5, 0.0), (-1.0, 0.0),
                                        (-1.0, 0.785398))))

@@ -61,7 +61,7 @@ def add_args(p):
                    "and quarter turn), mirror, none")
     p.add_argument("--kink", type=finite,
                    help="with invariant inputs: round their squares to sqrt(l^2 + kink^2) - "
-                   "kink (network input units, >= 0; default 0: plain squares), so the "
+                   "kink (network input units, >= 0; default 0.02; 0: plain squares), so the "
                    "energy may turn a corner on a mirror line")
     p.add_argument("--convex", choices=("icnn", "none"),
                    help="icnn: an input-convex network, a positive semi-definite Hessian "

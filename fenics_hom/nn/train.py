@@ -99,11 +99,13 @@ class TrainSettings:
     # (mirror and quarter turn), "mirror", or "none"; kink > 0: their squares rounded to
     # sqrt(l^2 + kink^2) - kink (in network input units), able to follow a corner on a mirror line
     symmetry: str = "auto"
-    # plain squares by default: 0.005 (0.5 % of the curvature range) fitted the scaled sheet's
-    # lowest-branch data tighter (benchmarks/results/scaled_kink.md: 0.19 % / 0.47 % against
-    # 0.23 % / 0.81 % validation maxima), but its sheet's Newton stalled where the strips bend
-    # along the lattice axis, on the corner (docs/results.md, "Scaled sheets", session 39)
-    kink: float = 0.0
+    # 0.02: 2 % of the curvature range, about the distance from a mirror line of the rays
+    # nearest it at contact onset on the scaled sheet's sweep.  On its symmetrized sweep plain
+    # squares (0) fit to 3.15 % / 5.56 % validation maxima (energy / moment), 0.02 to
+    # 0.89 % / 2.19 %, 0.005 to 0.56 % / 1.61 % but its compressed strips' Newton stalled on
+    # the sharper corner where they bend along the lattice axis, and 0.05 to 1.15 % / 2.28 %
+    # with slower strips (docs/table1.md; docs/results.md, "Scaled sheets", sessions 39-40)
+    kink: float = 0.02
     # "icnn": an input-convex network (model.py), PSD Hessian everywhere by construction;
     # "none": the plain MLP
     convex: str = "none"
