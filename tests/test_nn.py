@@ -514,6 +514,38 @@ def test_train_energy_report_commands(tmp_path):
     assert (tmp_path / "m" / "report" / "polar.png").exists()
 
 
+def test_report_names_the_samples_with_the_largest_errors(tmp_path):
+    """report.worst_samples lists the validation samples where a fit is loosest: its first
+    entries are the Table 1 maxima, the errors fall down the list, and each sample's principal
+    curvatures and direction are those of its curvature tensor (eigenvalues; a tensor built
+    by rotating diag(k1, k2) by a known angle)."""
+    from fenics_hom.nn.report import principal, worst_samples
+    from fenics_hom.nn.train import errors
+
+    make_dataset(tmp_path / "plate.h5", isotropic_D(*BOARD), max_curvature=100.0)
+    d = load_bending(tmp_path / "plate.h5")
+    torch.manual_seed(0)
+    m = EnergyMLP(input_scale=100.0, energy_scale=float(np.abs(d.energy).max()), rest=True,
+                  quadratic=True)
+    idx = np.arange(0, len(d), 3)
+    worst, table = worst_samples(m, d, idx, n=4), errors(m, d, idx)
+    for name in ("energy", "moment"):
+        e = [r["error"] for r in worst[name]]
+        assert len(e) == 4 and e == sorted(e, reverse=True)
+        assert e[0] == pytest.approx(table[f"{name}_max"], rel=1e-12)
+        assert {r["sample"] for r in worst[name]} <= set(idx.tolist())
+    k1, k2, angle = principal(d.curvature)
+    K = d.curvature
+    lam = np.linalg.eigvalsh(np.stack([np.stack([K[:, 0], K[:, 2] / 2], -1),
+                                       np.stack([K[:, 2] / 2, K[:, 1]], -1)], 1))
+    np.testing.assert_allclose(np.c_[k2, k1], lam, atol=1e-9 * np.abs(K).max())
+    t = np.radians(30.0)
+    R = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    T = R @ np.diag([5.0, -2.0]) @ R.T
+    p1, p2, a = principal(np.array([[T[0, 0], T[1, 1], 2 * T[0, 1]]]))
+    assert (p1[0], p2[0], a[0]) == (pytest.approx(5.0), pytest.approx(-2.0), pytest.approx(30.0))
+
+
 def test_membrane_energy_from_stretch_sweep(tmp_path):
     """Stretch datasets train the membrane energy: for an SVK-like quadratic truth written in
     the stretch schema (p = sym(F S) stored, S = C E the truth), the loader recovers d psi/dE

@@ -1,6 +1,6 @@
 """Validation of a trained bending energy: Table-1 errors (ours and the authors' printout
-statistic), Fig. 2/3-style plots, stability (energy, Hessian PSD) with a map of where the
-Hessian is indefinite."""
+statistic), the samples where they are largest, Fig. 2/3-style plots, stability (energy,
+Hessian PSD) with a map of where the Hessian is indefinite."""
 from __future__ import annotations
 
 import json
@@ -279,6 +279,33 @@ def plot_indefinite(path, model, max_curvature: float, n: int = 61):
     plt.close(fig)
 
 
+def principal(kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Principal curvatures k1 >= k2 (1/m) of Voigt curvatures (k11, k22, 2 k12) and the angle
+    of k1's direction from the cell's x axis in degrees, in (-90, 90]."""
+    k11, k22, k12 = kappa[:, 0], kappa[:, 1], 0.5 * kappa[:, 2]
+    mean, rad = 0.5 * (k11 + k22), np.hypot(0.5 * (k11 - k22), k12)
+    angle = np.degrees(0.5 * np.arctan2(2 * k12, k11 - k22))
+    return mean + rad, mean - rad, np.where(angle <= -90.0, angle + 180.0, angle)
+
+
+def worst_samples(model, data: BendingData, idx, n: int = 5) -> dict:
+    """The n samples of idx with the largest relative energy error and the n with the largest
+    relative moment error (the Table 1 errors' definitions), each with its sample index,
+    error, principal curvatures and direction: where a fit is loosest."""
+    idx = np.asarray(idx)
+    phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
+    err = {"energy": np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx]),
+           "moment": np.linalg.norm(grad - data.moment[idx], axis=1)
+           / np.linalg.norm(data.moment[idx], axis=1)}
+    k1, k2, angle = principal(data.curvature[idx])
+    out = {}
+    for name, e in err.items():
+        top = np.argsort(e)[::-1][:n]
+        out[name] = [{"sample": int(idx[j]), "error": float(e[j]), "k1": float(k1[j]),
+                      "k2": float(k2[j]), "angle_deg": float(angle[j])} for j in top]
+    return out
+
+
 def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
     from ..io import atomic_write_text
 
@@ -296,6 +323,7 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            "all_samples": table_errors(model, data, np.arange(len(data))),
            "paper_table1": ({"material": paper[0], "energy_max": paper[1],
                              "moment_max": paper[2]} if paper else None),
+           "worst_validation_samples": worst_samples(model, data, val),
            "data_convexity": ray_convexity(data),
            "stability": stability(model, kmax)}
     plot_curves(out / "curves.png", model, data)
@@ -326,7 +354,14 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            "(m_i - dPhi/dk_i) / |m|:", "",
            "| set | max signed 1 - Phi/psi | max signed moment component |", "|---|---|---|",
            f"| all | {100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % |",
-           "", f"Data convex along its rays: {rep['data_convexity']['convex_along_rays']} "
+           "", "Where the validation errors are largest (principal curvatures k1 >= k2, k1's "
+           "direction from the cell's x axis):", "",
+           "| error | sample | relative error | k1 (1/m) | k2 (1/m) | direction (deg) |",
+           "|---|---|---|---|---|---|"]
+    for name, rows in rep["worst_validation_samples"].items():
+        md += [f"| {name} | {r['sample']} | {100 * r['error']:.4f} % | {r['k1']:.2f} | "
+               f"{r['k2']:.2f} | {r['angle_deg']:.1f} |" for r in rows]
+    md += ["", f"Data convex along its rays: {rep['data_convexity']['convex_along_rays']} "
            f"(smallest d2psi/dk2 relative to the largest: "
            f"{rep['data_convexity']['min_second_derivative_relative']:.2e}).",
            _first_order_text(rep["data_convexity"]["first_order"]), "",
