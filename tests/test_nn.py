@@ -534,6 +534,8 @@ def test_report_names_the_samples_with_the_largest_errors(tmp_path):
         assert len(e) == 4 and e == sorted(e, reverse=True)
         assert e[0] == pytest.approx(table[f"{name}_max"], rel=1e-12)
         assert {r["sample"] for r in worst[name]} <= set(idx.tolist())
+        for r in worst[name]:      # the larger-magnitude curvature first
+            assert abs(r["k_major"]) >= abs(r["k_minor"]) and -90 < r["angle_deg"] <= 90
     k1, k2, angle = principal(d.curvature)
     K = d.curvature
     lam = np.linalg.eigvalsh(np.stack([np.stack([K[:, 0], K[:, 2] / 2], -1),
@@ -544,6 +546,15 @@ def test_report_names_the_samples_with_the_largest_errors(tmp_path):
     T = R @ np.diag([5.0, -2.0]) @ R.T
     p1, p2, a = principal(np.array([[T[0, 0], T[1, 1], 2 * T[0, 1]]]))
     assert (p1[0], p2[0], a[0]) == (pytest.approx(5.0), pytest.approx(-2.0), pytest.approx(30.0))
+    # a uniaxial sample bent at -20 1/m along 120 degrees (-60): k_major -20 along -60
+    t = np.radians(120.0)
+    n_ = np.array([np.cos(t), np.sin(t)])
+    T = -20.0 * np.outer(n_, n_)
+    d1 = replace(d, curvature=np.array([[T[0, 0], T[1, 1], 2 * T[0, 1]]]),
+                 energy=d.energy[:1], moment=d.moment[:1])
+    r = worst_samples(m, d1, [0], n=1)["energy"][0]
+    assert (r["k_major"], r["k_minor"], r["angle_deg"]) == (
+        pytest.approx(-20.0), pytest.approx(0.0, abs=1e-9), pytest.approx(-60.0))
 
 
 def test_membrane_energy_from_stretch_sweep(tmp_path):

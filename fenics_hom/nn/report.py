@@ -291,18 +291,25 @@ def principal(kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def worst_samples(model, data: BendingData, idx, n: int = 5) -> dict:
     """The n samples of idx with the largest relative energy error and the n with the largest
     relative moment error (the Table 1 errors' definitions), each with its sample index,
-    error, principal curvatures and direction: where a fit is loosest."""
+    error, principal curvatures (k_major: the one of larger magnitude) and k_major's direction
+    from the cell's x axis in degrees, in (-90, 90]: where a fit is loosest."""
     idx = np.asarray(idx)
     phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
     err = {"energy": np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx]),
            "moment": np.linalg.norm(grad - data.moment[idx], axis=1)
            / np.linalg.norm(data.moment[idx], axis=1)}
     k1, k2, angle = principal(data.curvature[idx])
+    # the principal curvature of larger magnitude first, with its own direction: a uniaxial
+    # sample's curvature and the direction it bends in, whatever its sign
+    swap = np.abs(k2) > np.abs(k1)
+    major, minor = np.where(swap, k2, k1), np.where(swap, k1, k2)
+    angle = np.where(swap, angle + 90.0, angle)
+    angle = np.where(angle > 90.0, angle - 180.0, angle)
     out = {}
     for name, e in err.items():
         top = np.argsort(e)[::-1][:n]
-        out[name] = [{"sample": int(idx[j]), "error": float(e[j]), "k1": float(k1[j]),
-                      "k2": float(k2[j]), "angle_deg": float(angle[j])} for j in top]
+        out[name] = [{"sample": int(idx[j]), "error": float(e[j]), "k_major": float(major[j]),
+                      "k_minor": float(minor[j]), "angle_deg": float(angle[j])} for j in top]
     return out
 
 
@@ -354,13 +361,13 @@ def write_report(out_dir, model, meta: dict, data: BendingData) -> dict:
            "(m_i - dPhi/dk_i) / |m|:", "",
            "| set | max signed 1 - Phi/psi | max signed moment component |", "|---|---|---|",
            f"| all | {100 * a['signed_energy_max']:.4f} % | {100 * a['signed_moment_max']:.4f} % |",
-           "", "Where the validation errors are largest (principal curvatures k1 >= k2, k1's "
-           "direction from the cell's x axis):", "",
-           "| error | sample | relative error | k1 (1/m) | k2 (1/m) | direction (deg) |",
+           "", "Where the validation errors are largest (principal curvatures, the one of "
+           "larger magnitude first, and its direction from the cell's x axis):", "",
+           "| error | sample | relative error | k major (1/m) | k minor (1/m) | direction (deg) |",
            "|---|---|---|---|---|---|"]
     for name, rows in rep["worst_validation_samples"].items():
-        md += [f"| {name} | {r['sample']} | {100 * r['error']:.4f} % | {r['k1']:.2f} | "
-               f"{r['k2']:.2f} | {r['angle_deg']:.1f} |" for r in rows]
+        md += [f"| {name} | {r['sample']} | {100 * r['error']:.4f} % | {r['k_major']:.2f} | "
+               f"{r['k_minor']:.2f} | {r['angle_deg']:.1f} |" for r in rows]
     md += ["", f"Data convex along its rays: {rep['data_convexity']['convex_along_rays']} "
            f"(smallest d2psi/dk2 relative to the largest: "
            f"{rep['data_convexity']['min_second_derivative_relative']:.2e}).",
