@@ -45,7 +45,8 @@ MODELS = {
     # squares (0): the sharper fits tighter, but its 4 cm strip fails on two ranks (session
     # 39); the wider fits looser and solves slower; the plain fits far looser (session 39-40)
     # the scene's network with five Lawson rounds instead of three: whether the rounds, still
-    # lowering the held-out max at the third, close the energy column (session 40)
+    # lowering the held-out max at the third, close the energy column (they do not: session
+    # 40, docs/results.md)
     "scaled-moment-lawson5": ("data/scaled_bending_symmetric.h5",
                               ["--batch-size", "128", "--minimax-rounds", "5"],
                               "models/scaled-moment-lawson5/report"),
