@@ -41,9 +41,10 @@ MODELS = {
     # scene's network until session 40
     "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
                            "models/scaled-moment-axes/report"),
-    # the symmetrized sweep with sharper (d = 0.005) and wider (0.05) corners and with plain
-    # squares (0): the sharper fits tighter, but its 4 cm strip fails on two ranks (session
-    # 39); the wider fits looser and solves slower; the plain fits far looser (session 39-40)
+    # the symmetrized sweep with sharper (d = 0.005, 0.01) and wider (0.05) corners and with
+    # plain squares (0): the sharpest fits tighter, but its 4 cm strip fails on two ranks
+    # (session 39); the wider fits looser and solves slower; the plain fits far looser
+    # (sessions 39-40)
     # the scene's network with five Lawson rounds instead of three: whether the rounds, still
     # lowering the held-out max at the third, close the energy column (they do not: session
     # 40, docs/results.md)
@@ -53,6 +54,9 @@ MODELS = {
     "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
                                 ["--batch-size", "128", "--kink", "0.005"],
                                 "models/scaled-moment-symmetric/report"),
+    "scaled-moment-symmetric-k01": ("data/scaled_bending_symmetric.h5",
+                                    ["--batch-size", "128", "--kink", "0.01"],
+                                    "models/scaled-moment-symmetric-k01/report"),
     "scaled-moment-symmetric-k05": ("data/scaled_bending_symmetric.h5",
                                     ["--batch-size", "128", "--kink", "0.05"],
                                     "models/scaled-moment-symmetric-k05/report"),
