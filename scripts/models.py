@@ -41,28 +41,18 @@ MODELS = {
     # scene's network until session 40
     "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
                            "models/scaled-moment-axes/report"),
-    # the symmetrized sweep with sharper (d = 0.005, 0.01) and wider (0.05) corners and with
-    # plain squares (0): the sharpest fits tighter, but its 4 cm strip fails on two ranks
-    # (session 39); the wider fits looser and solves slower; the plain fits far looser
-    # (sessions 39-40)
     # the scene's network with five Lawson rounds instead of three: whether the rounds, still
     # lowering the held-out max at the third, close the energy column (they do not: session
-    # 40, docs/results.md)
-    "scaled-moment-lawson5": ("data/scaled_bending_symmetric.h5",
-                              ["--batch-size", "128", "--minimax-rounds", "5"],
-                              "models/scaled-moment-lawson5/report"),
-    "scaled-moment-symmetric": ("data/scaled_bending_symmetric.h5",
-                                ["--batch-size", "128", "--kink", "0.005"],
-                                "models/scaled-moment-symmetric/report"),
-    "scaled-moment-symmetric-k01": ("data/scaled_bending_symmetric.h5",
-                                    ["--batch-size", "128", "--kink", "0.01"],
-                                    "models/scaled-moment-symmetric-k01/report"),
-    "scaled-moment-symmetric-k05": ("data/scaled_bending_symmetric.h5",
-                                    ["--batch-size", "128", "--kink", "0.05"],
-                                    "models/scaled-moment-symmetric-k05/report"),
-    "scaled-moment-symmetric-plain": ("data/scaled_bending_symmetric.h5",
-                                      ["--batch-size", "128", "--kink", "0"],
-                                      "models/scaled-moment-symmetric-plain/report"),
+    # 40, docs/results.md); and the symmetrized sweep with sharper (d = 0.005, 0.01) and wider
+    # (0.05) corners and with plain squares (0): the sharpest fits tighter, but its 4 cm strip
+    # fails on two ranks (session 39); the others fit looser and solve slower (sessions 39-40)
+    **{name: ("data/scaled_bending_symmetric.h5", ["--batch-size", "128", *flags],
+              f"models/{name}/report")
+       for name, flags in (("scaled-moment-lawson5", ["--minimax-rounds", "5"]),
+                           ("scaled-moment-symmetric", ["--kink", "0.005"]),
+                           ("scaled-moment-symmetric-k01", ["--kink", "0.01"]),
+                           ("scaled-moment-symmetric-k05", ["--kink", "0.05"]),
+                           ("scaled-moment-symmetric-plain", ["--kink", "0"]))},
     # scaled-moment-axes's plan swept again with the probe's contact checks (the 30
     # interpenetrated samples of its file corrected), trained alike on raw inputs: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
