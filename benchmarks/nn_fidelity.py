@@ -23,6 +23,8 @@ One factor at a time around the default preset, each run a full training:
            network (`--convex icnn`): non-PSD fraction against accuracy.
 - capacity: on the scaled sheet (its validation maxima above the paper's Table 1 row), every
            fifth ray of the committed model's sweep: the default's width and depth and larger.
+- scaled-third: the third-order term's weight on the scaled sheet's symmetrized sweep (every
+           fifth ray, the default as it ships otherwise), two seeds each.
 - symmetry: the even network (quadratic monomials of z as inputs, `--parity auto`, the
            default since) against the same training without it, on the structured sheet.
            Every row of the other sections was measured before the even inputs became the
@@ -158,8 +160,12 @@ def plan(quick: bool):
     before_lm = {"polish": "lbfgs", "polish_iterations": 3000, "epochs": 300}
 
     def add(section, label, data, preset="default", lbfgs=False, threads=1, parity="none",
-            **settings):
-        if preset == "default":
+            as_ships=False, **settings):
+        # as_ships: the default as it ships today, with only `settings` changed (the rows
+        # above it pin the settings of the session that measured them)
+        if as_ships:
+            settings = {"parity": "auto", **settings}
+        elif preset == "default":
             settings = {**(before_lm if lbfgs else
                            {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
                         "parity": parity, "minimax_rounds": 0, **settings}
@@ -230,6 +236,16 @@ def plan(quick: bool):
         batch_size=128, width=64)
     add("capacity", "scaled offset sweep, every 5th ray, depth 6", offset5, parity="auto",
         batch_size=128, depth=6)
+    # is the scaled sheet's energy maximum (before contact, next to the closing axis: docs/
+    # scaled-report) held up by the third-order term?  Its symmetrized sweep's every fifth ray
+    # with the default as it ships (invariant inputs, LM 240, Lawson rounds), batch 128, the
+    # term's weight at the default and at zero, two seeds each (single trainings of this sweep
+    # spread by about a factor of two)
+    sym5 = {"kind": "rays", "name": "scaled_bending_symmetric.h5", "every": 5}
+    for w in (1e-7, 1e-8, 0.0):
+        for seed in (0, 1):
+            add("scaled-third", f"scaled symmetrized sweep, every 5th ray, w3 = {w:g}, "
+                f"seed {seed}", sym5, as_ships=True, batch_size=128, weight_third=w, seed=seed)
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)

@@ -45,14 +45,17 @@ MODELS = {
     # lowering the held-out max at the third, close the energy column (they do not: session
     # 40, docs/results.md); and the symmetrized sweep with sharper (d = 0.005, 0.01) and wider
     # (0.05) corners and with plain squares (0): the sharpest fits tighter, but its 4 cm strip
-    # fails on two ranks (session 39); the others fit looser and solve slower (sessions 39-40)
+    # fails on two ranks (session 39); the others fit looser and solve slower (sessions 39-40);
+    # and each even invariant squared and rounded side by side (--squares both): looser, its
+    # largest errors in full contact next to the axis (session 41)
     **{name: ("data/scaled_bending_symmetric.h5", ["--batch-size", "128", *flags],
               f"models/{name}/report")
        for name, flags in (("scaled-moment-lawson5", ["--minimax-rounds", "5"]),
                            ("scaled-moment-symmetric", ["--kink", "0.005"]),
                            ("scaled-moment-symmetric-k01", ["--kink", "0.01"]),
                            ("scaled-moment-symmetric-k05", ["--kink", "0.05"]),
-                           ("scaled-moment-symmetric-plain", ["--kink", "0"]))},
+                           ("scaled-moment-symmetric-plain", ["--kink", "0"]),
+                           ("scaled-moment-both", ["--squares", "both"]))},
     # scaled-moment-axes's plan swept again with the probe's contact checks (the 30
     # interpenetrated samples of its file corrected), trained alike on raw inputs: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)

@@ -38,14 +38,17 @@ BOARD = (1.0e10, 0.35, 3.0e-3)
 EVEN = {"output": "linear", "rest": True, "quadratic": True, "even": True}
 CONVEX = {"output": "linear", "rest": True, "quadratic": True, "convex": True}
 # a square motif's invariants, plain and with rounded corners (kink well inside the inputs'
-# range, so both sides of the rounding are exercised); a mirror's with corners
+# range, so both sides of the rounding are exercised), and squared and rounded side by side;
+# a mirror's with corners
 SQUARE = {"output": "linear", "rest": True, "quadratic": True, "symmetry": "square"}
 SQUARE_KINK = dict(SQUARE, kink=0.05)
+SQUARE_BOTH = dict(SQUARE_KINK, squares="both")
 MIRROR_KINK = {"output": "softplus", "rest": True, "symmetry": "mirror", "kink": 0.05}
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, MIRROR_KINK])
+                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, SQUARE_BOTH,
+                                  MIRROR_KINK])
 def test_taylor_mode_matches_autograd(arch):
     torch.manual_seed(3)
     m = EnergyMLP(input_scale=150.0, energy_scale=2.0, **arch)
@@ -94,8 +97,10 @@ def test_even_network_and_the_data_test_that_selects_it(tmp_path):
 
 @pytest.mark.parametrize("group, operations", [("square", ("mirror", "quarter")),
                                                ("mirror", ("mirror",))])
-@pytest.mark.parametrize("kink", [0.0, 0.05])
-def test_invariant_inputs_give_the_cells_symmetry_at_any_weights(group, operations, kink):
+@pytest.mark.parametrize("kink, squares", [(0.0, "rounded"), (0.05, "rounded"),
+                                           (0.05, "both")])
+def test_invariant_inputs_give_the_cells_symmetry_at_any_weights(group, operations, kink,
+                                                                 squares):
     """A network on a lattice's invariants has psi(Q k Q^T) = psi(k) and moments that
     transform like k (m(Q k Q^T) = Q m Q^T) for every Q of the group, at random weights, and
     not for a map outside it (the plain network has neither: the test can fail); its moment on
@@ -106,7 +111,7 @@ def test_invariant_inputs_give_the_cells_symmetry_at_any_weights(group, operatio
 
     torch.manual_seed(5)
     m = EnergyMLP(input_scale=50.0, energy_scale=2.0, output="linear", rest=True,
-                  quadratic=True, symmetry=group, kink=kink)
+                  quadratic=True, symmetry=group, kink=kink, squares=squares)
     plain = EnergyMLP(input_scale=50.0, energy_scale=2.0, output="linear", rest=True)
     with torch.no_grad():
         for p in m.parameters():
@@ -201,7 +206,8 @@ def test_rest_model_has_no_energy_or_moment_at_rest():
 
 
 @pytest.mark.parametrize("arch", [{}, {"output": "linear", "rest": True, "quadratic": True},
-                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, MIRROR_KINK])
+                                  EVEN, CONVEX, SQUARE, SQUARE_KINK, SQUARE_BOTH,
+                                  MIRROR_KINK])
 def test_batched_hessian_matches_autograd(arch):
     torch.manual_seed(1)
     m = EnergyMLP(input_scale=100.0, energy_scale=1.0, **arch)
@@ -824,6 +830,7 @@ def test_pair_convexity_sees_non_convexity_across_rays(tmp_path):
 
 @pytest.mark.parametrize("inputs", [{}, {"even": True}, {"symmetry": "square"},
                                     {"symmetry": "square", "kink": 0.05},
+                                    {"symmetry": "square", "kink": 0.05, "squares": "both"},
                                     {"symmetry": "mirror", "kink": 0.05}])
 @pytest.mark.parametrize("output", ["linear", "softplus"])
 def test_forward_sweep_derivatives_equal_autograd(inputs, output):

@@ -63,6 +63,9 @@ def add_args(p):
                    help="with invariant inputs: round their squares to sqrt(l^2 + kink^2) - "
                    "kink (network input units, >= 0; default 0.02; 0: plain squares), so the "
                    "energy may turn a corner on a mirror line")
+    p.add_argument("--squares", choices=("rounded", "both"),
+                   help="with a kink: rounded (default) replaces each even invariant by its "
+                   "rounded square, both gives the network the square and the rounded one")
     p.add_argument("--convex", choices=("icnn", "none"),
                    help="icnn: an input-convex network, a positive semi-definite Hessian "
                    "everywhere by construction (not with --parity even); none: the plain MLP")
@@ -108,7 +111,7 @@ def settings(args, kind: str):
                  for flag in _OVERRIDES}
     s = preset(args.preset, variant=args.variant, third_units=args.third_units,
                polish=args.polish, parity=args.parity, convex=args.convex,
-               symmetry=args.symmetry, kink=args.kink, **overrides)
+               symmetry=args.symmetry, kink=args.kink, squares=args.squares, **overrides)
     if kind == "membrane" and args.weight_third is None:
         # stretch data: a stiffer third-order term on all four derivatives (measured on the
         # structured cell's sweep: at the bending default, 1e-7 on the transverse pair, the fit

@@ -23,6 +23,10 @@ still even in l and smooth, but within |l| < delta it turns from l^2 / (2 delta)
 the network can follow a corner of the energy on a mirror line (w = 0: bending along a lattice
 axis; u = 0: along a diagonal), where two mirror-image branches of contact states cross and
 the lower one (the homogenized energy, a minimum over the fluctuations) has a kink.
+A rounded input alone makes a smooth energy's w^2 dependence away from the corner cost
+capacity: the network has to cancel the input's 1/delta curvature at w = 0.  With
+`squares` = "both" each even form enters twice, squared and rounded, so the network has the
+smooth and the cornered invariant side by side (square group: five inputs).
 Derivatives are given in t along z0 + t v to third order (the Taylor passes of taylor.py and
 jacobian.py) and as value, Jacobian and Hessian terms (model.forward_derivatives).
 """
@@ -35,6 +39,7 @@ GROUPS: dict = {
     "square": (((1.0, 1.0, 0.0), (1.0, -1.0, 0.0), (0.0, 0.0, 1.0)), (False, True, True)),
     "mirror": (((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (False, False, True)),
 }
+SQUARES = ("rounded", "both")
 
 
 def group_name(operations) -> str:
@@ -50,29 +55,50 @@ def group_name(operations) -> str:
 
 
 class InvariantInputs:
-    """x(z) = (phi_p(c_p . z))_p for a GROUPS entry; no trainable parameters."""
+    """x(z) = (phi_p(c_p . z))_p for a GROUPS entry; no trainable parameters.  Each input is
+    linear, a plain square or (kink > 0) a rounded square; `squares`: "rounded" replaces each
+    even form's square by its rounded one, "both" keeps the square beside it."""
 
-    def __init__(self, group: str, kink: float = 0.0):
+    LINEAR, SQUARE, ROUNDED = 0, 1, 2
+
+    def __init__(self, group: str, kink: float = 0.0, squares: str = "rounded"):
         if group not in GROUPS:
             raise ValueError(f"symmetry group {group!r}: one of {sorted(GROUPS)}")
         if not kink >= 0.0:
             raise ValueError(f"kink = {kink}: must be >= 0")
+        if squares not in SQUARES:
+            raise ValueError(f"squares {squares!r}: one of {SQUARES}")
         forms, even = GROUPS[group]
-        self.group, self.kink = group, float(kink)
-        self.C = torch.tensor(forms, dtype=torch.float64).T        # (3, 3): z @ C = forms
-        self.even = torch.tensor(even)
+        cols, kinds = [], []
+        for c, e in zip(forms, even):
+            if not e:
+                cols, kinds = cols + [c], kinds + [self.LINEAR]
+            elif kink == 0:
+                cols, kinds = cols + [c], kinds + [self.SQUARE]
+            else:
+                both = squares == "both"
+                cols += [c, c] if both else [c]
+                kinds += [self.SQUARE, self.ROUNDED] if both else [self.ROUNDED]
+        self.group, self.kink, self.squares = group, float(kink), squares
+        self.C = torch.tensor(cols, dtype=torch.float64).T          # (3, k): z @ C = forms
+        self.kinds = torch.tensor(kinds)
+        self.n_out = len(kinds)
 
     def _phi(self, s: torch.Tensor, order: int) -> list[torch.Tensor]:
-        """phi and its derivatives to `order` at the forms' values s (n, 3)."""
+        """phi and its derivatives to `order` at the forms' values s (n, k)."""
         one, zero = torch.ones_like(s), torch.zeros_like(s)
+        square = [s * s, 2 * s, 2 * one, zero]
+        rounded = square            # never selected without a kink (and finite: autograd)
         if self.kink > 0:
             d = self.kink
             r = torch.sqrt(s * s + d * d)
-            sq = [r - d, s / r, d * d / r**3, -3 * d * d * s / r**5]
-        else:
-            sq = [s * s, 2 * s, 2 * one, zero]
+            rounded = [r - d, s / r, d * d / r**3, -3 * d * d * s / r**5]
         lin = [s, one, zero, zero]
-        return [torch.where(self.even, e, f) for e, f in zip(sq[:order + 1], lin[:order + 1])]
+        out = []
+        for f, q, rd in zip(lin[:order + 1], square[:order + 1], rounded[:order + 1]):
+            out.append(torch.where(self.kinds == self.ROUNDED, rd,
+                                   torch.where(self.kinds == self.SQUARE, q, f)))
+        return out
 
     def quadratic_projection(self) -> torch.Tensor:
         """(6, 6) P: the model's quadratic term 1/2 z.A z takes A from P a, a its upper
@@ -95,13 +121,13 @@ class InvariantInputs:
         return [f * s1**j for j, f in enumerate(self._phi(z0 @ C, order))]
 
     def derivatives(self, z: torch.Tensor):
-        """(x (n, 3), dx/dz (n, 3 [z], 3 [x]), phi'' (n, 3)): the Hessian of x_p is
+        """(x (n, k), dx/dz (n, 3 [z], k [x]), phi'' (n, k)): the Hessian of x_p is
         phi''_p c_p c_p^T (curvature())."""
         C = self.C.to(z.dtype)
         x, d1, d2 = self._phi(z @ C, 2)
         return x, C[None] * d1[:, None, :], d2
 
     def curvature(self, weights: torch.Tensor) -> torch.Tensor:
-        """sum_p weights_p c_p c_p^T, (n, 3, 3), for weights (n, 3) (an adjoint times phi'')."""
+        """sum_p weights_p c_p c_p^T, (n, 3, 3), for weights (n, k) (an adjoint times phi'')."""
         C = self.C.to(weights.dtype)
         return torch.einsum("np,ap,bp->nab", weights, C, C)

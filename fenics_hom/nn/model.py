@@ -98,7 +98,7 @@ class EnergyMLP(nn.Module):
     def __init__(self, width: int = 32, depth: int = 4, input_scale: float = 1.0,
                  energy_scale: float = 1.0, output: str = "softplus", rest: bool = False,
                  quadratic: bool = False, even: bool = False, convex: bool = False,
-                 symmetry: str | None = None, kink: float = 0.0):
+                 symmetry: str | None = None, kink: float = 0.0, squares: str = "rounded"):
         from .invariants import InvariantInputs
 
         super().__init__()
@@ -112,8 +112,11 @@ class EnergyMLP(nn.Module):
             raise ValueError("an even network's inputs with a lattice's invariants: the "
                              "invariants of the combined group are not built")
         self.symmetry, self.kink = symmetry, float(kink) if symmetry else 0.0
-        self.invariants = InvariantInputs(symmetry, kink) if symmetry else None
+        self.squares = squares if symmetry else "rounded"
+        self.invariants = InvariantInputs(symmetry, kink, squares) if symmetry else None
         layers, n_in = [], 6 if even else 3
+        if self.invariants is not None:
+            n_in = self.invariants.n_out
         self.net: nn.Module
         if convex:
             self.net = ConvexNet(n_in, width, depth).double()

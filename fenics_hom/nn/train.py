@@ -106,6 +106,9 @@ class TrainSettings:
     # the sharper corner where they bend along the lattice axis, and 0.05 to 1.15 % / 2.28 %
     # with slower strips (docs/table1.md; docs/results.md, "Scaled sheets", sessions 39-40)
     kink: float = 0.02
+    # "rounded": each even invariant rounded (kink > 0); "both": squared and rounded side by
+    # side (nn/invariants.py)
+    squares: str = "rounded"
     # "icnn": an input-convex network (model.py), PSD Hessian everywhere by construction;
     # "none": the plain MLP
     convex: str = "none"
@@ -131,6 +134,8 @@ class TrainSettings:
                              "'none'")
         if not self.kink >= 0:
             raise ValueError(f"kink = {self.kink}: must be >= 0")
+        if self.squares not in ("rounded", "both"):
+            raise ValueError(f"squares {self.squares!r}: 'rounded' or 'both'")
         if self.convex not in ("icnn", "none"):
             raise ValueError(f"convex {self.convex!r}: 'icnn' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
@@ -271,7 +276,7 @@ def build_model(data: BendingData, s: TrainSettings) -> EnergyMLP:
     even = s.parity == "even" or (s.parity == "auto" and s.convex != "icnn" and is_even(data))
     model = EnergyMLP(s.width, s.depth, input_scale=ks, energy_scale=es, output=s.output,
                       rest=s.rest, quadratic=s.quadratic, even=even, convex=s.convex == "icnn",
-                      symmetry=symmetry_of(data, s, even), kink=s.kink)
+                      symmetry=symmetry_of(data, s, even), kink=s.kink, squares=s.squares)
     if s.quadratic:
         model.set_quadratic(initial_stiffness(
             data, ks, es, use_moments=s.variant in ("moment", "no-third-order")))
@@ -685,7 +690,7 @@ def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, 
 
 # the architecture entries added after models were first saved, at the values that reproduce
 # what those models are (a model.json without them was trained without invariant inputs)
-ARCHITECTURE_DEFAULTS = {"symmetry": None, "kink": 0.0}
+ARCHITECTURE_DEFAULTS = {"symmetry": None, "kink": 0.0, "squares": "rounded"}
 
 
 def architecture(model: EnergyMLP) -> dict:
@@ -693,7 +698,8 @@ def architecture(model: EnergyMLP) -> dict:
     return {"width": model.width, "depth": model.depth,
             "activation": "softplus" if model.convex else "SiLU", "output": model.output,
             "rest": model.rest, "quadratic": model.quadratic, "even": model.even,
-            "symmetry": model.symmetry, "kink": model.kink, "convex": model.convex,
+            "symmetry": model.symmetry, "kink": model.kink, "squares": model.squares,
+            "convex": model.convex,
             "dtype": "float64"}
 
 
@@ -766,7 +772,7 @@ def load_model(model_dir):
                       output=arch.get("output", "softplus"), rest=arch.get("rest", False),
                       quadratic=arch.get("quadratic", False), even=arch.get("even", False),
                       convex=arch.get("convex", False), symmetry=arch.get("symmetry"),
-                      kink=arch.get("kink", 0.0))
+                      kink=arch.get("kink", 0.0), squares=arch.get("squares", "rounded"))
     model.load_state_dict(torch.load(d / "model.pt", weights_only=True))
     model.eval()
     model.requires_grad_(False)
