@@ -149,6 +149,10 @@ def one(job):
 
 
 def plan(quick: bool):
+    from dataclasses import asdict
+
+    from fenics_hom.nn.train import TrainSettings
+
     lin = {"kind": "synthetic", "plate": PLATE}
     nonlin = {"kind": "synthetic", "plate": PLATE, "gamma": 0.3}
     struct = {"kind": "file", "name": "structured_bending.h5"}
@@ -161,10 +165,12 @@ def plan(quick: bool):
 
     def add(section, label, data, preset="default", lbfgs=False, threads=1, parity="none",
             as_ships=False, **settings):
-        # as_ships: the default as it ships today, with only `settings` changed (the rows
-        # above it pin the settings of the session that measured them)
+        # as_ships: the default as it ships today with only `settings` changed, every
+        # setting recorded (so a later change of the default reruns the row, and the table
+        # shows what it ran); the other rows pin the settings of the session that measured them
         if as_ships:
-            settings = {"parity": "auto", **settings}
+            settings = {**asdict(TrainSettings()), **settings}
+            settings.pop("preset")
         elif preset == "default":
             settings = {**(before_lm if lbfgs else
                            {"epochs": 100, "polish": "lm", "polish_iterations": 120}),
@@ -369,6 +375,8 @@ def main(argv=None):
             results.sort(key=lambda r: order.get(key(r), 10**9))
             # the file's machine is the one its rows without their own ran on
             write(results, old.get("machine") or machine(), args.quick)
+    if not todo and results:        # nothing to run: the tables from the kept rows
+        write(results, old.get("machine") or machine(), args.quick)
     return 0
 
 
