@@ -25,6 +25,7 @@ One factor at a time around the default preset, each run a full training:
            fifth ray of the committed model's sweep: the default's width and depth and larger.
 - scaled-third: the third-order term's weight on the scaled sheet's symmetrized sweep (every
            fifth ray, the default as it ships otherwise), two seeds each.
+- scaled-seeds: the default on the whole symmetrized sweep with two more seeds.
 - symmetry: the even network (quadratic monomials of z as inputs, `--parity auto`, the
            default since) against the same training without it, on the structured sheet.
            Every row of the other sections was measured before the even inputs became the
@@ -123,7 +124,7 @@ def one(job):
     with tempfile.TemporaryDirectory() as tmp:
         path, truth, D = dataset(job["data"], tmp)
         data = load_bending(path)
-        s = preset(job.get("preset", "default"), log_every=10**9, **job.get("settings", {}))
+        s = preset(job.get("preset", "default"), **{**job.get("settings", {}), "log_every": 10**9})
         t0, c0 = time.perf_counter(), time.process_time()
         # "threads": the LM polish's BLAS threads (fenics-hom train --threads), for the row
         # that times the default as a user on an idle two-core machine runs it
@@ -252,6 +253,13 @@ def plan(quick: bool):
         for seed in (0, 1):
             add("scaled-third", f"scaled symmetrized sweep, every 5th ray, w3 = {w:g}, "
                 f"seed {seed}", sym5, as_ships=True, batch_size=128, weight_third=w, seed=seed)
+    # and on the whole symmetrized sweep (8,320 samples, the scene's network models/scaled-
+    # moment being seed 0): how far the seed alone (initialization, Adam's batches, the
+    # validation split and the Lawson hold-out) moves the Table 1 row
+    for seed in (1, 2):
+        add("scaled-seeds", f"scaled symmetrized sweep, default, seed {seed}",
+            {"kind": "file", "name": "scaled_bending_symmetric.h5"}, as_ships=True,
+            batch_size=128, seed=seed)
     # run alone (--only threads --jobs 1): the default as `fenics-hom train --threads 2` runs it
     add("threads", "structured, default, LM on 2 BLAS threads, idle machine", struct,
         threads=2)
