@@ -162,6 +162,50 @@ def test_symmetrized_sweep_selects_invariant_inputs(tmp_path):
         TrainSettings(symmetry="hexagon")
 
 
+def test_squares_both_gives_each_square_beside_its_rounded_one(tmp_path):
+    """--squares both: each even invariant enters squared and rounded (the square motif's
+    five inputs (a, u^2, rho(u), w^2, rho(w)), rho(l) = sqrt(l^2 + d^2) - d, against their
+    formulas; the mirror's four); without a kink there is nothing to round (three inputs);
+    the choice is saved in model.json and load_model rebuilds the same network."""
+    import h5py
+
+    from fenics_hom.nn.invariants import InvariantInputs
+    from fenics_hom.nn.train import build_model, load_model, save
+
+    z = torch.tensor(np.random.default_rng(2).normal(size=(7, 3)) * 0.1)
+    d = 0.05
+
+    def rho(v):
+        return torch.sqrt(v * v + d * d) - d
+
+    a, u, w = z[:, 0] + z[:, 1], z[:, 0] - z[:, 1], z[:, 2]
+    x = InvariantInputs("square", d, "both")(z)
+    assert x.shape == (7, 5)
+    assert torch.allclose(x, torch.stack([a, u * u, rho(u), w * w, rho(w)], 1), atol=1e-15)
+    assert InvariantInputs("mirror", d, "both").n_out == 4
+    assert InvariantInputs("square", 0.0, "both").n_out == 3
+    with pytest.raises(ValueError, match="squares"):
+        InvariantInputs("square", d, "cubes")
+    with pytest.raises(ValueError, match="squares"):
+        TrainSettings(squares="cubes")
+    make_dataset(tmp_path / "plate.h5", isotropic_D(*BOARD), max_curvature=100.0)
+    with h5py.File(tmp_path / "plate.h5", "a") as f:
+        f.attrs["symmetrized"] = json.dumps({"operations": ["mirror", "quarter"]})
+    data = load_bending(tmp_path / "plate.h5")
+    s = preset("default", parity="none", squares="both")
+    m = build_model(data, s)
+    assert m.invariants is not None and m.invariants.n_out == 5
+    summary = {"train": {}, "validation": {}, "all_samples": {}, "train_time_s": 0.0,
+               "validation_indices": []}
+    history = [{"time_s": 0.0, "energy_loss": 1.0, "val_energy_max": 1.0,
+                "val_moment_max": 1.0}]
+    save(tmp_path / "m", m, s, data, history, summary)
+    back, meta = load_model(tmp_path / "m")
+    assert meta["architecture"]["squares"] == "both"
+    kap = np.random.default_rng(3).normal(size=(5, 3)) * 40
+    assert np.array_equal(evaluate(back, kap)[0], evaluate(m, kap)[0])
+
+
 def test_input_convex_network_has_a_psd_hessian_at_any_weights():
     """Convex by construction (not by training): with every raw parameter drawn at random,
     large, the Hessian's smallest eigenvalue is >= 0 (to round-off) at curvatures spread
