@@ -69,7 +69,8 @@ class InvariantInputs:
         if squares not in SQUARES:
             raise ValueError(f"squares {squares!r}: one of {SQUARES}")
         forms, even = GROUPS[group]
-        cols, kinds = [], []
+        cols: list = []
+        kinds: list[int] = []
         for c, e in zip(forms, even):
             if not e:
                 cols, kinds = cols + [c], kinds + [self.LINEAR]
