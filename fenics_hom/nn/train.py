@@ -104,7 +104,10 @@ class TrainSettings:
     # squares (0) fit to 3.15 % / 5.56 % validation maxima (energy / moment), 0.02 to
     # 0.89 % / 2.19 %, 0.005 to 0.56 % / 1.61 % but its compressed strips' Newton stalled on
     # the sharper corner where they bend along the lattice axis, and 0.05 to 1.15 % / 2.28 %
-    # with slower strips (docs/table1.md; docs/results.md, "Scaled sheets", sessions 39-40)
+    # with slower strips (docs/table1.md; docs/results.md, "Scaled sheets", sessions 39-41).
+    # One training each: two more seeds at 0.02 fit to 1.01 % / 3.05 % and 2.45 % / 4.45 %
+    # (benchmarks/results/nn_fidelity.md, "scaled-seeds"), so the fit does not rank the
+    # roundings; the strips' Newton does (0.005 and 0.01 fail or cut steps, 0.05 iterates more)
     kink: float = 0.02
     # "rounded": each even invariant rounded (kink > 0); "both": squared and rounded side by
     # side (nn/invariants.py)
