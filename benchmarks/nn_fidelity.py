@@ -246,8 +246,8 @@ def plan(quick: bool):
     # is the scaled sheet's energy maximum (before contact, next to the closing axis: docs/
     # scaled-report) held up by the third-order term?  Its symmetrized sweep's every fifth ray
     # with the default as it ships (invariant inputs, LM 240, Lawson rounds), batch 128, the
-    # term's weight at the default and at zero, two seeds each (single trainings of this sweep
-    # spread by about a factor of two)
+    # term's weight at the default, a tenth of it and zero, two seeds each (a single training
+    # per setting cannot separate settings whose maxima differ by less than the seed moves them)
     sym5 = {"kind": "rays", "name": "scaled_bending_symmetric.h5", "every": 5}
     for w in (1e-7, 1e-8, 0.0):
         for seed in (0, 1):
