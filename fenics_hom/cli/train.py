@@ -36,6 +36,7 @@ _OVERRIDES = {
 
 
 def add_args(p):
+    from ..nn.invariants import SQUARES
     from ..nn.train import PRESETS, VARIANTS
 
     p.add_argument("data", help="bending sweep (HDF5); a stretch sweep trains the membrane "
@@ -63,7 +64,7 @@ def add_args(p):
                    help="with invariant inputs: round their squares to sqrt(l^2 + kink^2) - "
                    "kink (network input units, >= 0; default 0.02; 0: plain squares), so the "
                    "energy may turn a corner on a mirror line")
-    p.add_argument("--squares", choices=("rounded", "both"),
+    p.add_argument("--squares", choices=SQUARES,
                    help="with a kink: rounded (default) replaces each even invariant by its "
                    "rounded square, both gives the network the square and the rounded one")
     p.add_argument("--convex", choices=("icnn", "none"),

@@ -73,13 +73,13 @@ class InvariantInputs:
         kinds: list[int] = []
         for c, e in zip(forms, even):
             if not e:
-                cols, kinds = cols + [c], kinds + [self.LINEAR]
+                each = [self.LINEAR]
             elif kink == 0:
-                cols, kinds = cols + [c], kinds + [self.SQUARE]
+                each = [self.SQUARE]
             else:
-                both = squares == "both"
-                cols += [c, c] if both else [c]
-                kinds += [self.SQUARE, self.ROUNDED] if both else [self.ROUNDED]
+                each = [self.SQUARE, self.ROUNDED] if squares == "both" else [self.ROUNDED]
+            cols += [c] * len(each)
+            kinds += each
         self.group, self.kink, self.squares = group, float(kink), squares
         self.C = torch.tensor(cols, dtype=torch.float64).T          # (3, k): z @ C = forms
         self.kinds = torch.tensor(kinds)

@@ -293,11 +293,11 @@ def worst_samples(model, data: BendingData, idx, n: int = 5) -> dict:
     relative moment error (the Table 1 errors' definitions), each with its sample index,
     error, principal curvatures (k_major: the one of larger magnitude) and k_major's direction
     from the cell's x axis in degrees, in (-90, 90]: where a fit is loosest."""
+    from .train import sample_errors
+
     idx = np.asarray(idx)
-    phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
-    err = {"energy": np.abs(phi - data.energy[idx]) / np.abs(data.energy[idx]),
-           "moment": np.linalg.norm(grad - data.moment[idx], axis=1)
-           / np.linalg.norm(data.moment[idx], axis=1)}
+    e, m, _, _ = sample_errors(model, data, idx)
+    err = {"energy": e, "moment": m}
     k1, k2, angle = principal(data.curvature[idx])
     # the principal curvature of larger magnitude first, with its own direction: a uniaxial
     # sample's curvature and the direction it bends in, whatever its sign

@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from .data import BendingData, is_even, split
+from .invariants import SQUARES
 from .jacobian import data_rows, supported
 from .model import EnergyMLP, evaluate
 from .taylor import energy_directional, moments, principal_third_derivatives
@@ -137,8 +138,8 @@ class TrainSettings:
                              "'none'")
         if not self.kink >= 0:
             raise ValueError(f"kink = {self.kink}: must be >= 0")
-        if self.squares not in ("rounded", "both"):
-            raise ValueError(f"squares {self.squares!r}: 'rounded' or 'both'")
+        if self.squares not in SQUARES:
+            raise ValueError(f"squares {self.squares!r}: one of {SQUARES}")
         if self.convex not in ("icnn", "none"):
             raise ValueError(f"convex {self.convex!r}: 'icnn' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
@@ -244,15 +245,23 @@ def losses(model, variant, kap, m, psi, u, slope, third=None, third_scale=1.0, c
     return mean_sq(re), mean_sq(rm), mean_sq(r3), mean_sq(rc)
 
 
-def errors(model, data: BendingData, idx) -> dict:
-    """Per-sample relative errors (energy |dPhi|/psi, moment |dm|/|m|): max and mean; and the
-    statistic the authors' training script prints (signed, over the given samples):
-    max of 1 - Phi/psi and of (m_i - dPhi/dk_i)/|m| over samples and components."""
+def sample_errors(model, data: BendingData, idx):
+    """The relative errors of each sample of idx, energy |dPhi|/psi and moment |dm|/|m|, with
+    the network's Phi and dPhi/dk there."""
     phi, grad, _ = evaluate(model, data.curvature[idx], hessian=False)
     psi, mom = data.energy[idx], data.moment[idx]
     e = np.abs(phi - psi) / np.abs(psi)
+    m = np.linalg.norm(grad - mom, axis=1) / np.linalg.norm(mom, axis=1)
+    return e, m, phi, grad
+
+
+def errors(model, data: BendingData, idx) -> dict:
+    """Per-sample relative errors (sample_errors): max and mean; and the statistic the
+    authors' training script prints (signed, over the given samples): max of 1 - Phi/psi and
+    of (m_i - dPhi/dk_i)/|m| over samples and components."""
+    e, m, phi, grad = sample_errors(model, data, idx)
+    psi, mom = data.energy[idx], data.moment[idx]
     norm = np.linalg.norm(mom, axis=1)
-    m = np.linalg.norm(grad - mom, axis=1) / norm
     return {"energy_max": float(e.max()), "energy_mean": float(e.mean()),
             "moment_max": float(m.max()), "moment_mean": float(m.mean()), "n": int(len(idx)),
             "signed_energy_max": float(np.max(1 - phi / psi)),
