@@ -47,7 +47,9 @@ MODELS = {
     # (0.05) corners and with plain squares (0): the sharpest fits tighter, but its 4 cm strip
     # fails on two ranks (session 39); the others fit looser and solve slower (sessions 39-40);
     # and each even invariant squared and rounded side by side (--squares both): looser, its
-    # largest errors in full contact next to the axis (session 41)
+    # largest errors in full contact next to the axis (session 41); and six rounds of the
+    # shorter Lawson step (--minimax-step 0.5), the best of benchmarks/lawson_variants.py's
+    # iterations (session 42)
     **{name: ("data/scaled_bending_symmetric.h5", ["--batch-size", "128", *flags],
               f"models/{name}/report")
        for name, flags in (("scaled-moment-lawson5", ["--minimax-rounds", "5"]),
@@ -55,7 +57,9 @@ MODELS = {
                            ("scaled-moment-symmetric-k01", ["--kink", "0.01"]),
                            ("scaled-moment-symmetric-k05", ["--kink", "0.05"]),
                            ("scaled-moment-symmetric-plain", ["--kink", "0"]),
-                           ("scaled-moment-both", ["--squares", "both"]))},
+                           ("scaled-moment-both", ["--squares", "both"]),
+                           ("scaled-moment-damped", ["--minimax-step", "0.5",
+                                                     "--minimax-rounds", "6"]))},
     # scaled-moment-axes's plan swept again with the probe's contact checks (the 30
     # interpenetrated samples of its file corrected), trained alike on raw inputs: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)

@@ -541,6 +541,7 @@ def test_train_energy_report_commands(tmp_path):
     assert bad.returncode == 2 and "--validation" in bad.stderr
     # invariant inputs that cannot be built: refused before training, nothing written
     for flags, says in ((["--kink", "-1"], "--kink = -1.0: must be >= 0"),
+                        (["--minimax-step", "0"], "--minimax-step = 0.0: must be in (0, 1]"),
                         (["--symmetry", "square"], "give --parity none"),
                         (["--symmetry", "mirror", "--convex", "icnn"], "not invariants")):
         bad = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "x"), *flags],
@@ -705,10 +706,37 @@ def test_lawson_rounds_approach_the_minimax_fit():
 
     p, _, _ = levenberg_marquardt(residual, jacobian, torch.zeros(2, dtype=torch.float64), 20)
     assert float((A @ p - x**2).abs().max()) == pytest.approx(1 / 6, rel=0.01)
+    ls = p.clone()
     for _ in range(30):
         lawson_update(w, residual(p).detach(), 1)
         p, _, _ = levenberg_marquardt(residual, jacobian, p, 20)
     assert float((A @ p - x**2).abs().max()) == pytest.approx(1 / 8, rel=0.005)
+    # the shorter step (weights times the error's square root) heads for the same fit
+    p = ls
+    w[:] = 1.0
+    for _ in range(60):
+        lawson_update(w, residual(p).detach(), 1, step=0.5)
+        p, _, _ = levenberg_marquardt(residual, jacobian, p, 20)
+    assert float((A @ p - x**2).abs().max()) == pytest.approx(1 / 8, rel=0.005)
+
+
+def test_lawson_update_multiplies_each_terms_weights_by_its_error_to_the_step():
+    """train.lawson_update on two samples with an energy row and two moment rows: the squared
+    weights times the energy error (the moment error's norm) to the power `step`, each term
+    renormalized to mean 1, floored at 1e-3; the residuals it is given are weighted."""
+    from fenics_hom.nn.train import lawson_update
+
+    w = torch.tensor([[1.0, 2.0, 2.0], [1.0, 1.0, 1.0]], dtype=torch.float64)
+    err = torch.tensor([[0.04, 0.3, 0.4], [0.01, 0.0, 1e-9]], dtype=torch.float64)
+    for step in (1.0, 0.5):
+        u = w.clone()
+        lawson_update(u, (w * err).reshape(-1), 3, step)
+        e = np.array([0.04, 0.01]) ** step
+        we = e / e.mean()
+        mom = np.array([4 * 0.5**step, 1e-9**step])
+        wm = np.maximum(mom / mom.mean(), 1e-3)
+        assert np.allclose(u[:, 0].numpy() ** 2, we)
+        assert np.allclose(u[:, 1].numpy() ** 2, wm) and np.allclose(u[:, 2], u[:, 1])
 
 
 def test_polar_magnitudes_from_contact_onset(tmp_path):

@@ -20,6 +20,8 @@ _OVERRIDES = {
     "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
                        "minimax (max-error) fit (default 3); 0: none"),
     "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
+    "minimax-step": (finite, "lm: the power of its error by which a Lawson round multiplies "
+                     "a sample's weight (0 < p <= 1; default 1, Lawson's; 0.5: shorter steps)"),
     "minimax-holdout": (finite, "lm: share of the training samples held out of the Lawson "
                         "reweighting, on which the round kept is chosen (0 <= f < 1, default "
                         "0.1; 0: by the training max)"),
@@ -135,6 +137,9 @@ def run(args) -> int:
         raise ConfigError(f"{args.data}: --threads = {args.threads}: must be >= 1")
     if args.kink is not None and not args.kink >= 0:
         raise ConfigError(f"{args.data}: --kink = {args.kink}: must be >= 0")
+    if args.minimax_step is not None and not 0 < args.minimax_step <= 1:
+        raise ConfigError(f"{args.data}: --minimax-step = {args.minimax_step}: must be in "
+                          "(0, 1]")
     s = settings(args, "bending")
     _check(s, args.data)
     if s.convex == "icnn" and s.parity == "even":

@@ -72,6 +72,13 @@ class TrainSettings:
     minimax_rounds: int = 3
     minimax_iterations: int = 20
     minimax_holdout: float = 0.1
+    # the power of its error by which a round multiplies a sample's weight: 1 is Lawson's
+    # update; 0.5 halves each jump of the weights between refits (on the scaled sheet, from one
+    # least-squares fit per seed, 6 such rounds reached validation maxima of 0.33 % / 1.73 %
+    # (seed 0) and 1.59 % / 2.69 % (seed 1) against Lawson's 3 rounds' 0.89 % / 2.19 % and
+    # 2.45 % / 4.45 %: benchmarks/results/lawson_variants.md); the default stays 1 until every
+    # shipped model is retrained with it
+    minimax_step: float = 1.0
     validation: float = 0.05
     weight_moment: float = 1.0
     weight_third: float = 1e-7
@@ -144,6 +151,8 @@ class TrainSettings:
             raise ValueError(f"convex {self.convex!r}: 'icnn' or 'none'")
         if self.polish not in ("lm", "lbfgs"):
             raise ValueError(f"polish {self.polish!r}: 'lm' or 'lbfgs'")
+        if not 0 < self.minimax_step <= 1:
+            raise ValueError(f"minimax_step = {self.minimax_step}: must be in (0, 1]")
 
 
 PRESETS = {
@@ -580,21 +589,22 @@ def objective_moment_rows(objective) -> int:
     return {"moment": 3, "no-third-order": 3, "nhylc": 1}.get(objective.s.variant, 0)
 
 
-def lawson_update(weights: torch.Tensor, r: torch.Tensor, rows: int) -> None:
+def lawson_update(weights: torch.Tensor, r: torch.Tensor, rows: int, step: float = 1.0) -> None:
     """One step of Lawson's algorithm (C. L. Lawson, "Contributions to the theory of linear
     least maximum approximation", PhD thesis, UCLA 1961; see Rice & Usow, Math. Comp. 22, 1968)
     towards the minimax fit, per loss term: a sample's squared-residual weight w is multiplied
-    by its current error (energy |r_e|, moment |r_m| over its rows) and the term's weights
-    renormalized to mean 1, so samples at the max gain weight and well-fitted ones lose it.
-    `weights` holds square roots of w (factors of the residual rows); r the weighted data
-    residuals in the same (n, rows) layout, updated in place."""
+    by its current error (energy |r_e|, moment |r_m| over its rows) to the power `step` (1:
+    Lawson's; below 1 a shorter step of the weights) and the term's weights renormalized to
+    mean 1, so samples at the max gain weight and well-fitted ones lose it.  `weights` holds
+    square roots of w (factors of the residual rows); r the weighted data residuals in the
+    same (n, rows) layout, updated in place."""
     w2 = weights**2
     err = (r.reshape(-1, rows) / weights).abs()
     parts = [(slice(0, 1), err[:, :1]), (slice(1, rows), err[:, 1:].norm(dim=1, keepdim=True))]
     for cols, e in parts:
         if cols.stop <= cols.start:
             continue
-        new = w2[:, cols] * e
+        new = w2[:, cols] * (e if step == 1.0 else e**step)
         new = new / new.mean().clamp_min(1e-300)
         # a floor keeps every sample in the fit (Lawson's weights may otherwise vanish)
         weights[:, cols] = new.clamp_min(1e-3).sqrt()
@@ -685,7 +695,8 @@ def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, 
     print(f"lawson: before the rounds, {what} max energy + moment error {states[0][0]:.3e}",
           file=sys.stderr, flush=True)
     for k in range(s.minimax_rounds):
-        lawson_update(weights, residual(flat).detach()[:weights.numel()], rows)
+        lawson_update(weights, residual(flat).detach()[:weights.numel()], rows,
+                      s.minimax_step)
         weights[held_t] = 1.0
         flat, _, m = levenberg_marquardt(residual, jacobian, flat, s.minimax_iterations, None)
         its += m
