@@ -539,7 +539,8 @@ def test_train_energy_report_commands(tmp_path):
     bad = subprocess.run(exe + ["train", str(data), "--out", str(tmp_path / "x"), "--validation",
                                 "1.5"], capture_output=True, text=True)
     assert bad.returncode == 2 and "--validation" in bad.stderr
-    # invariant inputs that cannot be built: refused before training, nothing written
+    # settings out of range and invariant inputs that cannot be built: refused before
+    # training, nothing written
     for flags, says in ((["--kink", "-1"], "--kink = -1.0: must be >= 0"),
                         (["--minimax-step", "0"], "--minimax-step = 0.0: must be in (0, 1]"),
                         (["--symmetry", "square"], "give --parity none"),
