@@ -163,7 +163,7 @@ def run_seed(job):
             for k in range(s_.minimax_rounds):
                 reweight(variant, weights, residual(flat).detach()[:weights.numel()], rows, k)
                 weights[held_t] = 1.0
-                flat, _, m = levenberg_marquardt(residual, jacobian, flat,
+                flat, _, _ = levenberg_marquardt(residual, jacobian, flat,
                                                  s_.minimax_iterations, None)
                 state(k + 1, flat)
             return flat, its
