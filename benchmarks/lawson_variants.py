@@ -12,6 +12,7 @@ Jacobians, cached per seed) and runs `--rounds` rounds of each:
 - lawson:  w <- w * e, the default's update (its first three rounds are the shipped training);
 - damped:  w <- w * sqrt(e), half of Lawson's step (smaller weight jumps between refits;
            `fenics-hom train --minimax-step 0.5`);
+- quarter: w <- w * e^(1/4), a quarter of it (`--minimax-step 0.25`);
 - irls:    w <- e^(p - 2) with p = 4, 8, 16, ... doubling per round, not cumulative: iteratively
            reweighted least squares for the L_p norm of the errors, p growing towards the max
            (the minimax fit as p -> infinity).
@@ -24,9 +25,12 @@ default's choice sees), the training max and the validation maxima (which no cho
 maxima.
 
     docker/run python3 benchmarks/lawson_variants.py [--seeds 0 1] [--rounds 6] [--jobs 2]
+        [--variants ...] [--data SWEEP.h5 --batch-size 32]
 
-writes benchmarks/results/lawson_variants.{json,md,png}.  Each seed's least-squares fit and each
-finished variant are kept in .cache/lawson_variants/ (git-ignored): a rerun resumes there.
+writes benchmarks/results/lawson_variants.{json,md,png} (with --data another sweep:
+lawson_variants_<its name>.*).  Each seed's least-squares fit and each finished variant are
+kept in .cache/lawson_variants/ (git-ignored; other sweeps in a folder of their name): a rerun
+resumes there, and the tables show each variant's longest run.
 Trainings of two seeds run side by side on one thread each (the times say so).
 """
 from __future__ import annotations
@@ -42,8 +46,9 @@ ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "benchmarks" / "results"
 CACHE = ROOT / ".cache" / "lawson_variants"
 DATA = ROOT / "data" / "scaled_bending_symmetric.h5"
-VARIANTS = ("lawson", "damped", "irls")
-SETTINGS = {"batch_size": 128}          # scripts/models.py's scaled-moment
+VARIANTS = ("lawson", "damped", "quarter", "irls")
+STEPS = {"lawson": 1.0, "damped": 0.5, "quarter": 0.25}    # the library's --minimax-step
+BATCH = 128                             # scripts/models.py's scaled-moment
 # --quick: a smoke run of the machinery (its own cache), not a measurement
 QUICK = {"epochs": 2, "polish_iterations": 3, "minimax_iterations": 2}
 
@@ -54,8 +59,8 @@ def reweight(variant: str, weights, r, rows: int, k: int) -> None:
 
     from fenics_hom.nn.train import lawson_update
 
-    if variant in ("lawson", "damped"):         # the library's (--minimax-step 1 or 0.5)
-        lawson_update(weights, r, rows, 1.0 if variant == "lawson" else 0.5)
+    if variant in STEPS:
+        lawson_update(weights, r, rows, STEPS[variant])
         return
     err = (r.reshape(-1, rows) / weights).abs()
     parts = [(slice(0, 1), err[:, :1]), (slice(1, rows), err[:, 1:].norm(dim=1, keepdim=True))]
@@ -69,7 +74,7 @@ def reweight(variant: str, weights, r, rows: int, k: int) -> None:
         weights[:, cols] = torch.clamp(new, min=1e-3).sqrt()
 
 
-def least_squares_fit(seed: int, quick: bool):
+def least_squares_fit(seed: int, quick: bool, data_path: Path = DATA, batch: int = BATCH):
     """The default's state after its LM polish (before the rounds), from the cache or trained
     now: (settings, model, objective, training and validation indices, generator state)."""
     import torch
@@ -77,11 +82,11 @@ def least_squares_fit(seed: int, quick: bool):
     import fenics_hom.nn.train as T
     from fenics_hom.nn.data import load_bending
 
-    data = load_bending(str(DATA))
-    extra = {**SETTINGS, **(QUICK if quick else {})}
+    data = load_bending(str(data_path))
+    extra = {"batch_size": batch, **(QUICK if quick else {})}
     s = T.preset("default", **extra, seed=seed, log_every=10**9)
     tr, va = T.split(len(data), s.validation, s.seed)
-    path = cache(quick) / f"seed{seed}_least_squares.pt"
+    path = cache(quick, data_path) / f"seed{seed}_least_squares.pt"
     if path.exists():
         saved = torch.load(path, weights_only=False)
         model = T.build_model(data, s)
@@ -113,8 +118,15 @@ def least_squares_fit(seed: int, quick: bool):
         time.perf_counter() - t0
 
 
-def cache(quick: bool) -> Path:
-    return CACHE / "quick" if quick else CACHE
+def cache(quick: bool, data_path: Path) -> Path:
+    """The cache of one sweep's fits and variants (the scaled sheet's at the top)."""
+    root = CACHE / "quick" if quick else CACHE
+    return root if data_path == DATA else root / data_path.stem
+
+
+def suffix(data_path: Path) -> str:
+    """The results files' name: lawson_variants{suffix}.md (the scaled sheet's without one)."""
+    return "" if data_path == DATA else f"_{data_path.stem}"
 
 
 def run_seed(job):
@@ -125,12 +137,12 @@ def run_seed(job):
 
     seed, rounds = job["seed"], job["rounds"]
     torch.set_num_threads(1)
-    s, data, model, objective, tr, va, gen_state, ls_time = least_squares_fit(seed,
-                                                                              job["quick"])
+    s, data, model, objective, tr, va, gen_state, ls_time = least_squares_fit(
+        seed, job["quick"], job["data"], job["batch"])
     start = [p.detach().clone() for p in model.parameters()]
     rows_out = []
     for variant in job["variants"]:
-        path = cache(job["quick"]) / f"seed{seed}_{variant}_r{rounds}.json"
+        path = cache(job["quick"], job["data"]) / f"seed{seed}_{variant}_r{rounds}.json"
         if path.exists():
             rows_out.append(json.loads(path.read_text()))
             continue
@@ -180,12 +192,9 @@ def run_seed(job):
         finally:
             T._lawson_rounds = original
         held = [r["held_out_max"] for r in record["rounds"]]
-        best = min(held)
-        record["kept"] = max(i for i, h in enumerate(held) if h <= (1 + T.LAWSON_TIE) * best)
+        record["kept"] = T.kept_round(held)
         # the default's own choice: its rule over the first s.minimax_rounds rounds
-        first = held[:s.minimax_rounds + 1]
-        record["kept_of_default_rounds"] = max(
-            i for i, h in enumerate(first) if h <= (1 + T.LAWSON_TIE) * min(first))
+        record["kept_of_default_rounds"] = T.kept_round(held[:s.minimax_rounds + 1])
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(record))
         tmp.replace(path)
@@ -193,14 +202,14 @@ def run_seed(job):
     return rows_out
 
 
-def table(records, rounds: int, machine: dict) -> str:
+def table(records, machine: dict, data_path: Path, batch: int, flags: str) -> str:
     lines = [
-        "# Lawson's rounds and two other minimax iterations on the scaled sheet",
+        f"# Lawson's rounds and other minimax iterations on `{data_path.name}`",
         "",
-        f"Written by `docker/run python3 benchmarks/lawson_variants.py` (module docstring: "
-        f"the variants); `{DATA.relative_to(ROOT)}`, the default as it ships with batch 128 "
-        f"(the scene's network's settings), every variant from the same least-squares fit "
-        f"per seed, {rounds} rounds of 20 LM Jacobians; machine {machine}.  Held-out: the "
+        f"Written by `docker/run python3 benchmarks/lawson_variants.py{flags}` (module "
+        f"docstring: the variants); `{data_path.relative_to(ROOT)}`, the default with batch "
+        f"{batch}, every variant from the same least-squares fit "
+        f"per seed, rounds of 20 LM Jacobians; machine {machine}.  Held-out: the "
         f"max energy + max moment error on the held-out training samples, what the default "
         f"uses to pick a round ('kept', marked *); validation maxima (energy / moment): seen "
         f"by no choice.  Round 0: the least-squares fit.",
@@ -216,15 +225,15 @@ def table(records, rounds: int, machine: dict) -> str:
                 f"{x['held_out_max']:.4f} | {100 * x['train_energy_max']:.2f} % / "
                 f"{100 * x['train_moment_max']:.2f} % | {100 * x['val_energy_max']:.2f} % / "
                 f"{100 * x['val_moment_max']:.2f} % | {x['time_s']:.0f} |")
-    lines += ["", f"Kept rounds: the default's rule (nn/train.py, _lawson_rounds) over all "
-              f"{rounds} rounds, and over the first three (what the variant with "
-              f"`--minimax-rounds 3`, the default's count, keeps; for 'lawson' the shipped "
-              f"training):", "",
-              "| seed | variant | kept of all rounds | validation max (energy / moment) | "
-              "kept of rounds 0-3 |", "|---|---|---|---|---|"]
+    lines += ["", "Kept rounds: the default's rule (nn/train.py, _lawson_rounds) over all "
+              "of a run's rounds, and over the first three (what the variant with "
+              "`--minimax-rounds 3`, the default's count, keeps; for 'lawson' the shipped "
+              "training):", "",
+              "| seed | variant | rounds | kept of all rounds | validation max (energy / moment) "
+              "| kept of rounds 0-3 |", "|---|---|---|---|---|---|"]
     for r in records:
         k, d = r["rounds"][r["kept"]], r["rounds"][r["kept_of_default_rounds"]]
-        lines.append(f"| {r['seed']} | {r['variant']} | {r['kept']} | "
+        lines.append(f"| {r['seed']} | {r['variant']} | {len(r['rounds']) - 1} | {r['kept']} | "
                      f"{100 * k['val_energy_max']:.2f} % / {100 * k['val_moment_max']:.2f} % | "
                      f"round {r['kept_of_default_rounds']}: {100 * d['val_energy_max']:.2f} % "
                      f"/ {100 * d['val_moment_max']:.2f} % |")
@@ -235,26 +244,30 @@ def table(records, rounds: int, machine: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(records, path: Path) -> None:
+def plot(records, path: Path, data_path: Path) -> None:
     """Validation maxima (energy, moment) against the rounds' time, per seed and variant."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from fenics_hom.nn.report import PAPER_TABLE1, cell_type
+
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
-    styles = {"lawson": "o-", "damped": "s-", "irls": "^:"}
+    styles = {"lawson": "o-", "damped": "s-", "quarter": "d--", "irls": "^:"}
     for r in records:
         t = [x["time_s"] for x in r["rounds"]]
         for ax, key in zip(axes, ("val_energy_max", "val_moment_max")):
             ax.semilogy(t, [100 * x[key] for x in r["rounds"]], styles[r["variant"]],
                         color=f"C{r['seed']}", label=f"seed {r['seed']}, {r['variant']}")
-    for ax, what, paper in zip(axes, ("energy", "moment"), (0.234, 2.77)):
-        ax.axhline(paper, color="k", lw=0.8, ls="--", label="paper's Table 1")
+    paper = PAPER_TABLE1.get(cell_type(data_path) or "")
+    for ax, what, i in zip(axes, ("energy", "moment"), (1, 2)):
+        if paper:
+            ax.axhline(100 * paper[i], color="k", lw=0.8, ls="--", label="paper's Table 1")
         ax.set_xlabel("time after the least-squares fit (s)")
         ax.set_ylabel(f"validation max {what} error (%)")
     axes[0].legend(fontsize=7)
-    fig.suptitle("Scaled sheet: minimax rounds after the least-squares polish")
+    fig.suptitle(f"{data_path.name}: minimax rounds after the least-squares polish")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -268,30 +281,46 @@ def main(argv=None):
     p.add_argument("--rounds", type=int, default=6)
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
+    p.add_argument("--data", type=Path, default=DATA,
+                   help="a bending sweep (default: the scaled sheet's symmetrized one)")
+    p.add_argument("--batch-size", type=int, default=BATCH,
+                   help="Adam's batch (default 128, the scaled sheet's; the default "
+                        "training's is 32)")
     p.add_argument("--quick", action="store_true",
                    help="a smoke run (a few Jacobians; results not written to results/)")
     a = p.parse_args(argv)
     if a.rounds < 3:
         p.error("--rounds: at least 3 (the default's own rounds)")
-    jobs = [{"seed": s, "rounds": a.rounds, "quick": a.quick, "variants": a.variants}
-            for s in a.seeds]
+    data_path = a.data.resolve()
+    if not data_path.is_file():
+        p.error(f"--data {a.data}: no such file")
+    jobs = [{"seed": s, "rounds": a.rounds, "quick": a.quick, "variants": a.variants,
+             "data": data_path, "batch": a.batch_size} for s in a.seeds]
     with ProcessPoolExecutor(a.jobs) as pool:
         records = [r for rows in pool.map(run_seed, jobs) for r in rows]
-    # the table holds every seed and variant finished so far, not only this run's
-    done = [json.loads(f.read_text()) for f in cache(a.quick).glob(f"seed*_r{a.rounds}.json")]
-    keys = {(r["seed"], r["variant"]) for r in records}
-    records += [r for r in done if (r["seed"], r["variant"]) not in keys]
-    records.sort(key=lambda r: (r["seed"], VARIANTS.index(r["variant"])))
+    # the table holds every seed and variant finished so far, not only this run's, each with
+    # its longest run (a shorter run of the same start is that run's first rounds)
+    longest: dict = {}
+    done = [json.loads(f.read_text()) for f in cache(a.quick, data_path).glob("seed*_r*.json")]
+    for r in records + done:
+        key = (r["seed"], r["variant"])
+        if key not in longest or len(r["rounds"]) > len(longest[key]["rounds"]):
+            longest[key] = r
+    records = sorted(longest.values(), key=lambda r: (r["seed"], VARIANTS.index(r["variant"])))
+    flags = "" if data_path == DATA else \
+        f" --data {data_path.relative_to(ROOT)} --batch-size {a.batch_size}"
     if a.quick:
-        print(table(records, a.rounds, {}))
+        print(table(records, {}, data_path, a.batch_size, flags))
         return
     OUT.mkdir(exist_ok=True)
     m = machine()
-    (OUT / "lawson_variants.json").write_text(json.dumps(
-        {"machine": m, "rounds": a.rounds, "records": records}, indent=1))
-    (OUT / "lawson_variants.md").write_text(table(records, a.rounds, m))
-    plot(records, OUT / "lawson_variants.png")
-    print((OUT / "lawson_variants.md").read_text())
+    name = f"lawson_variants{suffix(data_path)}"
+    (OUT / f"{name}.json").write_text(json.dumps(
+        {"machine": m, "data": str(data_path.relative_to(ROOT)), "batch_size": a.batch_size,
+         "records": records}, indent=1))
+    (OUT / f"{name}.md").write_text(table(records, m, data_path, a.batch_size, flags))
+    plot(records, OUT / f"{name}.png", data_path)
+    print((OUT / f"{name}.md").read_text())
 
 
 if __name__ == "__main__":

@@ -98,6 +98,12 @@ def run(cmd, log):
         subprocess.run([str(c) for c in cmd], check=True, cwd=ROOT, stderr=f)
 
 
+# settings added to `fenics-hom train` since some models were trained, with the value those
+# models were trained with (the behaviour before the setting existed), so a later change of
+# the setting's default retrains them
+BEFORE_ADDED = {"minimax_step": 1.0}
+
+
 def up_to_date(name, data, flags) -> bool:
     meta_path = ROOT / "models" / name / "model.json"
     if not meta_path.exists():
@@ -107,7 +113,10 @@ def up_to_date(name, data, flags) -> bool:
 
     if _stale(meta, data) or meta.get("command") != flags:
         return False
-    stored, today = meta.get("settings") or {}, expected_settings(data, flags, meta.get("kind"))
+    stored = {**BEFORE_ADDED, **(meta.get("settings") or {})}
+    today = expected_settings(data, flags, meta.get("kind"))
+    if not today.get("minimax_rounds") and not stored.get("minimax_rounds"):
+        stored.pop("minimax_step"), today.pop("minimax_step")    # no round: the step unused
     added = set(today) - set(stored)
     if any(stored.get(k) != today.get(k) for k in set(stored) | set(today) - added):
         return False

@@ -740,6 +740,17 @@ def test_lawson_update_multiplies_each_terms_weights_by_its_error_to_the_step():
         assert np.allclose(u[:, 1].numpy() ** 2, wm) and np.allclose(u[:, 2], u[:, 1])
 
 
+def test_kept_round_is_the_latest_within_the_tie_of_the_best():
+    """train.kept_round: the best held-out max wins unless a later round is within LAWSON_TIE
+    (10 %) of it; a worse later round never does, nor does an earlier near-tie."""
+    from fenics_hom.nn.train import kept_round
+
+    assert kept_round([1.0, 0.5, 0.54, 0.8]) == 2       # 0.54 <= 1.1 * 0.5
+    assert kept_round([1.0, 0.5, 0.56, 0.8]) == 1       # 0.56 > 0.55
+    assert kept_round([0.3, 0.5, 0.4]) == 0             # the fit before the rounds
+    assert kept_round([0.52, 0.5]) == 1                 # an earlier near-tie loses
+
+
 def test_polar_magnitudes_from_contact_onset(tmp_path):
     """report.contact_magnitudes: on the closing side (k < 0 here), the last curvature with
     no pair on any ray, the first with one, and the range's end; None without contact."""

@@ -675,6 +675,13 @@ def lawson_holdout(n: int, share: float, seed: int) -> np.ndarray:
 LAWSON_TIE = 0.1
 
 
+def kept_round(maxima) -> int:
+    """Which of the states before and after the Lawson rounds to keep, from their held-out
+    maxima (the fit before the rounds first): the latest within LAWSON_TIE of the best."""
+    best = min(maxima)
+    return max(i for i, e in enumerate(maxima) if e <= (1 + LAWSON_TIE) * best)
+
+
 def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, step_done):
     """s.minimax_rounds rounds of Lawson reweighting, each s.minimax_iterations LM Jacobians;
     the held-out training samples stay in the fit at their least-squares weight (1) but are
@@ -704,8 +711,7 @@ def _lawson_rounds(s, flat, its, weights, rows, residual, jacobian, sample_max, 
         states.append((sample_max(flat, judge), flat))
         print(f"lawson round {k + 1}: {what} max energy + moment error {states[-1][0]:.3e}",
               file=sys.stderr, flush=True)
-    best = min(e for e, _ in states)
-    k = max(i for i, (e, _) in enumerate(states) if e <= (1 + LAWSON_TIE) * best)
+    k = kept_round([e for e, _ in states])
     print(f"lawson: kept {'the fit before the rounds' if k == 0 else f'round {k}'}",
           file=sys.stderr, flush=True)
     return states[k][1], its
