@@ -1,15 +1,16 @@
 #!/usr/bin/env python3
 """Which minimax iteration after the least-squares polish: Lawson's rounds on the scaled sheet.
 
-The default training (nn/train.py) ends with three rounds of Lawson reweighting (each round
-multiplies a sample's squared-residual weight by its error and refits, 20 Jacobians) and keeps
-the round with the smallest max error on held-out training samples.  On the scaled sheet's
-symmetrized sweep these rounds do most of the work (seed 0: validation energy max 3.6 % after
-the polish, 0.89 % after the rounds) but stall for some seeds (seed 1: 2.45 %).  This study
-starts every variant from the same least-squares fit (the default's state after its 240 LM
-Jacobians, cached per seed) and runs `--rounds` rounds of each:
+The default training (nn/train.py) ended with three rounds of Lawson reweighting until session
+43 (each round multiplies a sample's squared-residual weight by its error and refits, 20
+Jacobians) and kept the round with the smallest max error on held-out training samples. On the
+scaled sheet's symmetrized sweep these rounds do most of the work (seed 0: validation energy
+max 3.6 % after the polish, 0.89 % after the rounds) but stall for some seeds (seed 1: 2.45 %).
+This study starts every variant from the same least-squares fit (the default's state after its
+240 LM Jacobians, cached per seed) and runs `--rounds` rounds of each:
 
-- lawson:  w <- w * e, the default's update (its first three rounds are the shipped training);
+- lawson:  w <- w * e, the default's update until session 43 (its first three rounds are the
+           training shipped until then);
 - damped:  w <- w * sqrt(e), half of Lawson's step (smaller weight jumps between refits;
            `fenics-hom train --minimax-step 0.5`);
 - quarter: w <- w * e^(1/4), a quarter of it (`--minimax-step 0.25`);
@@ -193,8 +194,8 @@ def run_seed(job):
             T._lawson_rounds = original
         held = [r["held_out_max"] for r in record["rounds"]]
         record["kept"] = T.kept_round(held)
-        # the default's own choice: its rule over the first s.minimax_rounds rounds
-        record["kept_of_default_rounds"] = T.kept_round(held[:s.minimax_rounds + 1])
+        # the choice of the default until session 43: its rule over the first three rounds
+        record["kept_of_default_rounds"] = T.kept_round(held[:4])
         tmp = path.with_suffix(".tmp")
         tmp.write_text(json.dumps(record))
         tmp.replace(path)
@@ -227,8 +228,8 @@ def table(records, machine: dict, data_path: Path, batch: int, flags: str) -> st
                 f"{100 * x['val_moment_max']:.2f} % | {x['time_s']:.0f} |")
     lines += ["", "Kept rounds: the default's rule (nn/train.py, _lawson_rounds) over all "
               "of a run's rounds, and over the first three (what the variant with "
-              "`--minimax-rounds 3`, the default's count, keeps; for 'lawson' the shipped "
-              "training):", "",
+              "`--minimax-rounds 3`, the default's count until session 43, keeps; for "
+              "'lawson' the training shipped until then):", "",
               "| seed | variant | rounds | kept of all rounds | validation max (energy / moment) "
               "| kept of rounds 0-3 |", "|---|---|---|---|---|---|"]
     for r in records:

@@ -19,16 +19,22 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# the default until session 43 (three of Lawson's full steps): the models of earlier studies
+# keep it, so their rows stay what those studies measured, and so do the membrane networks
+# until they are retrained with today's default (hours of training; docs/results.md, "Scaled
+# sheets", session 43)
+LAWSON3 = ["--minimax-step", "1", "--minimax-rounds", "3"]
+
 # name -> (dataset, extra train flags, report directory)
 MODELS = {
     "structured-moment": ("data/structured_bending.h5", [], "docs/structured-report"),
     "sandwich-moment": ("data/sandwich_bending.h5", [], "docs/sandwich-report"),
     "bimaterial-moment": ("data/bimaterial_bending.h5", [], "docs/bimaterial-report"),
-    "bimaterial-membrane": ("data/bimaterial_stretch.h5", [], None),
-    "structured-membrane": ("data/structured_stretch.h5", [], None),
-    "sandwich-membrane": ("data/sandwich_stretch.h5", [], None),
+    "bimaterial-membrane": ("data/bimaterial_stretch.h5", LAWSON3, None),
+    "structured-membrane": ("data/structured_stretch.h5", LAWSON3, None),
+    "sandwich-membrane": ("data/sandwich_stretch.h5", LAWSON3, None),
     "rods-moment": ("data/rods_bending.h5", [], "docs/rods-report"),
-    "rods-membrane": ("data/rods_stretch.h5", [], None),
+    "rods-membrane": ("data/rods_stretch.h5", LAWSON3, None),
     # the paper's 8,000 samples at batch 128 (scripts/scaled.py: half a step off the axes),
     # plus 320 on rays along the lattice's mirror lines, where the compressed strips bend, swept
     # with the probe's contact checks (data/scaled_bending_checked.h5) and each orbit under the
@@ -39,33 +45,37 @@ MODELS = {
                       "docs/scaled-report"),
     # the same plan before the checks, not symmetrized, on the raw curvature inputs: the
     # scene's network until session 40
-    "scaled-moment-axes": ("data/scaled_bending_axes.h5", ["--batch-size", "128"],
+    "scaled-moment-axes": ("data/scaled_bending_axes.h5",
+                           ["--batch-size", "128", *LAWSON3],
                            "models/scaled-moment-axes/report"),
-    # the scene's network with five Lawson rounds instead of three: whether the rounds, still
-    # lowering the held-out max at the third, close the energy column (they do not: session
-    # 40, docs/results.md); and the symmetrized sweep with sharper (d = 0.005, 0.01) and wider
-    # (0.05) corners and with plain squares (0): the sharpest fits tighter, but its 4 cm strip
-    # fails on two ranks (session 39); the others fit looser and solve slower (sessions 39-40);
-    # and each even invariant squared and rounded side by side (--squares both): looser, its
-    # largest errors in full contact next to the axis (session 41); and six rounds of the
-    # shorter Lawson step (--minimax-step 0.5), the best of benchmarks/lawson_variants.py's
-    # iterations (session 42)
+    # the scene's network with the default until session 43 (three Lawson rounds), and with
+    # five instead of three: whether the rounds, still lowering the held-out max at the third,
+    # close the energy column (they do not: session 40, docs/results.md); and the symmetrized
+    # sweep with sharper (d = 0.005, 0.01) and wider (0.05) corners and with plain squares
+    # (0): the sharpest fits tighter, but its 4 cm strip fails on two ranks (session 39); the
+    # others fit looser and solve slower (sessions 39-40); and each even invariant squared and
+    # rounded side by side (--squares both): looser, its largest errors in full contact next
+    # to the axis (session 41); and six rounds of the shorter Lawson step (--minimax-step
+    # 0.5), the best of benchmarks/lawson_variants.py's iterations at six rounds (session 42)
     **{name: ("data/scaled_bending_symmetric.h5", ["--batch-size", "128", *flags],
               f"models/{name}/report")
-       for name, flags in (("scaled-moment-lawson5", ["--minimax-rounds", "5"]),
-                           ("scaled-moment-symmetric", ["--kink", "0.005"]),
-                           ("scaled-moment-symmetric-k01", ["--kink", "0.01"]),
-                           ("scaled-moment-symmetric-k05", ["--kink", "0.05"]),
-                           ("scaled-moment-symmetric-plain", ["--kink", "0"]),
-                           ("scaled-moment-both", ["--squares", "both"]),
+       for name, flags in (("scaled-moment-lawson3", LAWSON3),
+                           ("scaled-moment-lawson5", ["--minimax-step", "1",
+                                                      "--minimax-rounds", "5"]),
+                           ("scaled-moment-symmetric", ["--kink", "0.005", *LAWSON3]),
+                           ("scaled-moment-symmetric-k01", ["--kink", "0.01", *LAWSON3]),
+                           ("scaled-moment-symmetric-k05", ["--kink", "0.05", *LAWSON3]),
+                           ("scaled-moment-symmetric-plain", ["--kink", "0", *LAWSON3]),
+                           ("scaled-moment-both", ["--squares", "both", *LAWSON3]),
                            ("scaled-moment-damped", ["--minimax-step", "0.5",
                                                      "--minimax-rounds", "6"]))},
     # scaled-moment-axes's plan swept again with the probe's contact checks (the 30
     # interpenetrated samples of its file corrected), trained alike on raw inputs: its
     # 4 cm strip stalls at dL = 0.98 mm (docs/results.md, "Scaled sheets", session 31)
-    "scaled-moment-checked": ("data/scaled_bending_checked.h5", ["--batch-size", "128"],
+    "scaled-moment-checked": ("data/scaled_bending_checked.h5", ["--batch-size", "128",
+                                                                 *LAWSON3],
                               "models/scaled-moment-checked/report"),
-    "scaled-membrane": ("data/scaled_stretch.h5", [], None),
+    "scaled-membrane": ("data/scaled_stretch.h5", LAWSON3, None),
     # the authors' training protocol (--preset paper) on each material's own sweep, beside the
     # default's row: whether a gap to the paper's Table 1 is the data's or the trainer's
     # (batch 128 on the scaled sheet, as the paper trains that material)

@@ -797,6 +797,19 @@ def test_models_script_retrains_when_a_default_changes(tmp_path, monkeypatch):
     old = {**meta["settings"], "polish_iterations": meta["settings"]["polish_iterations"] // 2}
     path.write_text(json.dumps({**meta, "settings": old}))
     assert not models.up_to_date("m", "d.h5", flags)                  # another default
+    # a setting added since a model was trained counts at the value it was trained with: a
+    # model.json without minimax_step took Lawson's full step, no longer the default's
+    legacy = {k: v for k, v in meta["settings"].items() if k != "minimax_step"}
+    assert models.BEFORE_ADDED["minimax_step"] != preset("default").minimax_step
+    path.write_text(json.dumps({**meta, "settings": legacy}))
+    assert not models.up_to_date("m", "d.h5", flags)
+    pinned = [*flags, "--minimax-step", "1"]
+    path.write_text(json.dumps({**meta, "command": pinned, "settings": legacy}))
+    assert models.up_to_date("m", "d.h5", pinned)
+    # ... and without Lawson rounds (the paper's protocol) the step is never used
+    paper = {k: v for k, v in asdict(preset("paper")).items() if k != "minimax_step"}
+    path.write_text(json.dumps({**meta, "command": ["--preset", "paper"], "settings": paper}))
+    assert models.up_to_date("m", "d.h5", ["--preset", "paper"])
 
 
 def test_lawson_rounds_keep_the_round_with_the_smallest_held_out_max(tmp_path, capsys,

@@ -18,10 +18,10 @@ _OVERRIDES = {
                           "evaluations (lbfgs); 0: none"),
     "polish-points": (int, "fixed regularization points of the polish"),
     "minimax-rounds": (int, "lm: Lawson reweighting rounds after the polish, towards the "
-                       "minimax (max-error) fit (default 3); 0: none"),
+                       "minimax (max-error) fit (default 12); 0: none"),
     "minimax-iterations": (int, "lm: Jacobians per Lawson round"),
     "minimax-step": (finite, "lm: the power of its error by which a Lawson round multiplies "
-                     "a sample's weight (0 < p <= 1; default 1, Lawson's; 0.5: shorter steps)"),
+                     "a sample's weight (0 < p <= 1; default 0.5; 1: Lawson's update)"),
     "minimax-holdout": (finite, "lm: share of the training samples held out of the Lawson "
                         "reweighting, on which the round kept is chosen (0 <= f < 1, default "
                         "0.1; 0: by the training max)"),

@@ -61,24 +61,22 @@ class TrainSettings:
     polish_points: int = 128        # fixed third-order / convexity points during the polish
     # LM only: after the least-squares polish, `minimax_rounds` rounds of `minimax_iterations`
     # Jacobians each on Lawson-reweighted samples (towards the max error, the metric Table 1
-    # reports; 0: plain least squares) (measured on the structured sheet, LM 240 + 3 x 20:
-    # validation maxima 0.0049 / 0.028 % -> 0.0018 / 0.0097 %; LM 200 + 3 x 20 only
-    # 0.0027 / 0.025 %).  A share `minimax_holdout` of the training samples is held out of
-    # the reweighting, and the round (or the fit before them) with the smallest max error on
-    # those is kept (_lawson_rounds): where the training max sits on a feature the network
-    # cannot resolve (the scaled sheet's contact onset next to the lattice axes), reweighting
-    # towards it spoils the rest, and only samples outside the reweighting show it (0: judge
-    # by the training max).
-    minimax_rounds: int = 3
+    # reports; 0: plain least squares).  A share `minimax_holdout` of the training samples is
+    # held out of the reweighting, and the round (or the fit before them) with the smallest
+    # max error on those is kept (_lawson_rounds): where the training max sits on a feature
+    # the network cannot resolve (the scaled sheet's contact onset next to the lattice axes),
+    # reweighting towards it spoils the rest, and only samples outside the reweighting show it
+    # (0: judge by the training max).  A round multiplies a sample's weight by its error to
+    # the power `minimax_step`: 1 is Lawson's update, 0.5 halves each jump of the weights
+    # between refits.  Twelve half steps, measured from one least-squares fit per seed on the
+    # scaled sheet, kept validation maxima of 0.30 % / 1.62 % (seed 0) and 0.61 % / 1.98 %
+    # (seed 1) where three of Lawson's kept 0.89 % / 2.19 % and 2.45 % / 4.45 %
+    # (benchmarks/results/lawson_variants.md); on the structured sheet 0.0014 % / 0.0073 %
+    # against 0.0018 % / 0.0096 %.
+    minimax_rounds: int = 12
     minimax_iterations: int = 20
     minimax_holdout: float = 0.1
-    # the power of its error by which a round multiplies a sample's weight: 1 is Lawson's
-    # update; 0.5 halves each jump of the weights between refits (on the scaled sheet, from one
-    # least-squares fit per seed, 6 such rounds reached validation maxima of 0.33 % / 1.73 %
-    # (seed 0) and 1.59 % / 2.69 % (seed 1) against Lawson's 3 rounds' 0.89 % / 2.19 % and
-    # 2.45 % / 4.45 %: benchmarks/results/lawson_variants.md); the default stays 1 until every
-    # shipped model is retrained with it
-    minimax_step: float = 1.0
+    minimax_step: float = 0.5
     validation: float = 0.05
     weight_moment: float = 1.0
     weight_third: float = 1e-7
