@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # the default until session 43 (three of Lawson's full steps): the models of earlier studies
 # keep it, so their rows stay what those studies measured, and so do the membrane networks
-# until they are retrained with today's default (hours of training; docs/results.md, "Scaled
-# sheets", session 43)
+# until they are retrained with today's default and the scenes rerun with them (not yet:
+# docs/results.md, "Scaled sheets", session 43)
 LAWSON3 = ["--minimax-step", "1", "--minimax-rounds", "3"]
 
 # name -> (dataset, extra train flags, report directory)
@@ -126,7 +126,9 @@ def up_to_date(name, data, flags) -> bool:
     stored = {**BEFORE_ADDED, **(meta.get("settings") or {})}
     today = expected_settings(data, flags, meta.get("kind"))
     if not today.get("minimax_rounds") and not stored.get("minimax_rounds"):
-        stored.pop("minimax_step"), today.pop("minimax_step")    # no round: the step unused
+        # without Lawson rounds (the paper's protocol) the step is never used
+        stored.pop("minimax_step")
+        today.pop("minimax_step")
     added = set(today) - set(stored)
     if any(stored.get(k) != today.get(k) for k in set(stored) | set(today) - added):
         return False
